@@ -1,0 +1,1 @@
+//! Built-in SMAC-like combat simulator (see issue: combat sim).

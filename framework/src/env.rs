@@ -1,0 +1,180 @@
+//! The environment trait every adapter implements.
+//!
+//! Observations, state and action masks are read through slices the environment owns, so a step
+//! needs no allocation; an adapter author never sees a tensor.
+
+use crate::encoder::{ResetTarget, StateResetEncoder};
+use crate::error::{Error, Result};
+use crate::spec::EnvSpec;
+
+/// How faithfully [`ResettableMultiAgentEnv::reset_to`] restores a state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ResetToSupport {
+    Unsupported,
+    /// `state()` after `reset_to(decode(s))` equals `s` within `tolerance` (max abs difference).
+    Exact { tolerance: f32 },
+    /// The env gets close to the target (within `tolerance`) but hidden variables may differ.
+    Approximate { tolerance: f32 },
+}
+
+/// Optional abilities. The defaults say "unsupported".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Capabilities {
+    pub reset_to: ResetToSupport,
+    /// The same state and actions always give the same next state (no hidden randomness).
+    pub deterministic_transitions: bool,
+    pub render: bool,
+}
+
+impl Default for Capabilities {
+    fn default() -> Self {
+        Self {
+            reset_to: ResetToSupport::Unsupported,
+            deterministic_transitions: false,
+            render: false,
+        }
+    }
+}
+
+/// A few named numbers an env reports per step (dead counts, distances) without allocating.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Metrics {
+    slots: [Option<(&'static str, f64)>; Metrics::CAPACITY],
+}
+
+impl Metrics {
+    pub const CAPACITY: usize = 8;
+
+    /// Sets `name` to `value`; silently ignores a ninth distinct name.
+    pub fn set(&mut self, name: &'static str, value: f64) {
+        for slot in self.slots.iter_mut() {
+            match slot {
+                Some((n, v)) if *n == name => {
+                    *v = value;
+                    return;
+                }
+                None => {
+                    *slot = Some((name, value));
+                    return;
+                }
+                _ => {}
+            }
+        }
+    }
+
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.iter().find(|(n, _)| *n == name).map(|(_, v)| v)
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> + '_ {
+        self.slots.iter().flatten().copied()
+    }
+}
+
+/// What one `step` returns; observations, state and masks are read from the env afterwards.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepResult {
+    pub reward: f32,
+    /// The episode ended by the task's own rule (a side died, all prey caught).
+    pub terminated: bool,
+    /// The episode ended by hitting `episode_limit`.
+    pub truncated: bool,
+    /// The cooperative team achieved the task (SMAC's `battle_won`).
+    pub won: bool,
+    pub metrics: Metrics,
+}
+
+impl StepResult {
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// A cooperative multi-agent environment that can be reset to a seed and, optionally, to a
+/// given state.
+///
+/// Required: `spec`, `reset`, `step` and the three views. Everything else has a default that
+/// says "unsupported".
+pub trait ResettableMultiAgentEnv: Send {
+    fn spec(&self) -> &EnvSpec;
+
+    /// Starts a new episode; the same seed gives the same episode.
+    fn reset(&mut self, seed: u64) -> Result<()>;
+
+    /// Applies one action per agent. Errors (never panics) on a wrong count, an unavailable
+    /// action, or a finished episode.
+    fn step(&mut self, actions: &[usize]) -> Result<StepResult>;
+
+    /// Per-agent observations, `n_agents * obs_dim`, row-major by agent.
+    fn obs(&self) -> &[f32];
+
+    /// Global state, `state_dim` features laid out as `spec().state_layout` says.
+    fn state(&self) -> &[f32];
+
+    /// Available-action mask, `n_agents * n_actions`, row-major by agent.
+    fn avail_actions(&self) -> &[bool];
+
+    /// Steps taken in the current episode (after `reset_to`, the target's timestep).
+    fn timestep(&self) -> usize;
+
+    /// Whether agent `agent` is still acting; finished agents may only take `noop_action`.
+    fn agent_alive(&self, agent: usize) -> bool {
+        let _ = agent;
+        true
+    }
+
+    fn capabilities(&self) -> Capabilities {
+        Capabilities::default()
+    }
+
+    /// Turns state vectors into reset targets, if `reset_to` is supported.
+    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
+        None
+    }
+
+    /// Puts the env into the target's state and continues the episode from its timestep.
+    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
+        let _ = target;
+        Err(Error::ResetToUnsupported {
+            env: self.spec().name.clone(),
+        })
+    }
+
+    /// A self-contained HTML or SVG rendering of the current state, if rendering is supported.
+    fn render_svg(&self) -> Option<String> {
+        None
+    }
+
+    /// One agent's observation.
+    fn agent_obs(&self, agent: usize) -> &[f32] {
+        let d = self.spec().obs_dim;
+        &self.obs()[agent * d..(agent + 1) * d]
+    }
+
+    /// One agent's available-action mask.
+    fn agent_avail(&self, agent: usize) -> &[bool] {
+        let n = self.spec().n_actions;
+        &self.avail_actions()[agent * n..(agent + 1) * n]
+    }
+}
+
+/// Validates `actions` against the mask: the checks every `step` needs, written once.
+pub fn check_actions(spec: &EnvSpec, avail: &[bool], actions: &[usize]) -> Result<()> {
+    if actions.len() != spec.n_agents {
+        return Err(Error::WrongActionCount {
+            expected: spec.n_agents,
+            got: actions.len(),
+        });
+    }
+    for (agent, &action) in actions.iter().enumerate() {
+        let mask = &avail[agent * spec.n_actions..(agent + 1) * spec.n_actions];
+        if action >= spec.n_actions || !mask[action] {
+            return Err(Error::IllegalAction {
+                agent,
+                action,
+                available: (0..spec.n_actions).filter(|&a| mask[a]).collect(),
+            });
+        }
+    }
+    Ok(())
+}

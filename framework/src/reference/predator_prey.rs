@@ -1,0 +1,508 @@
+//! Cooperative predator-prey on a grid: the framework's reference environment.
+//!
+//! Predators (the agents) hunt prey that flee deterministically. A prey is caught when at least
+//! two active predators next to it (Manhattan distance 1) choose `catch` in the same step; those
+//! predators then retire (they are "dead" in the trait's sense: only the no-op is available).
+//! The team wins when every prey is caught; it loses when too few active predators remain.
+//!
+//! Everything the dynamics need is in the global state and the timestep, so `reset_to` is
+//! exact and transitions are deterministic. The book's "implement the trait" tutorial walks
+//! through this file.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::EnvConfig;
+use crate::encoder::{project_to_layout, Decoded, ResetTarget, StateResetEncoder};
+use crate::env::{check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult};
+use crate::error::{DecodeError, Error, Result};
+use crate::spec::{EnvSpec, FeatureKind, StateLayout};
+
+/// Actions: 0 stay (the no-op), 1 up, 2 down, 3 left, 4 right, 5 catch.
+pub const N_ACTIONS: usize = 6;
+const MOVES: [(i32, i32); 5] = [(0, 0), (0, 1), (0, -1), (-1, 0), (1, 0)];
+const CATCH: usize = 5;
+/// Catchers needed per prey.
+const CATCHERS: usize = 2;
+
+/// `[env] kind = "predator_prey"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PredatorPreyConfig {
+    pub grid: usize,
+    pub predators: usize,
+    pub prey: usize,
+    /// Chebyshev distance within which others are visible.
+    pub sight: usize,
+    pub episode_limit: usize,
+}
+
+impl Default for PredatorPreyConfig {
+    fn default() -> Self {
+        Self { grid: 7, predators: 4, prey: 2, sight: 3, episode_limit: 40 }
+    }
+}
+
+impl PredatorPreyConfig {
+    fn validate(&self) -> Result<()> {
+        let bad = |field: &str, reason: &str| Err(Error::Config { field: field.into(), reason: reason.into() });
+        if self.grid < 3 {
+            return bad("grid", "must be at least 3");
+        }
+        if self.predators < CATCHERS {
+            return bad("predators", "must be at least 2 (a catch needs two predators)");
+        }
+        if self.prey == 0 {
+            return bad("prey", "must be at least 1");
+        }
+        if self.predators + self.prey > self.grid * self.grid {
+            return bad("grid", "too small to place every predator and prey on its own cell");
+        }
+        if self.sight == 0 || self.episode_limit == 0 {
+            return bad("sight", "sight and episode_limit must be positive");
+        }
+        Ok(())
+    }
+}
+
+#[typetag::serde(name = "predator_prey")]
+impl EnvConfig for PredatorPreyConfig {
+    fn build(&self, _seed: u64) -> Result<Box<dyn ResettableMultiAgentEnv>> {
+        Ok(Box::new(PredatorPrey::new(self.clone())?))
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Piece {
+    x: i32,
+    y: i32,
+    active: bool,
+}
+
+/// The runtime environment.
+#[derive(Debug, Clone)]
+pub struct PredatorPrey {
+    config: PredatorPreyConfig,
+    spec: EnvSpec,
+    encoder: PredatorPreyEncoder,
+    predators: Vec<Piece>,
+    prey: Vec<Piece>,
+    t: usize,
+    done: bool,
+    started: bool,
+    obs: Vec<f32>,
+    state: Vec<f32>,
+    avail: Vec<bool>,
+    catchers: Vec<usize>,
+}
+
+/// Decodes state vectors: snaps coordinates to the grid, flags to 0/1, and rejects states where
+/// a live prey shares a cell (the dynamics never produce one).
+#[derive(Debug, Clone)]
+pub struct PredatorPreyEncoder {
+    layout: StateLayout,
+    predators: usize,
+    prey: usize,
+    grid: usize,
+}
+
+impl StateResetEncoder for PredatorPreyEncoder {
+    fn decode(&self, state: &[f32]) -> Result<Decoded, DecodeError> {
+        let (values, report) = project_to_layout(&self.layout, state)?;
+        let (preds, prey) = split_pieces(&values, self.predators, self.prey, self.grid);
+        for (i, p) in prey.iter().enumerate().filter(|(_, p)| p.active) {
+            let clash = preds.iter().any(|q| (q.x, q.y) == (p.x, p.y))
+                || prey.iter().enumerate().any(|(j, q)| j != i && q.active && (q.x, q.y) == (p.x, p.y));
+            if clash {
+                return Err(DecodeError::Inconsistent {
+                    reason: format!("live prey {i} shares cell ({}, {}) with another piece", p.x, p.y),
+                });
+            }
+        }
+        Ok(Decoded { target: ResetTarget { timestep: 0, values }, report })
+    }
+
+    fn encode(&self, target: &ResetTarget) -> Vec<f32> {
+        target.values.clone()
+    }
+}
+
+fn split_pieces(values: &[f32], predators: usize, prey: usize, grid: usize) -> (Vec<Piece>, Vec<Piece>) {
+    let scale = (grid - 1) as f32;
+    let piece = |i: usize| Piece {
+        x: (values[3 * i] * scale).round() as i32,
+        y: (values[3 * i + 1] * scale).round() as i32,
+        active: values[3 * i + 2] >= 0.5,
+    };
+    ((0..predators).map(piece).collect(), (predators..predators + prey).map(piece).collect())
+}
+
+impl PredatorPrey {
+    pub fn new(config: PredatorPreyConfig) -> Result<Self> {
+        config.validate()?;
+        let levels = config.grid as u32;
+        let mut layout = StateLayout::new();
+        let coord = FeatureKind::Discrete { low: 0.0, high: 1.0, levels };
+        for (who, n) in [("predator", config.predators), ("prey", config.prey)] {
+            for i in 0..n {
+                layout.push(format!("{who}[{i}].x"), 1, coord);
+                layout.push(format!("{who}[{i}].y"), 1, coord);
+                layout.push(format!("{who}[{i}].active"), 1, FeatureKind::Binary);
+            }
+        }
+        let n = config.predators;
+        let obs_dim = 3 + 4 * config.prey + 3 * (n - 1);
+        let spec = EnvSpec {
+            name: format!("predator_prey/{}x{}_{}v{}", config.grid, config.grid, n, config.prey),
+            n_agents: n,
+            obs_dim,
+            state_dim: layout.len(),
+            n_actions: N_ACTIONS,
+            episode_limit: config.episode_limit,
+            noop_action: Some(0),
+            return_bounds: (0.0, 20.0),
+            state_layout: layout.clone(),
+        };
+        spec.validate().map_err(|reason| Error::Config { field: "spec".into(), reason })?;
+        let encoder = PredatorPreyEncoder { layout, predators: n, prey: config.prey, grid: config.grid };
+        Ok(Self {
+            obs: vec![0.0; n * obs_dim],
+            state: vec![0.0; spec.state_dim],
+            avail: vec![false; n * N_ACTIONS],
+            predators: Vec::new(),
+            prey: Vec::new(),
+            catchers: Vec::with_capacity(n),
+            t: 0,
+            done: false,
+            started: false,
+            config,
+            spec,
+            encoder,
+        })
+    }
+
+    fn in_grid(&self, x: i32, y: i32) -> bool {
+        let g = self.config.grid as i32;
+        (0..g).contains(&x) && (0..g).contains(&y)
+    }
+
+    fn live_prey_at(&self, x: i32, y: i32) -> bool {
+        self.prey.iter().any(|p| p.active && p.x == x && p.y == y)
+    }
+
+    fn refresh_views(&mut self) {
+        let scale = (self.config.grid - 1) as f32;
+        for (i, p) in self.predators.iter().chain(&self.prey).enumerate() {
+            self.state[3 * i] = p.x as f32 / scale;
+            self.state[3 * i + 1] = p.y as f32 / scale;
+            self.state[3 * i + 2] = f32::from(u8::from(p.active));
+        }
+        let sight = self.config.sight as i32;
+        let d = self.spec.obs_dim;
+        self.obs.fill(0.0);
+        for (a, me) in self.predators.iter().enumerate() {
+            let mask = &mut self.avail[a * N_ACTIONS..(a + 1) * N_ACTIONS];
+            mask.fill(false);
+            mask[0] = true;
+            if !me.active {
+                continue;
+            }
+            let o = &mut self.obs[a * d..(a + 1) * d];
+            o[0] = me.x as f32 / scale;
+            o[1] = me.y as f32 / scale;
+            o[2] = 1.0;
+            let mut k = 3;
+            let visible = |p: &Piece| (p.x - me.x).abs().max((p.y - me.y).abs()) <= sight;
+            for p in &self.prey {
+                if p.active && visible(p) {
+                    o[k] = 1.0;
+                    o[k + 1] = (p.x - me.x) as f32 / sight as f32;
+                    o[k + 2] = (p.y - me.y) as f32 / sight as f32;
+                    o[k + 3] = 1.0;
+                }
+                k += 4;
+            }
+            for (b, q) in self.predators.iter().enumerate().filter(|(b, _)| *b != a) {
+                let _ = b;
+                if q.active && visible(q) {
+                    o[k] = 1.0;
+                    o[k + 1] = (q.x - me.x) as f32 / sight as f32;
+                    o[k + 2] = (q.y - me.y) as f32 / sight as f32;
+                }
+                k += 3;
+            }
+        }
+        for a in 0..self.predators.len() {
+            let me = self.predators[a];
+            if !me.active {
+                continue;
+            }
+            for (m, &(dx, dy)) in MOVES.iter().enumerate().skip(1) {
+                let (x, y) = (me.x + dx, me.y + dy);
+                self.avail[a * N_ACTIONS + m] = self.in_grid(x, y) && !self.live_prey_at(x, y);
+            }
+            self.avail[a * N_ACTIONS + CATCH] =
+                self.prey.iter().any(|p| p.active && (p.x - me.x).abs() + (p.y - me.y).abs() == 1);
+        }
+    }
+
+    /// Each live prey steps to the neighbouring free cell farthest from the active predators
+    /// (ties: stay, up, down, left, right), on odd timesteps only, so it can be cornered.
+    fn move_prey(&mut self) {
+        if self.t % 2 == 0 {
+            return;
+        }
+        for i in 0..self.prey.len() {
+            let p = self.prey[i];
+            if !p.active {
+                continue;
+            }
+            let nearest = |x: i32, y: i32| {
+                self.predators
+                    .iter()
+                    .filter(|q| q.active)
+                    .map(|q| (q.x - x).abs() + (q.y - y).abs())
+                    .min()
+                    .unwrap_or(i32::MAX)
+            };
+            let mut best = (nearest(p.x, p.y), p.x, p.y);
+            for &(dx, dy) in &MOVES[1..] {
+                let (x, y) = (p.x + dx, p.y + dy);
+                let free = self.in_grid(x, y)
+                    && !self.live_prey_at(x, y)
+                    && !self.predators.iter().any(|q| q.x == x && q.y == y);
+                if free && nearest(x, y) > best.0 {
+                    best = (nearest(x, y), x, y);
+                }
+            }
+            self.prey[i].x = best.1;
+            self.prey[i].y = best.2;
+        }
+    }
+}
+
+impl ResettableMultiAgentEnv for PredatorPrey {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<()> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let g = self.config.grid as i32;
+        let mut cells: Vec<(i32, i32)> = Vec::with_capacity(self.config.predators + self.config.prey);
+        while cells.len() < self.config.predators + self.config.prey {
+            let c = (rng.random_range(0..g), rng.random_range(0..g));
+            if !cells.contains(&c) {
+                cells.push(c);
+            }
+        }
+        let piece = |&(x, y): &(i32, i32)| Piece { x, y, active: true };
+        self.predators = cells[..self.config.predators].iter().map(piece).collect();
+        self.prey = cells[self.config.predators..].iter().map(piece).collect();
+        self.t = 0;
+        self.done = false;
+        self.started = true;
+        self.refresh_views();
+        Ok(())
+    }
+
+    fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
+        if !self.started {
+            return Err(Error::NotReset);
+        }
+        if self.done {
+            return Err(Error::EpisodeFinished);
+        }
+        check_actions(&self.spec, &self.avail, actions)?;
+        let mut caught = 0;
+        for i in 0..self.prey.len() {
+            let p = self.prey[i];
+            if !p.active {
+                continue;
+            }
+            self.catchers.clear();
+            for (a, q) in self.predators.iter().enumerate() {
+                if q.active && actions[a] == CATCH && (q.x - p.x).abs() + (q.y - p.y).abs() == 1 {
+                    self.catchers.push(a);
+                }
+            }
+            if self.catchers.len() >= CATCHERS {
+                self.prey[i].active = false;
+                caught += 1;
+                for &a in &self.catchers {
+                    self.predators[a].active = false;
+                }
+            }
+        }
+        for (a, &action) in actions.iter().enumerate() {
+            if self.predators[a].active && (1..CATCH).contains(&action) {
+                let (dx, dy) = MOVES[action];
+                self.predators[a].x += dx;
+                self.predators[a].y += dy;
+            }
+        }
+        self.t += 1;
+        self.move_prey();
+        let prey_left = self.prey.iter().filter(|p| p.active).count();
+        let hunters = self.predators.iter().filter(|p| p.active).count();
+        let won = prey_left == 0;
+        let terminated = won || hunters < CATCHERS;
+        let truncated = !terminated && self.t >= self.config.episode_limit;
+        self.done = terminated || truncated;
+        self.refresh_views();
+        let mut result = StepResult {
+            reward: caught as f32 * 20.0 / self.config.prey as f32,
+            terminated,
+            truncated,
+            won,
+            ..StepResult::default()
+        };
+        result.metrics.set("prey_left", prey_left as f64);
+        Ok(result)
+    }
+
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    fn state(&self) -> &[f32] {
+        &self.state
+    }
+
+    fn avail_actions(&self) -> &[bool] {
+        &self.avail
+    }
+
+    fn timestep(&self) -> usize {
+        self.t
+    }
+
+    fn agent_alive(&self, agent: usize) -> bool {
+        self.predators.get(agent).is_some_and(|p| p.active)
+    }
+
+    fn capabilities(&self) -> Capabilities {
+        Capabilities {
+            reset_to: ResetToSupport::Exact { tolerance: 0.0 },
+            deterministic_transitions: true,
+            render: true,
+        }
+    }
+
+    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
+        Some(&self.encoder)
+    }
+
+    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
+        if target.values.len() != self.spec.state_dim {
+            return Err(Error::InvalidTarget {
+                reason: format!("{} values, expected {}", target.values.len(), self.spec.state_dim),
+            });
+        }
+        if target.timestep >= self.config.episode_limit {
+            return Err(Error::InvalidTarget {
+                reason: format!("timestep {} is not below episode_limit {}", target.timestep, self.config.episode_limit),
+            });
+        }
+        // Re-decoding guards against hand-made targets that skipped the encoder.
+        let checked = self.encoder.decode(&target.values)?;
+        let (preds, prey) = split_pieces(&checked.target.values, self.config.predators, self.config.prey, self.config.grid);
+        self.predators = preds;
+        self.prey = prey;
+        self.t = target.timestep;
+        self.started = true;
+        let hunters = self.predators.iter().filter(|p| p.active).count();
+        self.done = self.prey.iter().all(|p| !p.active) || hunters < CATCHERS;
+        self.refresh_views();
+        Ok(())
+    }
+
+    fn render_svg(&self) -> Option<String> {
+        let cell = 40;
+        let g = self.config.grid;
+        let mut svg = format!(
+            "<svg xmlns='http://www.w3.org/2000/svg' width='{w}' height='{w}'><rect width='{w}' height='{w}' fill='#f4f1ea'/>",
+            w = cell * g
+        );
+        let mut disc = |p: &Piece, colour: &str| {
+            let opacity = if p.active { 1.0 } else { 0.25 };
+            let cx = p.x as usize * cell + cell / 2;
+            let cy = (g - 1 - p.y as usize) * cell + cell / 2;
+            svg.push_str(&format!(
+                "<circle cx='{cx}' cy='{cy}' r='{}' fill='{colour}' fill-opacity='{opacity}'/>",
+                cell / 3
+            ));
+        };
+        self.predators.iter().for_each(|p| disc(p, "#c0392b"));
+        self.prey.iter().for_each(|p| disc(p, "#27ae60"));
+        svg.push_str("</svg>");
+        Some(svg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env() -> PredatorPrey {
+        PredatorPrey::new(PredatorPreyConfig::default()).unwrap()
+    }
+
+    fn place(env: &mut PredatorPrey, preds: &[(i32, i32)], prey: &[(i32, i32)]) {
+        let scale = (env.config.grid - 1) as f32;
+        let mut values = Vec::new();
+        for &(x, y) in preds.iter().chain(prey) {
+            values.extend([x as f32 / scale, y as f32 / scale, 1.0]);
+        }
+        env.reset_to(&ResetTarget { timestep: 0, values }).unwrap();
+    }
+
+    #[test]
+    fn two_adjacent_catchers_catch_and_retire() {
+        let mut e = env();
+        place(&mut e, &[(2, 3), (4, 3), (0, 0), (6, 6)], &[(3, 3), (0, 6)]);
+        assert!(e.agent_avail(0)[CATCH] && e.agent_avail(1)[CATCH] && !e.agent_avail(2)[CATCH]);
+        let r = e.step(&[CATCH, CATCH, 0, 0]).unwrap();
+        assert_eq!(r.reward, 10.0);
+        assert!(!e.agent_alive(0) && !e.agent_alive(1) && e.agent_alive(2));
+        assert_eq!(e.agent_avail(0), &[true, false, false, false, false, false]);
+        // two hunters remain for one prey: the episode goes on
+        assert!(!r.terminated);
+    }
+
+    #[test]
+    fn a_lone_catcher_catches_nothing() {
+        let mut e = env();
+        place(&mut e, &[(2, 3), (5, 5), (0, 0), (6, 0)], &[(3, 3), (0, 6)]);
+        let r = e.step(&[CATCH, 0, 0, 0]).unwrap();
+        assert_eq!(r.reward, 0.0);
+        assert!(e.agent_alive(0));
+    }
+
+    #[test]
+    fn moves_onto_prey_or_off_grid_are_masked_and_rejected() {
+        let mut e = env();
+        place(&mut e, &[(0, 0), (2, 3), (6, 6), (6, 0)], &[(3, 3), (0, 6)]);
+        assert!(!e.agent_avail(0)[3] && !e.agent_avail(0)[2]); // left, down off-grid
+        assert!(!e.agent_avail(1)[4]); // right onto prey
+        assert!(matches!(e.step(&[3, 0, 0, 0]), Err(Error::IllegalAction { agent: 0, action: 3, .. })));
+    }
+
+    #[test]
+    fn prey_flee_on_odd_steps() {
+        let mut e = env();
+        place(&mut e, &[(3, 1), (0, 0), (6, 0), (0, 2)], &[(3, 3), (6, 6)]);
+        e.step(&[0, 0, 0, 0]).unwrap();
+        let p = e.prey[0];
+        assert_eq!((p.x, p.y), (3, 4), "prey should step away from the predator below it");
+        e.step(&[0, 0, 0, 0]).unwrap();
+        assert_eq!((e.prey[0].x, e.prey[0].y), (3, 4), "prey rest on even steps");
+    }
+
+    #[test]
+    fn bad_configs_name_the_field() {
+        let err = PredatorPrey::new(PredatorPreyConfig { predators: 1, ..Default::default() }).unwrap_err();
+        assert!(err.to_string().contains("`predators`"), "{err}");
+    }
+}

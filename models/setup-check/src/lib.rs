@@ -1,0 +1,1 @@
+//! Build-time check only; see build.rs.

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Idempotent fresh-machine setup: Python venv with the pinned native pieces, and the links that
+# `.cargo/config.toml` points at. Safe to run again; it only does what is missing.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+TORCH_VERSION=2.13.0
+PYTHON="${PYTHON:-python3}"
+stamp=".venv/.iie-setup-${TORCH_VERSION}"
+
+if [ -f "$stamp" ] && [ -e .libtorch/lib/libtorch_cpu.so ]; then
+  exit 0
+fi
+
+start=$(date +%s)
+if [ ! -x .venv/bin/python ]; then
+  echo "setup: creating .venv" >&2
+  "$PYTHON" -m venv .venv
+fi
+pip() { .venv/bin/python -m pip --disable-pip-version-check -q "$@"; }
+
+if [ "${IIE_TORCH:-cpu}" = "cuda" ]; then
+  # The full wheel brings torch_cuda and the CUDA libraries; tch then sees the GPU.
+  echo "setup: installing torch==${TORCH_VERSION} (full CUDA wheel, ~4.7 GB)" >&2
+  pip install "torch==${TORCH_VERSION}"
+else
+  # libtorch_cpu.so links CUDA's runtime and CUPTI even in the CPU path; those two are enough.
+  echo "setup: installing torch==${TORCH_VERSION} (minimal, ~1.2 GB)" >&2
+  pip install --no-deps "torch==${TORCH_VERSION}" nvidia-cuda-runtime==13.0.96 nvidia-cuda-cupti==13.0.85
+fi
+
+site="$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+ln -sfn "$site/torch" .libtorch
+if [ ! -e .libtorch/lib/libtorch_cpu.so ]; then
+  echo "setup: .libtorch/lib/libtorch_cpu.so missing after install; see book/src/troubleshooting.md" >&2
+  exit 1
+fi
+touch "$stamp"
+echo "setup: done in $(( $(date +%s) - start )) s; .venv uses $(du -sh .venv | cut -f1)" >&2
