@@ -6,10 +6,14 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
 TORCH_VERSION=2.13.0
+MUJOCO_VERSION=3.17.0
+PETTINGZOO_VERSION=1.27.0
+MPE2_VERSION=1.1.1
 PYTHON="${PYTHON:-python3}"
-stamp=".venv/.iie-setup-${TORCH_VERSION}"
+# Bump the stamp's name whenever what this script installs changes.
+stamp=".venv/.iie-setup-2-torch${TORCH_VERSION}-mujoco${MUJOCO_VERSION}-pz${PETTINGZOO_VERSION}"
 
-if [ -f "$stamp" ] && [ -e .libtorch/lib/libtorch_cpu.so ]; then
+if [ -f "$stamp" ] && [ -e .libtorch/lib/libtorch_cpu.so ] && [ -e .mujoco/libmujoco.so ]; then
   exit 0
 fi
 
@@ -36,5 +40,19 @@ if [ ! -e .libtorch/lib/libtorch_cpu.so ]; then
   echo "setup: .libtorch/lib/libtorch_cpu.so missing after install; see book/src/troubleshooting.md" >&2
   exit 1
 fi
+
+# MuJoCo for mujoco-rs: the wheel ships libmujoco.so.X but no plain libmujoco.so, which the
+# crate's build wants in MUJOCO_DYNAMIC_LINK_DIR. PettingZoo + MPE2 for the subprocess bridge.
+echo "setup: installing mujoco==${MUJOCO_VERSION} pettingzoo==${PETTINGZOO_VERSION} mpe2==${MPE2_VERSION}" >&2
+pip install "mujoco==${MUJOCO_VERSION}" "pettingzoo==${PETTINGZOO_VERSION}" "mpe2==${MPE2_VERSION}"
+mkdir -p .mujoco
+ln -sfn "$site/mujoco/libmujoco.so.${MUJOCO_VERSION}" .mujoco/libmujoco.so
+ln -sfn "$site/mujoco/libmujoco.so.${MUJOCO_VERSION}" ".mujoco/libmujoco.so.${MUJOCO_VERSION}"
+ln -sfn "$site/mujoco/include" .mujoco/include
+if [ ! -e .mujoco/libmujoco.so ]; then
+  echo "setup: libmujoco.so.${MUJOCO_VERSION} not found in the mujoco wheel" >&2
+  exit 1
+fi
+
 touch "$stamp"
 echo "setup: done in $(( $(date +%s) - start )) s; .venv uses $(du -sh .venv | cut -f1)" >&2
