@@ -87,7 +87,8 @@ pub fn project_to_layout(
             FeatureKind::Discrete { low, high, levels } => {
                 let steps = levels.saturating_sub(1).max(1) as f32;
                 for v in values.iter_mut() {
-                    let snapped = low + ((*v - low) / (high - low) * steps).round() / steps * (high - low);
+                    let snapped =
+                        low + ((*v - low) / (high - low) * steps).round() / steps * (high - low);
                     if snapped != *v {
                         report.snapped += 1;
                         *v = snapped;
@@ -104,11 +105,10 @@ pub fn project_to_layout(
                 }
             }
             FeatureKind::OneHot { allow_none } => {
-                let (best, best_value) = values
-                    .iter()
-                    .copied()
-                    .enumerate()
-                    .fold((0, f32::NEG_INFINITY), |acc, (i, v)| if v > acc.1 { (i, v) } else { acc });
+                let (best, best_value) = values.iter().copied().enumerate().fold(
+                    (0, f32::NEG_INFINITY),
+                    |acc, (i, v)| if v > acc.1 { (i, v) } else { acc },
+                );
                 let none = allow_none && best_value < 0.5;
                 for (i, v) in values.iter_mut().enumerate() {
                     let snapped = if !none && i == best { 1.0 } else { 0.0 };
@@ -176,16 +176,34 @@ mod tests {
 
     fn layout() -> StateLayout {
         StateLayout::new()
-            .with("hp", 2, FeatureKind::Continuous { low: 0.0, high: 1.0 })
-            .with("cell", 1, FeatureKind::Discrete { low: 0.0, high: 1.0, levels: 5 })
+            .with(
+                "hp",
+                2,
+                FeatureKind::Continuous {
+                    low: 0.0,
+                    high: 1.0,
+                },
+            )
+            .with(
+                "cell",
+                1,
+                FeatureKind::Discrete {
+                    low: 0.0,
+                    high: 1.0,
+                    levels: 5,
+                },
+            )
             .with("alive", 1, FeatureKind::Binary)
             .with("type", 3, FeatureKind::OneHot { allow_none: false })
     }
 
     #[test]
     fn projection_clamps_snaps_and_reports() {
-        let (out, report) =
-            project_to_layout(&layout(), &[1.5, f32::NEG_INFINITY, 0.3, 0.7, 0.2, 0.9, 0.1]).unwrap();
+        let (out, report) = project_to_layout(
+            &layout(),
+            &[1.5, f32::NEG_INFINITY, 0.3, 0.7, 0.2, 0.9, 0.1],
+        )
+        .unwrap();
         assert_eq!(out, vec![1.0, 0.0, 0.25, 1.0, 0.0, 1.0, 0.0]);
         assert_eq!(report.clamped, 2);
         assert_eq!(report.infinite, 1);
@@ -195,10 +213,23 @@ mod tests {
 
     #[test]
     fn nan_and_wrong_length_are_errors_naming_the_feature() {
-        let err = project_to_layout(&layout(), &[0.0, 0.0, f32::NAN, 0.0, 1.0, 0.0, 0.0]).unwrap_err();
-        assert_eq!(err, DecodeError::NotANumber { index: 2, group: "cell".into() });
+        let err =
+            project_to_layout(&layout(), &[0.0, 0.0, f32::NAN, 0.0, 1.0, 0.0, 0.0]).unwrap_err();
+        assert_eq!(
+            err,
+            DecodeError::NotANumber {
+                index: 2,
+                group: "cell".into()
+            }
+        );
         let err = project_to_layout(&layout(), &[0.0; 3]).unwrap_err();
-        assert_eq!(err, DecodeError::WrongLength { expected: 7, got: 3 });
+        assert_eq!(
+            err,
+            DecodeError::WrongLength {
+                expected: 7,
+                got: 3
+            }
+        );
     }
 
     #[test]

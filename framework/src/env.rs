@@ -12,9 +12,13 @@ use crate::spec::EnvSpec;
 pub enum ResetToSupport {
     Unsupported,
     /// `state()` after `reset_to(decode(s))` equals `s` within `tolerance` (max abs difference).
-    Exact { tolerance: f32 },
+    Exact {
+        tolerance: f32,
+    },
     /// The env gets close to the target (within `tolerance`) but hidden variables may differ.
-    Approximate { tolerance: f32 },
+    Approximate {
+        tolerance: f32,
+    },
 }
 
 /// Optional abilities. The defaults say "unsupported".

@@ -77,7 +77,8 @@ impl Episode {
         debug_assert_eq!(state.len(), self.shape.state_dim);
         self.obs.extend_from_slice(obs);
         self.state.extend_from_slice(state);
-        self.avail.extend(avail.iter().map(|&a| f32::from(u8::from(a))));
+        self.avail
+            .extend(avail.iter().map(|&a| f32::from(u8::from(a))));
     }
 
     /// Appends a transition and the observation it led to.
@@ -181,11 +182,19 @@ pub struct EpisodeBatch {
 impl EpisodeBatch {
     /// Pads `episodes` into one batch; `max_t` is the longest episode's length + 1.
     pub fn from_episodes(episodes: &[&Episode]) -> Self {
-        assert!(!episodes.is_empty(), "an episode batch needs at least one episode");
+        assert!(
+            !episodes.is_empty(),
+            "an episode batch needs at least one episode"
+        );
         let shape = episodes[0].shape;
         let max_t = episodes.iter().map(|e| e.len() + 1).max().unwrap_or(1);
         let b = episodes.len();
-        let (n, od, sd, na) = (shape.n_agents, shape.obs_dim, shape.state_dim, shape.n_actions);
+        let (n, od, sd, na) = (
+            shape.n_agents,
+            shape.obs_dim,
+            shape.state_dim,
+            shape.n_actions,
+        );
         let mut batch = Self {
             shape,
             batch_size: b,
@@ -214,7 +223,10 @@ impl EpisodeBatch {
                 }
             }
             let o = i * max_t * n;
-            for (dst, &src) in batch.actions[o..o + e.actions.len()].iter_mut().zip(&e.actions) {
+            for (dst, &src) in batch.actions[o..o + e.actions.len()]
+                .iter_mut()
+                .zip(&e.actions)
+            {
                 *dst = i64::from(src);
             }
             let o = i * max_t;
@@ -234,14 +246,33 @@ mod tests {
     use super::*;
 
     fn shape() -> EpisodeShape {
-        EpisodeShape { n_agents: 2, obs_dim: 1, state_dim: 1, n_actions: 2, max_len: 5 }
+        EpisodeShape {
+            n_agents: 2,
+            obs_dim: 1,
+            state_dim: 1,
+            n_actions: 2,
+            max_len: 5,
+        }
     }
 
     fn episode(steps: usize, first: f32) -> Episode {
-        let mut e = Episode::new(shape(), &[first, first], &[first], &[true, true, true, false]);
+        let mut e = Episode::new(
+            shape(),
+            &[first, first],
+            &[first],
+            &[true, true, true, false],
+        );
         for t in 1..=steps {
             let v = first + t as f32;
-            e.push(&[1, 0], v, t == steps, false, &[v, v], &[v], &[true, true, true, true]);
+            e.push(
+                &[1, 0],
+                v,
+                t == steps,
+                false,
+                &[v, v],
+                &[v],
+                &[true, true, true, true],
+            );
         }
         e
     }
@@ -252,10 +283,16 @@ mod tests {
         let batch = EpisodeBatch::from_episodes(&[&a, &b]);
         assert_eq!(batch.max_t, 4);
         assert_eq!(batch.filled, vec![1.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
-        assert_eq!(batch.terminated, vec![0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            batch.terminated,
+            vec![0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+        );
         assert_eq!(&batch.state[4..8], &[10.0, 11.0, 0.0, 0.0]);
         // padded slots keep exactly action 0 available for every agent
-        assert_eq!(&batch.avail[(4 + 2) * 4..(4 + 3) * 4], &[1.0, 0.0, 1.0, 0.0]);
+        assert_eq!(
+            &batch.avail[(4 + 2) * 4..(4 + 3) * 4],
+            &[1.0, 0.0, 1.0, 0.0]
+        );
         assert_eq!(&batch.actions[0..2], &[1, 0]);
     }
 

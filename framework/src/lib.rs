@@ -4,6 +4,7 @@
 //!
 //! Nothing here depends on libtorch: adapter authors implement the trait with plain slices.
 
+pub mod bench;
 pub mod config;
 pub mod conformance;
 pub mod encoder;
@@ -12,6 +13,7 @@ pub mod episode;
 pub mod error;
 pub mod reference;
 pub mod replay;
+pub mod replay_html;
 pub mod runner;
 pub mod spec;
 
@@ -19,9 +21,14 @@ pub use error::{DecodeError, Error, Result};
 
 /// The names most adapter and learner code needs.
 pub mod prelude {
+    pub use crate::bench::BenchRow;
     pub use crate::config::EnvConfig;
-    pub use crate::encoder::{project_to_layout, Decoded, LayoutEncoder, ProjectionReport, ResetTarget, StateResetEncoder};
-    pub use crate::env::{check_actions, Capabilities, Metrics, ResetToSupport, ResettableMultiAgentEnv, StepResult};
+    pub use crate::encoder::{
+        project_to_layout, Decoded, LayoutEncoder, ProjectionReport, ResetTarget, StateResetEncoder,
+    };
+    pub use crate::env::{
+        check_actions, Capabilities, Metrics, ResetToSupport, ResettableMultiAgentEnv, StepResult,
+    };
     pub use crate::episode::{Episode, EpisodeBatch, EpisodeShape};
     pub use crate::error::{DecodeError, Error, Result};
     pub use crate::replay::{ReplayBuffer, ReplayConfig};

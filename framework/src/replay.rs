@@ -18,7 +18,10 @@ pub struct ReplayConfig {
 
 impl Default for ReplayConfig {
     fn default() -> Self {
-        Self { capacity: 5000, batch_size: 32 }
+        Self {
+            capacity: 5000,
+            batch_size: 32,
+        }
     }
 }
 
@@ -34,7 +37,12 @@ pub struct ReplayBuffer {
 impl ReplayBuffer {
     pub fn new(config: ReplayConfig) -> Self {
         assert!(config.capacity > 0, "replay capacity must be positive");
-        Self { config, episodes: Vec::new(), next: 0, inserted: 0 }
+        Self {
+            config,
+            episodes: Vec::new(),
+            next: 0,
+            inserted: 0,
+        }
     }
 
     pub fn config(&self) -> ReplayConfig {
@@ -97,7 +105,13 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn ep(tag: f32) -> Episode {
-        let shape = EpisodeShape { n_agents: 1, obs_dim: 1, state_dim: 1, n_actions: 1, max_len: 3 };
+        let shape = EpisodeShape {
+            n_agents: 1,
+            obs_dim: 1,
+            state_dim: 1,
+            n_actions: 1,
+            max_len: 3,
+        };
         let mut e = Episode::new(shape, &[tag], &[tag], &[true]);
         e.push(&[0], tag, true, false, &[tag], &[tag], &[true]);
         e
@@ -105,7 +119,10 @@ mod tests {
 
     #[test]
     fn fifo_drops_oldest_and_samples_distinct_uniformly() {
-        let mut buf = ReplayBuffer::new(ReplayConfig { capacity: 4, batch_size: 2 });
+        let mut buf = ReplayBuffer::new(ReplayConfig {
+            capacity: 4,
+            batch_size: 2,
+        });
         for i in 0..6 {
             buf.insert(ep(i as f32));
         }
@@ -118,7 +135,10 @@ mod tests {
         let mut counts = [0usize; 6];
         for _ in 0..4000 {
             let b = buf.sample(&mut rng).unwrap();
-            assert_ne!(b.rewards[0], b.rewards[b.max_t], "sampled the same episode twice");
+            assert_ne!(
+                b.rewards[0], b.rewards[b.max_t],
+                "sampled the same episode twice"
+            );
             for k in 0..2 {
                 counts[b.rewards[k * b.max_t] as usize] += 1;
             }

@@ -25,7 +25,10 @@ pub struct RandomPolicy {
 
 impl RandomPolicy {
     pub fn new(n_actions: usize, seed: u64) -> Self {
-        Self { rng: ChaCha8Rng::seed_from_u64(seed), n_actions }
+        Self {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            n_actions,
+        }
     }
 }
 
@@ -36,7 +39,11 @@ pub fn sample_available<R: Rng + ?Sized>(mask: &[bool], rng: &mut R) -> usize {
         return 0;
     }
     let k = rng.random_range(0..count);
-    mask.iter().enumerate().filter(|(_, &m)| m).nth(k).map_or(0, |(i, _)| i)
+    mask.iter()
+        .enumerate()
+        .filter(|(_, &m)| m)
+        .nth(k)
+        .map_or(0, |(i, _)| i)
 }
 
 impl Policy for RandomPolicy {
@@ -44,7 +51,10 @@ impl Policy for RandomPolicy {
 
     fn act(&mut self, _obs: &[f32], avail: &[bool], _explore: bool, actions: &mut [usize]) {
         for (agent, a) in actions.iter_mut().enumerate() {
-            *a = sample_available(&avail[agent * self.n_actions..(agent + 1) * self.n_actions], &mut self.rng);
+            *a = sample_available(
+                &avail[agent * self.n_actions..(agent + 1) * self.n_actions],
+                &mut self.rng,
+            );
         }
     }
 }
@@ -61,8 +71,22 @@ pub fn play(
     let mut actions = vec![0usize; shape.n_agents];
     loop {
         policy.act(env.obs(), env.avail_actions(), explore, &mut actions);
-        let StepResult { reward, terminated, truncated, won, .. } = env.step(&actions)?;
-        episode.push(&actions, reward, terminated, false, env.obs(), env.state(), env.avail_actions());
+        let StepResult {
+            reward,
+            terminated,
+            truncated,
+            won,
+            ..
+        } = env.step(&actions)?;
+        episode.push(
+            &actions,
+            reward,
+            terminated,
+            false,
+            env.obs(),
+            env.state(),
+            env.avail_actions(),
+        );
         if terminated || truncated {
             episode.won = won;
             return Ok(episode);

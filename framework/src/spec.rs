@@ -144,7 +144,10 @@ impl EnvSpec {
         }
         if let Some(noop) = self.noop_action {
             if noop >= self.n_actions {
-                return Err(format!("noop_action {noop} >= n_actions {}", self.n_actions));
+                return Err(format!(
+                    "noop_action {noop} >= n_actions {}",
+                    self.n_actions
+                ));
             }
         }
         Ok(())

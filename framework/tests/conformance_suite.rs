@@ -6,36 +6,58 @@ use iie_framework::conformance::{run_all, Options, CHECKS};
 use iie_framework::prelude::*;
 use iie_framework::reference::{PredatorPrey, PredatorPreyConfig};
 
-iie_framework::conformance_tests!(predator_prey_default, || -> Result<Box<dyn ResettableMultiAgentEnv>> {
-    Ok(Box::new(PredatorPrey::new(PredatorPreyConfig::default())?))
-});
+iie_framework::conformance_tests!(
+    predator_prey_default,
+    || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+        Ok(Box::new(PredatorPrey::new(PredatorPreyConfig::default())?))
+    }
+);
 
-iie_framework::conformance_tests!(predator_prey_crowded, || -> Result<Box<dyn ResettableMultiAgentEnv>> {
-    let config = PredatorPreyConfig { grid: 4, predators: 6, prey: 3, sight: 1, episode_limit: 15 };
-    Ok(Box::new(PredatorPrey::new(config)?))
-});
+iie_framework::conformance_tests!(
+    predator_prey_crowded,
+    || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+        let config = PredatorPreyConfig {
+            grid: 4,
+            predators: 6,
+            prey: 3,
+            sight: 1,
+            episode_limit: 15,
+        };
+        Ok(Box::new(PredatorPrey::new(config)?))
+    }
+);
 
 #[test]
 fn every_defect_is_caught_by_its_own_check_only() {
     let mut caught = Vec::new();
     for defect in Defect::ALL {
-        let factory = move || -> Result<Box<dyn ResettableMultiAgentEnv>> { Ok(Box::new(BrokenEnv::new(defect))) };
+        let factory = move || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+            Ok(Box::new(BrokenEnv::new(defect)))
+        };
         let report = run_all(&factory, &Options::default());
         let failed: Vec<&str> = report.failures().iter().map(|f| f.check).collect();
         assert_eq!(failed, vec![defect.caught_by()], "{defect:?}:\n{report}");
         let message = &report.failures()[0].message;
-        assert!(message.len() > 40, "{defect:?}: the message should say how to fix it: {message}");
+        assert!(
+            message.len() > 40,
+            "{defect:?}: the message should say how to fix it: {message}"
+        );
         caught.push(defect.caught_by());
     }
     caught.sort_unstable();
     let mut all: Vec<&str> = CHECKS.iter().map(|c| c.name).collect();
     all.sort_unstable();
-    assert_eq!(caught, all, "every check needs a fixture that only it catches");
+    assert_eq!(
+        caught, all,
+        "every check needs a fixture that only it catches"
+    );
 }
 
 #[test]
 fn report_prints_pass_and_fail_lines() {
-    let factory = || -> Result<Box<dyn ResettableMultiAgentEnv>> { Ok(Box::new(BrokenEnv::new(Defect::IgnoresSeed))) };
+    let factory = || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+        Ok(Box::new(BrokenEnv::new(Defect::IgnoresSeed)))
+    };
     let text = run_all(&factory, &Options::default()).to_string();
     assert!(text.contains("pass  spec_is_consistent"), "{text}");
     assert!(text.contains("FAIL  same_seed_same_rollout"), "{text}");

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 fn main() {
     println!("cargo:rerun-if-env-changed=LIBTORCH");
     let dir = std::env::var_os("LIBTORCH").map(PathBuf::from);
-    let ok = dir
-        .as_ref()
-        .is_some_and(|d| d.join("lib").join("libtorch_cpu.so").exists() && d.join("include").exists());
+    let ok = dir.as_ref().is_some_and(|d| {
+        d.join("lib").join("libtorch_cpu.so").exists() && d.join("include").exists()
+    });
     if !ok {
         let shown = dir.map_or_else(|| "(unset)".to_string(), |d| d.display().to_string());
         panic!(
@@ -18,6 +18,9 @@ fn main() {
         );
     }
     if let Some(d) = std::env::var_os("LIBTORCH") {
-        println!("cargo:rerun-if-changed={}", PathBuf::from(d).join("lib").display());
+        println!(
+            "cargo:rerun-if-changed={}",
+            PathBuf::from(d).join("lib").display()
+        );
     }
 }

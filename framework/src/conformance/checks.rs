@@ -15,18 +15,67 @@ type Env = Box<dyn ResettableMultiAgentEnv>;
 type CheckResult = Result<(), String>;
 
 pub const CHECKS: &[Check] = &[
-    Check { name: "spec_is_consistent", rule: "the spec is valid and matches the sizes of obs, state and masks", run: spec_is_consistent },
-    Check { name: "values_are_finite_and_in_layout", rule: "obs and state are finite and the state lies within its layout's bounds", run: values_are_finite_and_in_layout },
-    Check { name: "every_agent_has_an_action", rule: "every agent has an available action; finished agents only the no-op", run: every_agent_has_an_action },
-    Check { name: "illegal_action_is_error", rule: "an unavailable or out-of-range action is an error and changes nothing", run: illegal_action_is_error },
-    Check { name: "wrong_action_count_is_error", rule: "too few or too many actions is an error", run: wrong_action_count_is_error },
-    Check { name: "step_after_end_is_error", rule: "stepping a finished episode is an error", run: step_after_end_is_error },
-    Check { name: "episodes_end_by_limit", rule: "episodes end by episode_limit, with truncated set when the limit ends them", run: episodes_end_by_limit },
-    Check { name: "same_seed_same_rollout", rule: "the same seed and actions give the same rollout", run: same_seed_same_rollout },
-    Check { name: "capabilities_are_consistent", rule: "reset_to support, the encoder and the reset_to method agree", run: capabilities_are_consistent },
-    Check { name: "reset_to_round_trip", rule: "reset_to(decode(state())) reproduces the state (and, if deterministic, the next steps)", run: reset_to_round_trip },
-    Check { name: "decode_survives_garbage", rule: "decode never panics and whatever it accepts, reset_to accepts", run: decode_survives_garbage },
-    Check { name: "decode_is_projection", rule: "decode(encode(decode(x))) equals decode(x)", run: decode_is_projection },
+    Check {
+        name: "spec_is_consistent",
+        rule: "the spec is valid and matches the sizes of obs, state and masks",
+        run: spec_is_consistent,
+    },
+    Check {
+        name: "values_are_finite_and_in_layout",
+        rule: "obs and state are finite and the state lies within its layout's bounds",
+        run: values_are_finite_and_in_layout,
+    },
+    Check {
+        name: "every_agent_has_an_action",
+        rule: "every agent has an available action; finished agents only the no-op",
+        run: every_agent_has_an_action,
+    },
+    Check {
+        name: "illegal_action_is_error",
+        rule: "an unavailable or out-of-range action is an error and changes nothing",
+        run: illegal_action_is_error,
+    },
+    Check {
+        name: "wrong_action_count_is_error",
+        rule: "too few or too many actions is an error",
+        run: wrong_action_count_is_error,
+    },
+    Check {
+        name: "step_after_end_is_error",
+        rule: "stepping a finished episode is an error",
+        run: step_after_end_is_error,
+    },
+    Check {
+        name: "episodes_end_by_limit",
+        rule: "episodes end by episode_limit, with truncated set when the limit ends them",
+        run: episodes_end_by_limit,
+    },
+    Check {
+        name: "same_seed_same_rollout",
+        rule: "the same seed and actions give the same rollout",
+        run: same_seed_same_rollout,
+    },
+    Check {
+        name: "capabilities_are_consistent",
+        rule: "reset_to support, the encoder and the reset_to method agree",
+        run: capabilities_are_consistent,
+    },
+    Check {
+        name: "reset_to_round_trip",
+        rule:
+            "reset_to(decode(state())) reproduces the state (and, if deterministic, the next steps)",
+        run: reset_to_round_trip,
+    },
+    Check {
+        name: "decode_survives_garbage",
+        rule: "decode never panics and whatever it accepts, reset_to accepts",
+        run: decode_survives_garbage,
+    },
+    Check {
+        name: "decode_is_projection",
+        rule: "decode(encode(decode(x))) equals decode(x)",
+        run: decode_is_projection,
+    },
 ];
 
 fn build(factory: &EnvFactory<'_>) -> Result<Env, String> {
@@ -34,7 +83,8 @@ fn build(factory: &EnvFactory<'_>) -> Result<Env, String> {
 }
 
 fn reset(env: &mut Env, seed: u64) -> CheckResult {
-    env.reset(seed).map_err(|e| format!("reset({seed}) failed: {e}"))
+    env.reset(seed)
+        .map_err(|e| format!("reset({seed}) failed: {e}"))
 }
 
 /// Random legal actions for every agent.
@@ -51,7 +101,11 @@ fn step_cap(env: &Env) -> usize {
 
 /// Plays random legal actions until the episode ends or `max_steps` pass; returns the last
 /// step's result, if the episode ended.
-fn play(env: &mut Env, rng: &mut ChaCha8Rng, max_steps: usize) -> Result<Option<StepResult>, String> {
+fn play(
+    env: &mut Env,
+    rng: &mut ChaCha8Rng,
+    max_steps: usize,
+) -> Result<Option<StepResult>, String> {
     let mut actions = Vec::new();
     for _ in 0..max_steps {
         random_actions(env, rng, &mut actions);
@@ -66,21 +120,36 @@ fn play(env: &mut Env, rng: &mut ChaCha8Rng, max_steps: usize) -> Result<Option<
 }
 
 fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 fn spec_is_consistent(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     let mut env = build(factory)?;
-    env.spec().validate().map_err(|e| format!("invalid spec: {e}. Fix the EnvSpec the env builds."))?;
+    env.spec()
+        .validate()
+        .map_err(|e| format!("invalid spec: {e}. Fix the EnvSpec the env builds."))?;
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     for &seed in &o.seeds {
         reset(&mut env, seed)?;
         for step in 0..=env.spec().episode_limit {
             let spec = env.spec();
             let sizes = [
-                ("obs()", env.obs().len(), spec.n_agents * spec.obs_dim, "n_agents * obs_dim"),
+                (
+                    "obs()",
+                    env.obs().len(),
+                    spec.n_agents * spec.obs_dim,
+                    "n_agents * obs_dim",
+                ),
                 ("state()", env.state().len(), spec.state_dim, "state_dim"),
-                ("avail_actions()", env.avail_actions().len(), spec.n_agents * spec.n_actions, "n_agents * n_actions"),
+                (
+                    "avail_actions()",
+                    env.avail_actions().len(),
+                    spec.n_agents * spec.n_actions,
+                    "n_agents * n_actions",
+                ),
             ];
             for (what, got, want, formula) in sizes {
                 if got != want {
@@ -105,11 +174,19 @@ fn values_are_finite_and_in_layout(factory: &EnvFactory<'_>, o: &Options) -> Che
         reset(&mut env, seed)?;
         for step in 0..step_cap(&env) {
             if let Some(i) = env.obs().iter().position(|v| !v.is_finite()) {
-                return Err(format!("obs()[{i}] is {} at step {step}. Observations must be finite.", env.obs()[i]));
+                return Err(format!(
+                    "obs()[{i}] is {} at step {step}. Observations must be finite.",
+                    env.obs()[i]
+                ));
             }
             for (i, &v) in env.state().iter().enumerate() {
                 if !v.is_finite() || v < low[i] - 1e-6 || v > high[i] + 1e-6 {
-                    let group = env.spec().state_layout.group_of(i).map_or("?", |g| g.name.as_str()).to_string();
+                    let group = env
+                        .spec()
+                        .state_layout
+                        .group_of(i)
+                        .map_or("?", |g| g.name.as_str())
+                        .to_string();
                     return Err(format!(
                         "state()[{i}] (`{group}`) is {v} at step {step}, outside its layout bounds [{}, {}]. Fix the state or widen the group's FeatureKind.",
                         low[i], high[i]
@@ -203,7 +280,11 @@ fn illegal_action_is_error(factory: &EnvFactory<'_>, o: &Options) -> CheckResult
                     return Err("a rejected step changed the state. Validate all actions before changing anything.".into());
                 }
             }
-            if env.step(&actions).map_err(|e| format!("legal step failed: {e}"))?.done() {
+            if env
+                .step(&actions)
+                .map_err(|e| format!("legal step failed: {e}"))?
+                .done()
+            {
                 break;
             }
         }
@@ -268,14 +349,22 @@ fn episodes_end_by_limit(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     for &seed in &o.seeds {
         reset(&mut env, seed)?;
         if env.timestep() != 0 {
-            return Err(format!("timestep() is {} right after reset; it must be 0.", env.timestep()));
+            return Err(format!(
+                "timestep() is {} right after reset; it must be 0.",
+                env.timestep()
+            ));
         }
         let mut ended = false;
         for t in 1..=limit {
             random_actions(&env, &mut rng, &mut actions);
-            let r = env.step(&actions).map_err(|e| format!("legal step failed: {e}"))?;
+            let r = env
+                .step(&actions)
+                .map_err(|e| format!("legal step failed: {e}"))?;
             if env.timestep() != t {
-                return Err(format!("timestep() is {} after {t} steps. Count steps in timestep().", env.timestep()));
+                return Err(format!(
+                    "timestep() is {} after {t} steps. Count steps in timestep().",
+                    env.timestep()
+                ));
             }
             if r.truncated && t < limit {
                 return Err(format!("truncated at step {t}, before episode_limit {limit}. Truncate only at the limit."));
@@ -309,14 +398,21 @@ fn same_seed_same_rollout(factory: &EnvFactory<'_>, o: &Options) -> CheckResult 
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut actions = Vec::new();
         for step in 0..step_cap(&a) {
-            if a.obs() != b.obs() || a.state() != b.state() || a.avail_actions() != b.avail_actions() {
+            if a.obs() != b.obs()
+                || a.state() != b.state()
+                || a.avail_actions() != b.avail_actions()
+            {
                 return Err(format!(
                     "two envs reset with seed {seed} differ at step {step}. Derive all randomness from the seed passed to reset (e.g. a ChaCha8Rng seeded there) and clear all episode state in reset."
                 ));
             }
             random_actions(&a, &mut rng, &mut actions);
-            let ra = a.step(&actions).map_err(|e| format!("legal step failed: {e}"))?;
-            let rb = b.step(&actions).map_err(|e| format!("legal step failed: {e}"))?;
+            let ra = a
+                .step(&actions)
+                .map_err(|e| format!("legal step failed: {e}"))?;
+            let rb = b
+                .step(&actions)
+                .map_err(|e| format!("legal step failed: {e}"))?;
             if ra.reward != rb.reward || ra.done() != rb.done() {
                 return Err(format!("two envs reset with seed {seed} returned different rewards or ends at step {step}. Derive all randomness from the seed."));
             }
@@ -336,7 +432,9 @@ fn capabilities_are_consistent(factory: &EnvFactory<'_>, o: &Options) -> CheckRe
     match caps.reset_to {
         ResetToSupport::Unsupported => {
             if let Some(enc) = env.encoder() {
-                let target = enc.decode(&env.state().to_vec()).map_err(|e| format!("decode(state()) failed: {e}"))?;
+                let target = enc
+                    .decode(&env.state().to_vec())
+                    .map_err(|e| format!("decode(state()) failed: {e}"))?;
                 if env.reset_to(&target.target).is_ok() {
                     return Err("reset_to works but capabilities() says Unsupported. Declare ResetToSupport::Exact or Approximate.".into());
                 }
@@ -347,7 +445,9 @@ fn capabilities_are_consistent(factory: &EnvFactory<'_>, o: &Options) -> CheckRe
                 return Err("capabilities() declares reset_to support but encoder() is None. Return the env's StateResetEncoder from encoder().".into());
             }
             if !(tolerance.is_finite() && tolerance >= 0.0) {
-                return Err(format!("reset_to tolerance {tolerance} must be finite and non-negative."));
+                return Err(format!(
+                    "reset_to tolerance {tolerance} must be finite and non-negative."
+                ));
             }
         }
     }
@@ -370,12 +470,15 @@ fn reset_to_round_trip(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     let caps = a.capabilities();
     let tolerance = match caps.reset_to {
         ResetToSupport::Unsupported => return Ok(()),
-        ResetToSupport::Exact { tolerance } | ResetToSupport::Approximate { tolerance } => tolerance,
+        ResetToSupport::Exact { tolerance } | ResetToSupport::Approximate { tolerance } => {
+            tolerance
+        }
     };
     if a.encoder().is_none() {
         return Ok(()); // capabilities_are_consistent reports this
     }
-    let exact = matches!(caps.reset_to, ResetToSupport::Exact { .. }) && caps.deterministic_transitions;
+    let exact =
+        matches!(caps.reset_to, ResetToSupport::Exact { .. }) && caps.deterministic_transitions;
     let mut b = build(factory)?;
     for &seed in &o.seeds {
         for &warmup in &o.warmup_steps {
@@ -386,7 +489,9 @@ fn reset_to_round_trip(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
             }
             let target = decode_current(&a)?;
             reset(&mut b, seed.wrapping_add(777))?;
-            b.reset_to(&target).map_err(|e| format!("reset_to(decode(state())) failed after {warmup} steps: {e}"))?;
+            b.reset_to(&target).map_err(|e| {
+                format!("reset_to(decode(state())) failed after {warmup} steps: {e}")
+            })?;
             let d = max_abs_diff(a.state(), b.state());
             if d > tolerance {
                 return Err(format!(
@@ -405,10 +510,17 @@ fn reset_to_round_trip(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
                 if a.avail_actions() != b.avail_actions() {
                     return Err(format!("{k} steps after reset_to, the action masks differ from the original env's. Restore everything the masks depend on."));
                 }
-                let ra = a.step(&actions).map_err(|e| format!("legal step failed: {e}"))?;
-                let rb = b.step(&actions).map_err(|e| format!("step after reset_to failed: {e}"))?;
+                let ra = a
+                    .step(&actions)
+                    .map_err(|e| format!("legal step failed: {e}"))?;
+                let rb = b
+                    .step(&actions)
+                    .map_err(|e| format!("step after reset_to failed: {e}"))?;
                 let d = max_abs_diff(a.state(), b.state()).max(max_abs_diff(a.obs(), b.obs()));
-                if d > tolerance || (ra.reward - rb.reward).abs() > tolerance || ra.done() != rb.done() {
+                if d > tolerance
+                    || (ra.reward - rb.reward).abs() > tolerance
+                    || ra.done() != rb.done()
+                {
                     return Err(format!(
                         "{} steps after reset_to under the same actions, the env diverges from the original (max diff {d}, rewards {} vs {}). The env declares exact reset and deterministic transitions: restore hidden state too (cooldowns, timers, counters) or declare Approximate.",
                         k + 1, ra.reward, rb.reward
@@ -466,7 +578,10 @@ fn decode_survives_garbage(factory: &EnvFactory<'_>, o: &Options) -> CheckResult
         let Ok(decoded) = decoded else { continue };
         let report = decoded.report;
         if !report.distance.is_finite() && what != "huge" && what != "huge negative" {
-            return Err(format!("decode's report on a {what} vector has a non-finite distance {}.", report.distance));
+            return Err(format!(
+                "decode's report on a {what} vector has a non-finite distance {}.",
+                report.distance
+            ));
         }
         reset(&mut fresh, 5)?;
         fresh
@@ -497,8 +612,13 @@ fn decode_is_projection(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
             let state = env.state().to_vec();
             let enc = env.encoder().ok_or("no encoder")?;
             // NaN inputs cannot decode; how decode treats them is decode_survives_garbage's rule.
-            for (what, input) in garbage_inputs(&state).into_iter().filter(|(_, v)| !v.iter().any(|x| x.is_nan())) {
-                let Ok(once) = enc.decode(&input) else { continue };
+            for (what, input) in garbage_inputs(&state)
+                .into_iter()
+                .filter(|(_, v)| !v.iter().any(|x| x.is_nan()))
+            {
+                let Ok(once) = enc.decode(&input) else {
+                    continue;
+                };
                 tried += 1;
                 let again = enc.decode(&enc.encode(&once.target)).map_err(|e| {
                     format!("decode(encode(decode({what} vector))) failed: {e}. encode must produce a state decode accepts.")

@@ -94,7 +94,10 @@ struct BrokenEncoder {
 
 impl StateResetEncoder for BrokenEncoder {
     fn decode(&self, state: &[f32]) -> Result<Decoded, DecodeError> {
-        let enc = self.inner.encoder().expect("the reference env has an encoder");
+        let enc = self
+            .inner
+            .encoder()
+            .expect("the reference env has an encoder");
         match self.defect {
             Defect::DecodePanicsOnNan if state.iter().any(|v| v.is_nan()) => panic!("NaN in state"),
             Defect::DecodeNotProjection => {
@@ -115,13 +118,17 @@ impl StateResetEncoder for BrokenEncoder {
 
 impl BrokenEnv {
     pub fn new(defect: Defect) -> Self {
-        let inner = PredatorPrey::new(PredatorPreyConfig::default()).expect("default config is valid");
+        let inner =
+            PredatorPrey::new(PredatorPreyConfig::default()).expect("default config is valid");
         let mut spec = inner.spec().clone();
         if defect == Defect::SpecObsDimWrong {
             spec.obs_dim += 1;
         }
         Self {
-            encoder: BrokenEncoder { inner: inner.clone(), defect },
+            encoder: BrokenEncoder {
+                inner: inner.clone(),
+                defect,
+            },
             obs: inner.obs().to_vec(),
             state: inner.state().to_vec(),
             avail: inner.avail_actions().to_vec(),
@@ -155,7 +162,11 @@ impl ResettableMultiAgentEnv for BrokenEnv {
     fn reset(&mut self, seed: u64) -> Result<()> {
         self.resets += 1;
         self.seed = seed;
-        let seed = if self.defect == Defect::IgnoresSeed { self.resets } else { seed };
+        let seed = if self.defect == Defect::IgnoresSeed {
+            self.resets
+        } else {
+            seed
+        };
         self.inner.reset(seed)?;
         self.inner_done = false;
         self.refresh();
@@ -216,7 +227,10 @@ impl ResettableMultiAgentEnv for BrokenEnv {
     fn capabilities(&self) -> Capabilities {
         let caps = self.inner.capabilities();
         if self.defect == Defect::ClaimsResetWithoutEncoder {
-            return Capabilities { reset_to: ResetToSupport::Exact { tolerance: 0.0 }, ..caps };
+            return Capabilities {
+                reset_to: ResetToSupport::Exact { tolerance: 0.0 },
+                ..caps
+            };
         }
         caps
     }

@@ -36,7 +36,10 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Self { seeds: vec![0, 1, 2], warmup_steps: vec![0, 1, 3, 7, 15] }
+        Self {
+            seeds: vec![0, 1, 2],
+            warmup_steps: vec![0, 1, 3, 7, 15],
+        }
     }
 }
 
@@ -58,7 +61,11 @@ pub struct Failure {
 
 impl fmt::Display for Failure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "conformance check `{}` failed: {}", self.check, self.message)
+        write!(
+            f,
+            "conformance check `{}` failed: {}",
+            self.check, self.message
+        )
     }
 }
 
@@ -78,10 +85,15 @@ pub fn run_check(name: &str, factory: &EnvFactory<'_>, options: &Options) -> Res
                 .cloned()
                 .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_string()))
                 .unwrap_or_default();
-            format!("the env panicked ({what}). Return an iie_framework::Error instead of panicking.")
+            format!(
+                "the env panicked ({what}). Return an iie_framework::Error instead of panicking."
+            )
         }
     };
-    Err(Failure { check: check.name, message })
+    Err(Failure {
+        check: check.name,
+        message,
+    })
 }
 
 /// Asserts one check passes; what the stamped `#[test]`s call.
@@ -105,7 +117,10 @@ impl Report {
     }
 
     pub fn failures(&self) -> Vec<&Failure> {
-        self.results.iter().filter_map(|(_, r)| r.as_ref().err()).collect()
+        self.results
+            .iter()
+            .filter_map(|(_, r)| r.as_ref().err())
+            .collect()
     }
 }
 
@@ -119,14 +134,24 @@ impl fmt::Display for Report {
             }
         }
         let failed = self.failures().len();
-        write!(f, "  {} passed, {failed} failed", self.results.len() - failed)
+        write!(
+            f,
+            "  {} passed, {failed} failed",
+            self.results.len() - failed
+        )
     }
 }
 
 /// Runs every check.
 pub fn run_all(factory: &EnvFactory<'_>, options: &Options) -> Report {
-    let env = factory().map_or_else(|e| format!("(factory failed: {e})"), |e| e.spec().name.clone());
-    let results = CHECKS.iter().map(|c| (c.name, run_check(c.name, factory, options))).collect();
+    let env = factory().map_or_else(
+        |e| format!("(factory failed: {e})"),
+        |e| e.spec().name.clone(),
+    );
+    let results = CHECKS
+        .iter()
+        .map(|c| (c.name, run_check(c.name, factory, options)))
+        .collect();
     Report { env, results }
 }
 

@@ -15,7 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::EnvConfig;
 use crate::encoder::{project_to_layout, Decoded, ResetTarget, StateResetEncoder};
-use crate::env::{check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult};
+use crate::env::{
+    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
+};
 use crate::error::{DecodeError, Error, Result};
 use crate::spec::{EnvSpec, FeatureKind, StateLayout};
 
@@ -40,24 +42,41 @@ pub struct PredatorPreyConfig {
 
 impl Default for PredatorPreyConfig {
     fn default() -> Self {
-        Self { grid: 7, predators: 4, prey: 2, sight: 3, episode_limit: 40 }
+        Self {
+            grid: 7,
+            predators: 4,
+            prey: 2,
+            sight: 3,
+            episode_limit: 40,
+        }
     }
 }
 
 impl PredatorPreyConfig {
     fn validate(&self) -> Result<()> {
-        let bad = |field: &str, reason: &str| Err(Error::Config { field: field.into(), reason: reason.into() });
+        let bad = |field: &str, reason: &str| {
+            Err(Error::Config {
+                field: field.into(),
+                reason: reason.into(),
+            })
+        };
         if self.grid < 3 {
             return bad("grid", "must be at least 3");
         }
         if self.predators < CATCHERS {
-            return bad("predators", "must be at least 2 (a catch needs two predators)");
+            return bad(
+                "predators",
+                "must be at least 2 (a catch needs two predators)",
+            );
         }
         if self.prey == 0 {
             return bad("prey", "must be at least 1");
         }
         if self.predators + self.prey > self.grid * self.grid {
-            return bad("grid", "too small to place every predator and prey on its own cell");
+            return bad(
+                "grid",
+                "too small to place every predator and prey on its own cell",
+            );
         }
         if self.sight == 0 || self.episode_limit == 0 {
             return bad("sight", "sight and episode_limit must be positive");
@@ -113,14 +132,26 @@ impl StateResetEncoder for PredatorPreyEncoder {
         let (preds, prey) = split_pieces(&values, self.predators, self.prey, self.grid);
         for (i, p) in prey.iter().enumerate().filter(|(_, p)| p.active) {
             let clash = preds.iter().any(|q| (q.x, q.y) == (p.x, p.y))
-                || prey.iter().enumerate().any(|(j, q)| j != i && q.active && (q.x, q.y) == (p.x, p.y));
+                || prey
+                    .iter()
+                    .enumerate()
+                    .any(|(j, q)| j != i && q.active && (q.x, q.y) == (p.x, p.y));
             if clash {
                 return Err(DecodeError::Inconsistent {
-                    reason: format!("live prey {i} shares cell ({}, {}) with another piece", p.x, p.y),
+                    reason: format!(
+                        "live prey {i} shares cell ({}, {}) with another piece",
+                        p.x, p.y
+                    ),
                 });
             }
         }
-        Ok(Decoded { target: ResetTarget { timestep: 0, values }, report })
+        Ok(Decoded {
+            target: ResetTarget {
+                timestep: 0,
+                values,
+            },
+            report,
+        })
     }
 
     fn encode(&self, target: &ResetTarget) -> Vec<f32> {
@@ -128,14 +159,22 @@ impl StateResetEncoder for PredatorPreyEncoder {
     }
 }
 
-fn split_pieces(values: &[f32], predators: usize, prey: usize, grid: usize) -> (Vec<Piece>, Vec<Piece>) {
+fn split_pieces(
+    values: &[f32],
+    predators: usize,
+    prey: usize,
+    grid: usize,
+) -> (Vec<Piece>, Vec<Piece>) {
     let scale = (grid - 1) as f32;
     let piece = |i: usize| Piece {
         x: (values[3 * i] * scale).round() as i32,
         y: (values[3 * i + 1] * scale).round() as i32,
         active: values[3 * i + 2] >= 0.5,
     };
-    ((0..predators).map(piece).collect(), (predators..predators + prey).map(piece).collect())
+    (
+        (0..predators).map(piece).collect(),
+        (predators..predators + prey).map(piece).collect(),
+    )
 }
 
 impl PredatorPrey {
@@ -143,7 +182,11 @@ impl PredatorPrey {
         config.validate()?;
         let levels = config.grid as u32;
         let mut layout = StateLayout::new();
-        let coord = FeatureKind::Discrete { low: 0.0, high: 1.0, levels };
+        let coord = FeatureKind::Discrete {
+            low: 0.0,
+            high: 1.0,
+            levels,
+        };
         for (who, n) in [("predator", config.predators), ("prey", config.prey)] {
             for i in 0..n {
                 layout.push(format!("{who}[{i}].x"), 1, coord);
@@ -154,7 +197,10 @@ impl PredatorPrey {
         let n = config.predators;
         let obs_dim = 3 + 4 * config.prey + 3 * (n - 1);
         let spec = EnvSpec {
-            name: format!("predator_prey/{}x{}_{}v{}", config.grid, config.grid, n, config.prey),
+            name: format!(
+                "predator_prey/{}x{}_{}v{}",
+                config.grid, config.grid, n, config.prey
+            ),
             n_agents: n,
             obs_dim,
             state_dim: layout.len(),
@@ -164,8 +210,16 @@ impl PredatorPrey {
             return_bounds: (0.0, 20.0),
             state_layout: layout.clone(),
         };
-        spec.validate().map_err(|reason| Error::Config { field: "spec".into(), reason })?;
-        let encoder = PredatorPreyEncoder { layout, predators: n, prey: config.prey, grid: config.grid };
+        spec.validate().map_err(|reason| Error::Config {
+            field: "spec".into(),
+            reason,
+        })?;
+        let encoder = PredatorPreyEncoder {
+            layout,
+            predators: n,
+            prey: config.prey,
+            grid: config.grid,
+        };
         Ok(Self {
             obs: vec![0.0; n * obs_dim],
             state: vec![0.0; spec.state_dim],
@@ -242,8 +296,10 @@ impl PredatorPrey {
                 let (x, y) = (me.x + dx, me.y + dy);
                 self.avail[a * N_ACTIONS + m] = self.in_grid(x, y) && !self.live_prey_at(x, y);
             }
-            self.avail[a * N_ACTIONS + CATCH] =
-                self.prey.iter().any(|p| p.active && (p.x - me.x).abs() + (p.y - me.y).abs() == 1);
+            self.avail[a * N_ACTIONS + CATCH] = self
+                .prey
+                .iter()
+                .any(|p| p.active && (p.x - me.x).abs() + (p.y - me.y).abs() == 1);
         }
     }
 
@@ -290,7 +346,8 @@ impl ResettableMultiAgentEnv for PredatorPrey {
     fn reset(&mut self, seed: u64) -> Result<()> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let g = self.config.grid as i32;
-        let mut cells: Vec<(i32, i32)> = Vec::with_capacity(self.config.predators + self.config.prey);
+        let mut cells: Vec<(i32, i32)> =
+            Vec::with_capacity(self.config.predators + self.config.prey);
         while cells.len() < self.config.predators + self.config.prey {
             let c = (rng.random_range(0..g), rng.random_range(0..g));
             if !cells.contains(&c) {
@@ -397,17 +454,29 @@ impl ResettableMultiAgentEnv for PredatorPrey {
     fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
         if target.values.len() != self.spec.state_dim {
             return Err(Error::InvalidTarget {
-                reason: format!("{} values, expected {}", target.values.len(), self.spec.state_dim),
+                reason: format!(
+                    "{} values, expected {}",
+                    target.values.len(),
+                    self.spec.state_dim
+                ),
             });
         }
         if target.timestep >= self.config.episode_limit {
             return Err(Error::InvalidTarget {
-                reason: format!("timestep {} is not below episode_limit {}", target.timestep, self.config.episode_limit),
+                reason: format!(
+                    "timestep {} is not below episode_limit {}",
+                    target.timestep, self.config.episode_limit
+                ),
             });
         }
         // Re-decoding guards against hand-made targets that skipped the encoder.
         let checked = self.encoder.decode(&target.values)?;
-        let (preds, prey) = split_pieces(&checked.target.values, self.config.predators, self.config.prey, self.config.grid);
+        let (preds, prey) = split_pieces(
+            &checked.target.values,
+            self.config.predators,
+            self.config.prey,
+            self.config.grid,
+        );
         self.predators = preds;
         self.prey = prey;
         self.t = target.timestep;
@@ -455,7 +524,11 @@ mod tests {
         for &(x, y) in preds.iter().chain(prey) {
             values.extend([x as f32 / scale, y as f32 / scale, 1.0]);
         }
-        env.reset_to(&ResetTarget { timestep: 0, values }).unwrap();
+        env.reset_to(&ResetTarget {
+            timestep: 0,
+            values,
+        })
+        .unwrap();
     }
 
     #[test]
@@ -486,7 +559,14 @@ mod tests {
         place(&mut e, &[(0, 0), (2, 3), (6, 6), (6, 0)], &[(3, 3), (0, 6)]);
         assert!(!e.agent_avail(0)[3] && !e.agent_avail(0)[2]); // left, down off-grid
         assert!(!e.agent_avail(1)[4]); // right onto prey
-        assert!(matches!(e.step(&[3, 0, 0, 0]), Err(Error::IllegalAction { agent: 0, action: 3, .. })));
+        assert!(matches!(
+            e.step(&[3, 0, 0, 0]),
+            Err(Error::IllegalAction {
+                agent: 0,
+                action: 3,
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -495,14 +575,26 @@ mod tests {
         place(&mut e, &[(3, 1), (0, 0), (6, 0), (0, 2)], &[(3, 3), (6, 6)]);
         e.step(&[0, 0, 0, 0]).unwrap();
         let p = e.prey[0];
-        assert_eq!((p.x, p.y), (3, 4), "prey should step away from the predator below it");
+        assert_eq!(
+            (p.x, p.y),
+            (3, 4),
+            "prey should step away from the predator below it"
+        );
         e.step(&[0, 0, 0, 0]).unwrap();
-        assert_eq!((e.prey[0].x, e.prey[0].y), (3, 4), "prey rest on even steps");
+        assert_eq!(
+            (e.prey[0].x, e.prey[0].y),
+            (3, 4),
+            "prey rest on even steps"
+        );
     }
 
     #[test]
     fn bad_configs_name_the_field() {
-        let err = PredatorPrey::new(PredatorPreyConfig { predators: 1, ..Default::default() }).unwrap_err();
+        let err = PredatorPrey::new(PredatorPreyConfig {
+            predators: 1,
+            ..Default::default()
+        })
+        .unwrap_err();
         assert!(err.to_string().contains("`predators`"), "{err}");
     }
 }
