@@ -11,7 +11,9 @@ use iie_framework::replay_html::html_player;
 
 fn main() -> anyhow::Result<()> {
     let config = PredatorPreyConfig::default();
-    let factory = || -> Result<Box<dyn ResettableMultiAgentEnv>> { Ok(Box::new(PredatorPrey::new(config.clone())?)) };
+    let factory = || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+        Ok(Box::new(PredatorPrey::new(config.clone())?))
+    };
     let report = run_all(&factory, &Options::default());
     println!("{report}");
 
@@ -28,17 +30,30 @@ fn main() -> anyhow::Result<()> {
         let r = env.step(&actions)?;
         total += r.reward;
         frames.push(env.render_svg().unwrap_or_default());
-        captions.push(format!("actions {actions:?} reward {} return {total}", r.reward));
+        captions.push(format!(
+            "actions {actions:?} reward {} return {total}",
+            r.reward
+        ));
         if r.done() {
-            println!("random episode: {} steps, return {total}, won {}", env.timestep(), r.won);
+            println!(
+                "random episode: {} steps, return {total}, won {}",
+                env.timestep(),
+                r.won
+            );
             break;
         }
     }
     let dir = Path::new("runs/quickstart");
     fs::create_dir_all(dir)?;
     fs::write(dir.join("conformance.txt"), report.to_string())?;
-    fs::write(dir.join("random_episode.html"), html_player(&env.spec().name, &frames, &captions))?;
-    println!("wrote {}/conformance.txt and random_episode.html", dir.display());
+    fs::write(
+        dir.join("random_episode.html"),
+        html_player(&env.spec().name, &frames, &captions),
+    )?;
+    println!(
+        "wrote {}/conformance.txt and random_episode.html",
+        dir.display()
+    );
     if !report.passed() {
         anyhow::bail!("the reference env failed conformance");
     }

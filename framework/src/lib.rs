@@ -11,6 +11,7 @@ pub mod encoder;
 pub mod env;
 pub mod episode;
 pub mod error;
+pub mod iie;
 pub mod reference;
 pub mod replay;
 pub mod replay_html;

@@ -433,7 +433,7 @@ fn capabilities_are_consistent(factory: &EnvFactory<'_>, o: &Options) -> CheckRe
         ResetToSupport::Unsupported => {
             if let Some(enc) = env.encoder() {
                 let target = enc
-                    .decode(&env.state().to_vec())
+                    .decode(env.state())
                     .map_err(|e| format!("decode(state()) failed: {e}"))?;
                 if env.reset_to(&target.target).is_ok() {
                     return Err("reset_to works but capabilities() says Unsupported. Declare ResetToSupport::Exact or Approximate.".into());

@@ -1,0 +1,248 @@
+//! Initialize and explore (Algorithm 2, lines 2-13) on any env with `reset_to`: imagine a
+//! prefix from s0, decode its last state through the env's encoder, `reset_to` it (continuing
+//! at the prefix's length), warm the policy's recurrent state over the imagined steps, explore
+//! to the end and stitch. Falls back to s0, counting why, when imagination or decoding fails,
+//! the projection moves the state too far, or the imagined state is already terminal.
+
+use rand::RngCore;
+use serde::{Deserialize, Serialize};
+
+use crate::encoder::ProjectionReport;
+use crate::env::ResettableMultiAgentEnv;
+use crate::episode::Episode;
+use crate::error::{Error, Result};
+use crate::iie::diagnostics::{rms_diff, IieDiagnostics};
+use crate::iie::segments::truncate_episode;
+use crate::runner::{play, Policy, RandomPolicy};
+
+/// A policy whose recurrent state can be advanced over steps it did not choose (the imagined
+/// prefix): the agent network runs on the imagined observations with the imagined actions as
+/// its "last action" input, and the actions it would pick are discarded.
+pub trait WarmStartPolicy: Policy {
+    fn warm_step(&mut self, obs: &[f32], avail: &[bool], actions: &[usize]);
+}
+
+impl WarmStartPolicy for RandomPolicy {
+    /// Stateless: nothing to warm.
+    fn warm_step(&mut self, _obs: &[f32], _avail: &[bool], _actions: &[usize]) {}
+}
+
+/// Produces an imagined prefix from the env's initial state. The returned episode starts at
+/// `(obs0, s0, avail0)`; its transitions are imagined (it may be empty: nothing to imagine).
+pub trait Imagine {
+    fn imagine(
+        &mut self,
+        s0: &[f32],
+        obs0: &[f32],
+        avail0: &[bool],
+        rng: &mut dyn RngCore,
+    ) -> Result<Episode>;
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitializeConfig {
+    /// Largest accepted per-feature RMS of the decode projection,
+    /// `ProjectionReport::distance / sqrt(state_dim)`; beyond it the episode starts at s0.
+    pub max_projection_rms: f32,
+}
+
+impl Default for InitializeConfig {
+    fn default() -> Self {
+        Self {
+            max_projection_rms: 0.25,
+        }
+    }
+}
+
+/// Why an imagined initialisation fell back to s0.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FallbackReason {
+    /// The imagined prefix had no transitions (T = 0).
+    Empty,
+    ImagineFailed(String),
+    /// The env has no encoder / `reset_to`.
+    NoEncoder,
+    DecodeFailed(String),
+    TooFar {
+        rms: f32,
+    },
+    ResetFailed(String),
+    /// The imagined state is already terminal: nothing left to explore.
+    Terminal,
+}
+
+/// One explored episode and how it began.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IieEpisode {
+    /// Stitched (imagined prefix, then explored) or plain from s0.
+    pub episode: Episode,
+    pub from_imagination: bool,
+    pub fallback: Option<FallbackReason>,
+}
+
+/// Runs episodes with or without imagination and keeps the diagnostics.
+#[derive(Debug, Clone, Default)]
+pub struct IieExplorer {
+    pub config: InitializeConfig,
+    pub diagnostics: IieDiagnostics,
+}
+
+impl IieExplorer {
+    pub fn new(config: InitializeConfig) -> Self {
+        Self {
+            config,
+            diagnostics: IieDiagnostics::default(),
+        }
+    }
+
+    /// Decodes the prefix's last state and resets the env there, at timestep = prefix length.
+    /// On error the env may be anywhere: reset it before playing.
+    pub fn initialize(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        prefix: &Episode,
+    ) -> std::result::Result<ProjectionReport, FallbackReason> {
+        let t = prefix.len();
+        if t == 0 {
+            return Err(FallbackReason::Empty);
+        }
+        let encoder = env.encoder().ok_or(FallbackReason::NoEncoder)?;
+        let decoded = encoder
+            .decode(prefix.state_at(t))
+            .map_err(|e| FallbackReason::DecodeFailed(e.to_string()))?;
+        let dim = prefix.shape.state_dim.max(1) as f32;
+        let rms = decoded.report.distance / dim.sqrt();
+        if !rms.is_finite() || rms > self.config.max_projection_rms {
+            return Err(FallbackReason::TooFar { rms });
+        }
+        let mut target = decoded.target;
+        target.timestep = t;
+        env.reset_to(&target)
+            .map_err(|e| FallbackReason::ResetFailed(e.to_string()))?;
+        Ok(decoded.report)
+    }
+
+    fn count_fallback(&mut self, reason: &FallbackReason) {
+        let d = &mut self.diagnostics;
+        match reason {
+            FallbackReason::Empty => d.fallback_empty += 1,
+            FallbackReason::ImagineFailed(_) => d.fallback_imagine_failed += 1,
+            FallbackReason::NoEncoder | FallbackReason::DecodeFailed(_) => {
+                d.fallback_decode_failed += 1
+            }
+            FallbackReason::TooFar { .. } => d.fallback_too_far += 1,
+            FallbackReason::ResetFailed(_) => d.fallback_reset_failed += 1,
+            FallbackReason::Terminal => d.fallback_terminal += 1,
+        }
+    }
+
+    /// Plays one training episode from `env.reset(seed)`. With an imaginer, tries to start at
+    /// the imagined state (Algorithm 2's `z > alpha` branch); without one, or on fallback,
+    /// plays from s0.
+    pub fn run_episode(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        policy: &mut dyn WarmStartPolicy,
+        imaginer: Option<&mut dyn Imagine>,
+        seed: u64,
+        explore: bool,
+        rng: &mut dyn RngCore,
+    ) -> Result<IieEpisode> {
+        env.reset(seed)?;
+        self.diagnostics.episodes += 1;
+        let n = env.spec().n_agents;
+        let Some(imaginer) = imaginer else {
+            policy.begin_episode(n);
+            let episode = play(env, policy, explore)?;
+            return Ok(IieEpisode {
+                episode,
+                from_imagination: false,
+                fallback: None,
+            });
+        };
+        self.diagnostics.imagination_requested += 1;
+        let reason = match self.imagine_and_explore(env, policy, imaginer, explore, rng)? {
+            Ok(episode) => {
+                return Ok(IieEpisode {
+                    episode,
+                    from_imagination: true,
+                    fallback: None,
+                })
+            }
+            Err(reason) => reason,
+        };
+        self.count_fallback(&reason);
+        env.reset(seed)?;
+        policy.begin_episode(n);
+        let episode = play(env, policy, explore)?;
+        Ok(IieEpisode {
+            episode,
+            from_imagination: false,
+            fallback: Some(reason),
+        })
+    }
+
+    /// Outer `Err`: the env failed while playing (propagate). Inner `Err`: fall back to s0.
+    fn imagine_and_explore(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        policy: &mut dyn WarmStartPolicy,
+        imaginer: &mut dyn Imagine,
+        explore: bool,
+        rng: &mut dyn RngCore,
+    ) -> Result<std::result::Result<Episode, FallbackReason>> {
+        let prefix = match imaginer.imagine(env.state(), env.obs(), env.avail_actions(), rng) {
+            Ok(p) => p,
+            Err(e) => return Ok(Err(FallbackReason::ImagineFailed(e.to_string()))),
+        };
+        // reset_to needs a timestep below the episode limit.
+        let limit = env.spec().episode_limit.saturating_sub(1);
+        let prefix = if prefix.len() > limit {
+            truncate_episode(&prefix, limit)
+        } else {
+            prefix
+        };
+        let report = match self.initialize(env, &prefix) {
+            Ok(r) => r,
+            Err(reason) => return Ok(Err(reason)),
+        };
+        let t = prefix.len();
+        let d = &mut self.diagnostics;
+        d.projection_distance_sum += f64::from(report.distance);
+        d.projection_count += 1;
+        d.state_error_sum += rms_diff(prefix.state_at(t), env.state());
+        d.obs_error_sum += rms_diff(prefix.obs_at(t), env.obs());
+        d.error_count += 1;
+
+        let s = prefix.shape;
+        let mut actions = vec![0usize; s.n_agents];
+        let mut avail = vec![false; s.n_agents * s.n_actions];
+        policy.begin_episode(s.n_agents);
+        for step in 0..t {
+            for (a, &u) in actions.iter_mut().zip(prefix.actions_at(step)) {
+                *a = u as usize;
+            }
+            let w = s.n_agents * s.n_actions;
+            for (m, &v) in avail
+                .iter_mut()
+                .zip(&prefix.avail[step * w..(step + 1) * w])
+            {
+                *m = v > 0.5;
+            }
+            policy.warm_step(prefix.obs_at(step), &avail, &actions);
+        }
+        let rest = match play(env, policy, explore) {
+            Ok(rest) => rest,
+            Err(Error::EpisodeFinished) => return Ok(Err(FallbackReason::Terminal)),
+            Err(e) => return Err(e),
+        };
+        self.diagnostics.started_from_imagination += 1;
+        self.diagnostics.imagined_steps_sum += t as u64;
+        Ok(Ok(Episode::stitch(prefix, &rest)))
+    }
+}
+
+#[cfg(test)]
+#[path = "explorer_tests.rs"]
+mod tests;

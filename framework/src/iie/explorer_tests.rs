@@ -1,0 +1,272 @@
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+use crate::encoder::{ResetTarget, StateResetEncoder};
+use crate::env::{Capabilities, StepResult};
+use crate::episode::{EpisodeBatch, EpisodeShape};
+use crate::reference::{PredatorPrey, PredatorPreyConfig};
+use crate::runner::sample_available;
+use crate::spec::EnvSpec;
+
+/// Delegates to the reference env and counts `reset_to` calls.
+struct Counting {
+    inner: PredatorPrey,
+    reset_to_calls: usize,
+    last_target: Option<ResetTarget>,
+}
+
+impl ResettableMultiAgentEnv for Counting {
+    fn spec(&self) -> &EnvSpec {
+        self.inner.spec()
+    }
+    fn reset(&mut self, seed: u64) -> Result<()> {
+        self.inner.reset(seed)
+    }
+    fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
+        self.inner.step(actions)
+    }
+    fn obs(&self) -> &[f32] {
+        self.inner.obs()
+    }
+    fn state(&self) -> &[f32] {
+        self.inner.state()
+    }
+    fn avail_actions(&self) -> &[bool] {
+        self.inner.avail_actions()
+    }
+    fn timestep(&self) -> usize {
+        self.inner.timestep()
+    }
+    fn agent_alive(&self, agent: usize) -> bool {
+        self.inner.agent_alive(agent)
+    }
+    fn capabilities(&self) -> Capabilities {
+        self.inner.capabilities()
+    }
+    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
+        self.inner.encoder()
+    }
+    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
+        self.reset_to_calls += 1;
+        self.last_target = Some(target.clone());
+        self.inner.reset_to(target)
+    }
+}
+
+fn env() -> Counting {
+    Counting {
+        inner: PredatorPrey::new(PredatorPreyConfig::default()).unwrap(),
+        reset_to_calls: 0,
+        last_target: None,
+    }
+}
+
+/// A perfect "imagination": replays `steps` random steps in a private copy of the env.
+struct Replaying {
+    sim: PredatorPrey,
+    steps: usize,
+    /// Added to the last imagined state (to provoke projection fallbacks).
+    corrupt: f32,
+}
+
+impl Imagine for Replaying {
+    fn imagine(
+        &mut self,
+        s0: &[f32],
+        _obs0: &[f32],
+        _avail0: &[bool],
+        rng: &mut dyn RngCore,
+    ) -> Result<Episode> {
+        self.sim.reset_to(&ResetTarget {
+            timestep: 0,
+            values: s0.to_vec(),
+        })?;
+        let spec = self.sim.spec().clone();
+        let mut e = Episode::new(
+            EpisodeShape::of(&spec),
+            self.sim.obs(),
+            self.sim.state(),
+            self.sim.avail_actions(),
+        );
+        let mut actions = vec![0; spec.n_agents];
+        for _ in 0..self.steps {
+            for (a, u) in actions.iter_mut().enumerate() {
+                *u = sample_available(self.sim.agent_avail(a), rng);
+            }
+            let r = self.sim.step(&actions)?;
+            let mut state = self.sim.state().to_vec();
+            state.iter_mut().for_each(|v| *v += self.corrupt);
+            e.push(
+                &actions,
+                r.reward,
+                false,
+                true,
+                self.sim.obs(),
+                &state,
+                self.sim.avail_actions(),
+            );
+            if r.done() {
+                break;
+            }
+        }
+        Ok(e)
+    }
+}
+
+/// Records warm-up calls.
+struct Recording {
+    inner: RandomPolicy,
+    warmed: Vec<Vec<usize>>,
+    begun: usize,
+}
+
+impl Policy for Recording {
+    fn begin_episode(&mut self, n: usize) {
+        self.begun += 1;
+        self.warmed.clear();
+        self.inner.begin_episode(n);
+    }
+    fn act(&mut self, obs: &[f32], avail: &[bool], explore: bool, actions: &mut [usize]) {
+        self.inner.act(obs, avail, explore, actions)
+    }
+}
+
+impl WarmStartPolicy for Recording {
+    fn warm_step(&mut self, _obs: &[f32], _avail: &[bool], actions: &[usize]) {
+        self.warmed.push(actions.to_vec());
+    }
+}
+
+fn policy() -> Recording {
+    Recording {
+        inner: RandomPolicy::new(crate::reference::N_ACTIONS, 5),
+        warmed: Vec::new(),
+        begun: 0,
+    }
+}
+
+fn imaginer(steps: usize, corrupt: f32) -> Replaying {
+    Replaying {
+        sim: PredatorPrey::new(PredatorPreyConfig::default()).unwrap(),
+        steps,
+        corrupt,
+    }
+}
+
+#[test]
+fn imagined_start_calls_reset_to_and_stitches_a_valid_episode() {
+    let mut env = env();
+    let mut pol = policy();
+    let mut im = imaginer(6, 0.0);
+    let mut explorer = IieExplorer::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let out = explorer
+        .run_episode(&mut env, &mut pol, Some(&mut im), 3, true, &mut rng)
+        .unwrap();
+    assert!(out.from_imagination, "{:?}", out.fallback);
+    assert_eq!(env.reset_to_calls, 1);
+    let target = env.last_target.clone().unwrap();
+    let e = &out.episode;
+    let t = target.timestep;
+    assert!(t > 0 && t <= 6);
+    assert_eq!(
+        pol.warmed.len(),
+        t,
+        "the GRU is warmed over every imagined step"
+    );
+    assert_eq!(
+        pol.warmed[0],
+        e.actions_at(0)
+            .iter()
+            .map(|&u| u as usize)
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(e.imagined[..t], vec![true; t][..]);
+    assert!(e.imagined[t..].iter().all(|&i| !i));
+    assert_eq!(
+        e.state_at(t),
+        &target.values[..],
+        "continuation starts at the reset state"
+    );
+    assert!(e.len() <= env.spec().episode_limit);
+    let batch = EpisodeBatch::from_episodes(&[e, e]);
+    assert_eq!(batch.max_t, e.len() + 1);
+    assert_eq!(batch.imagined.iter().filter(|&&v| v > 0.5).count(), 2 * t);
+    let d = explorer.diagnostics;
+    assert_eq!(
+        (d.episodes, d.started_from_imagination, d.fallbacks()),
+        (1, 1, 0)
+    );
+    assert_eq!(d.mean_state_error(), 0.0, "reference env resets exactly");
+    assert_eq!(d.mean_obs_error(), 0.0);
+}
+
+#[test]
+fn far_projections_and_empty_prefixes_fall_back_to_s0() {
+    let mut env = env();
+    let mut pol = policy();
+    let mut explorer = IieExplorer::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut s0 = env.inner.clone();
+    s0.reset(9).unwrap();
+    let mut far = imaginer(3, 0.4);
+    let out = explorer
+        .run_episode(&mut env, &mut pol, Some(&mut far), 9, true, &mut rng)
+        .unwrap();
+    assert!(matches!(out.fallback, Some(FallbackReason::TooFar { .. })));
+    assert!(!out.from_imagination);
+    assert_eq!(env.reset_to_calls, 0);
+    assert_eq!(
+        out.episode.state_at(0),
+        s0.state(),
+        "played from the real s0"
+    );
+    assert!(out.episode.imagined.iter().all(|&i| !i));
+    let mut empty = imaginer(0, 0.0);
+    let out = explorer
+        .run_episode(&mut env, &mut pol, Some(&mut empty), 9, true, &mut rng)
+        .unwrap();
+    assert_eq!(out.fallback, Some(FallbackReason::Empty));
+    let mut nan = imaginer(2, f32::NAN);
+    let out = explorer
+        .run_episode(&mut env, &mut pol, Some(&mut nan), 9, true, &mut rng)
+        .unwrap();
+    assert!(matches!(
+        out.fallback,
+        Some(FallbackReason::DecodeFailed(_))
+    ));
+    let d = explorer.diagnostics;
+    assert_eq!(
+        (
+            d.fallback_too_far,
+            d.fallback_empty,
+            d.fallback_decode_failed
+        ),
+        (1, 1, 1)
+    );
+    assert_eq!(d.imagined_share(), 0.0);
+    // the knob: a generous threshold accepts the corrupted state (snapped back onto the grid)
+    let mut lax = IieExplorer::new(InitializeConfig {
+        max_projection_rms: 10.0,
+    });
+    let out = lax
+        .run_episode(&mut env, &mut pol, Some(&mut far), 9, true, &mut rng)
+        .unwrap();
+    assert!(out.from_imagination || matches!(out.fallback, Some(FallbackReason::DecodeFailed(_))));
+}
+
+#[test]
+fn no_imaginer_plays_from_s0() {
+    let mut env = env();
+    let mut pol = policy();
+    let mut explorer = IieExplorer::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let out = explorer
+        .run_episode(&mut env, &mut pol, None, 2, false, &mut rng)
+        .unwrap();
+    assert!(!out.from_imagination && out.fallback.is_none());
+    assert_eq!(env.reset_to_calls, 0);
+    assert_eq!(pol.begun, 1);
+    assert_eq!(explorer.diagnostics.imagination_requested, 0);
+}
