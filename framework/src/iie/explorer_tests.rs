@@ -66,7 +66,7 @@ fn env() -> Counting {
 struct Replaying {
     sim: PredatorPrey,
     steps: usize,
-    /// Added to the last imagined state (to provoke projection fallbacks).
+    /// Added to the imagined `active` flags (to provoke projection fallbacks).
     corrupt: f32,
 }
 
@@ -96,7 +96,12 @@ impl Imagine for Replaying {
             }
             let r = self.sim.step(&actions)?;
             let mut state = self.sim.state().to_vec();
-            state.iter_mut().for_each(|v| *v += self.corrupt);
+            // only the `active` flags (every third feature): positions stay clash-free
+            state
+                .iter_mut()
+                .skip(2)
+                .step_by(3)
+                .for_each(|v| *v += self.corrupt);
             e.push(
                 &actions,
                 r.reward,
@@ -206,15 +211,22 @@ fn imagined_start_calls_reset_to_and_stitches_a_valid_episode() {
 fn far_projections_and_empty_prefixes_fall_back_to_s0() {
     let mut env = env();
     let mut pol = policy();
-    let mut explorer = IieExplorer::default();
+    // flags moved by 0.3 then snapped back: per-feature RMS sqrt(6 * 0.09 / 18) = 0.17
+    let mut explorer = IieExplorer::new(InitializeConfig {
+        max_projection_rms: 0.05,
+    });
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut s0 = env.inner.clone();
     s0.reset(9).unwrap();
-    let mut far = imaginer(3, 0.4);
+    let mut far = imaginer(3, 0.3);
     let out = explorer
         .run_episode(&mut env, &mut pol, Some(&mut far), 9, true, &mut rng)
         .unwrap();
-    assert!(matches!(out.fallback, Some(FallbackReason::TooFar { .. })));
+    assert!(
+        matches!(out.fallback, Some(FallbackReason::TooFar { .. })),
+        "{:?}",
+        out.fallback
+    );
     assert!(!out.from_imagination);
     assert_eq!(env.reset_to_calls, 0);
     assert_eq!(
@@ -246,14 +258,15 @@ fn far_projections_and_empty_prefixes_fall_back_to_s0() {
         (1, 1, 1)
     );
     assert_eq!(d.imagined_share(), 0.0);
-    // the knob: a generous threshold accepts the corrupted state (snapped back onto the grid)
-    let mut lax = IieExplorer::new(InitializeConfig {
-        max_projection_rms: 10.0,
-    });
+    // the knob: the default threshold (0.25) accepts the same state, snapped back onto 0/1
+    let mut lax = IieExplorer::default();
     let out = lax
         .run_episode(&mut env, &mut pol, Some(&mut far), 9, true, &mut rng)
         .unwrap();
-    assert!(out.from_imagination || matches!(out.fallback, Some(FallbackReason::DecodeFailed(_))));
+    assert!(out.from_imagination, "{:?}", out.fallback);
+    assert_eq!(env.reset_to_calls, 1);
+    let rms = lax.diagnostics.mean_projection_distance() / 18f64.sqrt();
+    assert!((rms - 0.173).abs() < 0.01, "{rms}");
 }
 
 #[test]
