@@ -1,0 +1,285 @@
+//! The runtime environment: one MuJoCo model and data, stepped with discrete joint actions.
+
+use std::sync::Arc;
+
+use iie_framework::encoder::{ResetTarget, StateResetEncoder};
+use iie_framework::env::{
+    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
+};
+use iie_framework::spec::EnvSpec;
+use iie_framework::{Error, Result};
+use mujoco_rs::prelude::{MjData, MjModel};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::encoder::MujocoEncoder;
+use crate::error::MujocoError;
+use crate::scene::Scene;
+use crate::state_map::STATE_SPEC;
+
+pub struct MujocoEnv {
+    scene: Scene,
+    data: MjData<Arc<MjModel>>,
+    spec: EnvSpec,
+    encoder: MujocoEncoder,
+    /// f64 scratch for mj_getState / mj_setState.
+    physics: Vec<f64>,
+    ctrl: Vec<f64>,
+    state: Vec<f32>,
+    obs: Vec<f32>,
+    avail: Vec<bool>,
+    t: usize,
+    done: bool,
+    started: bool,
+}
+
+impl std::fmt::Debug for MujocoEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MujocoEnv")
+            .field("spec", &self.spec.name)
+            .field("t", &self.t)
+            .finish_non_exhaustive()
+    }
+}
+
+impl MujocoEnv {
+    pub fn new(scene: Scene) -> std::result::Result<Self, MujocoError> {
+        let d = &scene.description;
+        let n_agents = scene.agents.len();
+        let obs_dim = scene
+            .agents
+            .iter()
+            .map(|a| a.observe.iter().map(|o| o.width()).sum::<usize>())
+            .max()
+            .unwrap_or(0);
+        let n_actions = scene.n_actions();
+        let layout = scene.state_map.layout.clone();
+        let spec = EnvSpec {
+            name: format!("mujoco/{}", d.name),
+            n_agents,
+            obs_dim,
+            state_dim: layout.len(),
+            n_actions,
+            episode_limit: d.episode_limit,
+            noop_action: None,
+            return_bounds: (d.return_bounds[0], d.return_bounds[1]),
+            state_layout: layout,
+        };
+        spec.validate()
+            .map_err(|reason| MujocoError::scene(&scene.file, "agents", reason))?;
+        let mut avail = vec![false; n_agents * n_actions];
+        for (a, agent) in scene.agents.iter().enumerate() {
+            avail[a * n_actions..a * n_actions + agent.actions.n_actions()].fill(true);
+        }
+        let data = MjData::try_new(scene.model.clone())
+            .map_err(|e| MujocoError::Sim(format!("cannot allocate mjData: {e}")))?;
+        Ok(Self {
+            encoder: MujocoEncoder::new(scene.state_map.clone()),
+            physics: vec![0.0; spec.state_dim],
+            ctrl: vec![0.0; scene.model.ffi().nu as usize],
+            state: vec![0.0; spec.state_dim],
+            obs: vec![0.0; n_agents * obs_dim],
+            avail,
+            t: 0,
+            done: false,
+            started: false,
+            data,
+            spec,
+            scene,
+        })
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The MuJoCo data, for diagnostics and tests.
+    pub fn data(&self) -> &MjData<Arc<MjModel>> {
+        &self.data
+    }
+
+    /// Rounds the simulator onto the state vector (f32, projected) and refreshes positions.
+    fn settle(&mut self) -> Result<()> {
+        self.data.read_state_into(STATE_SPEC, &mut self.physics);
+        for (s, p) in self.state.iter_mut().zip(&self.physics) {
+            *s = *p as f32;
+        }
+        if let Some(i) = self.state.iter().position(|v| !v.is_finite()) {
+            let group = self
+                .spec
+                .state_layout
+                .group_of(i)
+                .map_or("?", |g| g.name.as_str());
+            return Err(MujocoError::Sim(format!(
+                "the simulation diverged: `{group}` is {}",
+                self.state[i]
+            ))
+            .into());
+        }
+        self.scene.state_map.project(&mut self.state);
+        self.write_state()
+    }
+
+    /// Writes `self.state` into the simulator and recomputes positions (mj_forward).
+    fn write_state(&mut self) -> Result<()> {
+        for (p, s) in self.physics.iter_mut().zip(&self.state) {
+            *p = f64::from(*s);
+        }
+        self.data
+            .set_state(&self.physics, STATE_SPEC)
+            .map_err(|e| MujocoError::Sim(format!("mj_setState: {e}")))?;
+        self.data.forward();
+        self.refresh_obs();
+        Ok(())
+    }
+
+    fn refresh_obs(&mut self) {
+        let d = self.spec.obs_dim;
+        self.obs.fill(0.0);
+        for (a, agent) in self.scene.agents.iter().enumerate() {
+            let anchor = agent.anchor.map_or([0.0; 3], |b| self.data.xpos()[b]);
+            let out = &mut self.obs[a * d..(a + 1) * d];
+            let mut k = 0;
+            for item in &agent.observe {
+                item.write(&self.data, anchor, &mut out[k..k + item.width()]);
+                k += item.width();
+            }
+        }
+    }
+
+    fn time_at(&self, t: usize) -> f64 {
+        t as f64 * self.scene.dt
+    }
+}
+
+impl ResettableMultiAgentEnv for MujocoEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<()> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        if self.scene.model.ffi().nkey > 0 {
+            self.data
+                .reset_keyframe(0)
+                .map_err(|e| MujocoError::Sim(format!("keyframe 0: {e}")))?;
+        } else {
+            self.data.reset();
+        }
+        let noise = &self.scene.qpos_noise;
+        for (q, &w) in self.data.qpos_mut().iter_mut().zip(noise) {
+            if w > 0.0 {
+                *q += rng.random_range(-w..=w);
+            }
+        }
+        let w = self.scene.description.reset.qvel_noise;
+        if w > 0.0 {
+            for v in self.data.qvel_mut().iter_mut() {
+                *v += rng.random_range(-w..=w);
+            }
+        }
+        self.data.ctrl_mut().fill(0.0);
+        self.data.set_time(0.0);
+        self.t = 0;
+        self.done = false;
+        self.started = true;
+        self.settle()
+    }
+
+    fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
+        if !self.started {
+            return Err(Error::NotReset);
+        }
+        if self.done {
+            return Err(Error::EpisodeFinished);
+        }
+        check_actions(&self.spec, &self.avail, actions)?;
+        for (agent, &action) in self.scene.agents.iter().zip(actions) {
+            agent.actions.apply(action, &mut self.ctrl);
+        }
+        self.data.ctrl_mut().copy_from_slice(&self.ctrl);
+        let before = self.scene.reward.before(&self.data);
+        for _ in 0..self.scene.description.frame_skip {
+            self.data.step();
+        }
+        self.settle()?;
+        self.t += 1;
+        let outcome = self.scene.reward.after(&self.data, before, self.scene.dt);
+        let terminated = outcome.success;
+        let truncated = !terminated && self.t >= self.spec.episode_limit;
+        self.done = terminated || truncated;
+        let mut result = StepResult {
+            reward: outcome.reward as f32,
+            terminated,
+            truncated,
+            won: outcome.success,
+            ..StepResult::default()
+        };
+        if outcome.distance.is_finite() {
+            result.metrics.set("goal_distance", outcome.distance);
+        }
+        Ok(result)
+    }
+
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    fn state(&self) -> &[f32] {
+        &self.state
+    }
+
+    fn avail_actions(&self) -> &[bool] {
+        &self.avail
+    }
+
+    fn timestep(&self) -> usize {
+        self.t
+    }
+
+    fn capabilities(&self) -> Capabilities {
+        Capabilities {
+            // The simulator is rounded onto the f32 state vector after every step and the
+            // solver is not warm-started, so a restored state continues bit for bit.
+            reset_to: ResetToSupport::Exact { tolerance: 0.0 },
+            deterministic_transitions: true,
+            render: false,
+        }
+    }
+
+    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
+        Some(&self.encoder)
+    }
+
+    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
+        if target.values.len() != self.spec.state_dim {
+            return Err(Error::InvalidTarget {
+                reason: format!(
+                    "{} values, expected {}",
+                    target.values.len(),
+                    self.spec.state_dim
+                ),
+            });
+        }
+        if target.timestep >= self.spec.episode_limit {
+            return Err(Error::InvalidTarget {
+                reason: format!(
+                    "timestep {} is not below episode_limit {}",
+                    target.timestep, self.spec.episode_limit
+                ),
+            });
+        }
+        // Re-decoding guards against hand-made targets that skipped the encoder.
+        let checked = self.encoder.decode(&target.values)?;
+        // mj_resetData clears everything the state vector does not hold (ctrl, applied
+        // forces, warm-start) so nothing leaks from the previous episode.
+        self.data.reset();
+        self.state.copy_from_slice(&checked.target.values);
+        self.data.set_time(self.time_at(target.timestep));
+        self.write_state()?;
+        self.t = target.timestep;
+        self.started = true;
+        self.done = self.scene.reward.success(&self.data).0;
+        Ok(())
+    }
+}

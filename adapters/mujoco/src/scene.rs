@@ -1,0 +1,473 @@
+//! A scene = an MJCF model plus its description, compiled against the model: names resolved to
+//! ids and addresses, the state layout built, every description error reported with the file
+//! and the field.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use iie_framework::spec::{FeatureKind, StateLayout};
+use mujoco_rs::mujoco_c::mjtDisableBit;
+use mujoco_rs::prelude::{MjData, MjModel, MjtJoint, MjtObjBase};
+
+use crate::actions::ActionPlan;
+use crate::description::SceneDescription;
+use crate::error::MujocoError;
+use crate::observe::ObsItem;
+use crate::reward::RewardPlan;
+use crate::state_map::StateMap;
+
+/// Scenes shipped with the crate, embedded so a binary needs no source tree.
+pub const BUILTIN_SCENES: &[(&str, &str, &str)] = &[
+    (
+        "box_push",
+        include_str!("../scenes/box_push.toml"),
+        include_str!("../scenes/box_push.xml"),
+    ),
+    (
+        "halfcheetah_2x3",
+        include_str!("../scenes/halfcheetah_2x3.toml"),
+        include_str!("../scenes/halfcheetah.xml"),
+    ),
+];
+
+/// Where a scene comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SceneSource {
+    Builtin(&'static str),
+    /// A description file on disk; its `mjcf` is resolved relative to it.
+    File(PathBuf),
+}
+
+impl SceneSource {
+    /// `scene` is a built-in name, a path to a `.toml` file, or (with `scenes_dir`) a name
+    /// looked up as `<scenes_dir>/<scene>.toml`.
+    pub fn resolve(scene: &str, scenes_dir: Option<&Path>) -> Result<Self, MujocoError> {
+        if let Some(dir) = scenes_dir {
+            let path = dir.join(format!("{scene}.toml"));
+            if path.is_file() {
+                return Ok(Self::File(path));
+            }
+            return Err(MujocoError::UnknownScene {
+                name: scene.into(),
+                reason: format!("{} does not exist", path.display()),
+            });
+        }
+        if scene.ends_with(".toml") {
+            return Ok(Self::File(PathBuf::from(scene)));
+        }
+        BUILTIN_SCENES
+            .iter()
+            .find(|(name, _, _)| *name == scene)
+            .map(|(name, _, _)| Self::Builtin(name))
+            .ok_or_else(|| MujocoError::UnknownScene {
+                name: scene.into(),
+                reason: format!(
+                    "built-in scenes are {:?}; or give a path to a .toml description, or set scenes_dir",
+                    BUILTIN_SCENES.iter().map(|s| s.0).collect::<Vec<_>>()
+                ),
+            })
+    }
+}
+
+/// Per-agent parts of a compiled scene.
+#[derive(Debug, Clone)]
+pub struct AgentPlan {
+    pub name: String,
+    pub actions: ActionPlan,
+    pub observe: Vec<ObsItem>,
+    pub anchor: Option<usize>,
+}
+
+/// A description compiled against its model.
+#[derive(Debug)]
+pub struct Scene {
+    /// What error messages call this scene's description.
+    pub file: String,
+    pub description: SceneDescription,
+    pub model: Arc<MjModel>,
+    pub state_map: StateMap,
+    pub agents: Vec<AgentPlan>,
+    pub reward: RewardPlan,
+    /// Uniform noise half-width per qpos index.
+    pub qpos_noise: Vec<f64>,
+    /// Seconds per env step.
+    pub dt: f64,
+}
+
+impl Scene {
+    pub fn load(source: &SceneSource) -> Result<Self, MujocoError> {
+        Self::load_with(source, |_| {})
+    }
+
+    /// Loads, applies `overrides` to the description, then compiles.
+    pub fn load_with(
+        source: &SceneSource,
+        overrides: impl FnOnce(&mut SceneDescription),
+    ) -> Result<Self, MujocoError> {
+        let (file, mut description, model) = match source {
+            SceneSource::Builtin(name) => {
+                let (_, toml_text, xml) =
+                    BUILTIN_SCENES
+                        .iter()
+                        .find(|s| s.0 == *name)
+                        .ok_or_else(|| MujocoError::UnknownScene {
+                            name: (*name).into(),
+                            reason: "not built in".into(),
+                        })?;
+                let file = format!("scenes/{name}.toml (built in)");
+                let description = SceneDescription::from_toml(&file, toml_text)?;
+                let model = MjModel::from_xml_string(xml).map_err(|e| MujocoError::Model {
+                    file: description.mjcf.clone(),
+                    reason: e.to_string(),
+                })?;
+                (file, description, model)
+            }
+            SceneSource::File(path) => {
+                let file = path.display().to_string();
+                let text = std::fs::read_to_string(path).map_err(|source| MujocoError::Io {
+                    file: file.clone(),
+                    source,
+                })?;
+                let description = SceneDescription::from_toml(&file, &text)?;
+                let mjcf = path
+                    .parent()
+                    .unwrap_or_else(|| Path::new("."))
+                    .join(&description.mjcf);
+                if !mjcf.is_file() {
+                    return Err(MujocoError::scene(
+                        &file,
+                        "mjcf",
+                        format!("{} does not exist", mjcf.display()),
+                    ));
+                }
+                let model = MjModel::from_xml(&mjcf).map_err(|e| MujocoError::Model {
+                    file: mjcf.display().to_string(),
+                    reason: e.to_string(),
+                })?;
+                (file, description, model)
+            }
+        };
+        overrides(&mut description);
+        Self::compile(file, description, model)
+    }
+
+    pub fn compile(
+        file: String,
+        description: SceneDescription,
+        mut model: MjModel,
+    ) -> Result<Self, MujocoError> {
+        let d = &description;
+        let bad = |field: &str, reason: String| MujocoError::scene(&file, field, reason);
+        if d.frame_skip == 0 {
+            return Err(bad("frame_skip", "must be at least 1".into()));
+        }
+        if d.episode_limit == 0 {
+            return Err(bad("episode_limit", "must be at least 1".into()));
+        }
+        if !(d.qvel_limit.is_finite() && d.qvel_limit > 0.0) {
+            return Err(bad("qvel_limit", "must be a positive number".into()));
+        }
+        if !(d.limit_margin.is_finite() && d.limit_margin >= 0.0) {
+            return Err(bad("limit_margin", "must be zero or positive".into()));
+        }
+        if d.agents.is_empty() {
+            return Err(bad(
+                "agents",
+                "at least one [[agents]] entry is needed".into(),
+            ));
+        }
+        // Warm-starting the solver from the previous step's accelerations is hidden state that
+        // the state vector does not hold; without it a step depends on qpos, qvel, act and ctrl
+        // only, which is what makes reset_to exact.
+        if let Some(mass) = d.total_mass {
+            if !(mass.is_finite() && mass > 0.0) {
+                return Err(bad("total_mass", "must be a positive number".into()));
+            }
+            model.set_totalmass(mass);
+            // Masses feed constants the solver uses (invweight, acc0); recompute them.
+            MjData::new(&mut model).set_const();
+        }
+        model.opt_mut().disableflags |= mjtDisableBit::mjDSBL_WARMSTART as i32;
+
+        let state_map = build_state_map(&file, d, &model)?;
+        let qpos_noise = build_qpos_noise(&file, d, &model)?;
+        let mut agents = Vec::with_capacity(d.agents.len());
+        for (i, a) in d.agents.iter().enumerate() {
+            let field = |f: &str| format!("agents[{i}].{f}");
+            let bins = a.bins.unwrap_or(d.bins);
+            let actions = ActionPlan::new(&model, &a.actuators, bins)
+                .map_err(|reason| bad(&field("actuators"), reason))?;
+            let anchor = match &a.anchor {
+                Some(name) => Some(
+                    model
+                        .name_to_id(MjtObjBase::mjOBJ_BODY, name)
+                        .ok_or_else(|| bad(&field("anchor"), format!("no body named `{name}`")))?,
+                ),
+                None => None,
+            };
+            let mut observe = Vec::with_capacity(a.observe.len());
+            for (k, item) in a.observe.iter().enumerate() {
+                let parsed = ObsItem::parse(&model, item)
+                    .map_err(|reason| bad(&field(&format!("observe[{k}]")), reason))?;
+                if matches!(parsed, ObsItem::Rel(_)) && anchor.is_none() {
+                    return Err(bad(
+                        &field("anchor"),
+                        format!("`{item}` is relative; set the agent's anchor body"),
+                    ));
+                }
+                observe.push(parsed);
+            }
+            if observe.is_empty() {
+                return Err(bad(&field("observe"), "needs at least one item".into()));
+            }
+            agents.push(AgentPlan {
+                name: a.name.clone(),
+                actions,
+                observe,
+                anchor,
+            });
+        }
+        let reward = RewardPlan::new(&model, &d.reward)
+            .map_err(|(field, reason)| bad(&format!("reward.{field}"), reason))?;
+        let dt = model.opt().timestep * d.frame_skip as f64;
+        Ok(Self {
+            file,
+            description,
+            model: Arc::new(model),
+            state_map,
+            agents,
+            reward,
+            qpos_noise,
+            dt,
+        })
+    }
+
+    pub fn n_actions(&self) -> usize {
+        self.agents
+            .iter()
+            .map(|a| a.actions.n_actions())
+            .max()
+            .unwrap_or(1)
+    }
+}
+
+pub(crate) fn joint_name(model: &MjModel, j: usize) -> String {
+    model
+        .id_to_name(MjtObjBase::mjOBJ_JOINT, j)
+        .filter(|n| !n.is_empty())
+        .map_or_else(|| format!("joint{j}"), str::to_string)
+}
+
+fn continuous(low: f64, high: f64) -> FeatureKind {
+    FeatureKind::Continuous {
+        low: low as f32,
+        high: high as f32,
+    }
+}
+
+/// Positional coordinates that take bounds: slide/hinge 1, free 3 (xyz), ball 0.
+fn positional(kind: MjtJoint) -> usize {
+    match kind {
+        MjtJoint::mjJNT_FREE => 3,
+        MjtJoint::mjJNT_BALL => 0,
+        _ => 1,
+    }
+}
+
+fn build_state_map(
+    file: &str,
+    d: &SceneDescription,
+    model: &MjModel,
+) -> Result<StateMap, MujocoError> {
+    for name in d.joints.keys() {
+        if model.name_to_id(MjtObjBase::mjOBJ_JOINT, name).is_none() {
+            return Err(MujocoError::scene(
+                file,
+                format!("joints.{name}"),
+                "the model has no joint of that name",
+            ));
+        }
+    }
+    let mut layout = StateLayout::new();
+    let mut wrapped = Vec::new();
+    let mut quats = Vec::new();
+    let njnt = model.ffi().njnt as usize;
+    let (types, ranges, limited, stiffness) = (
+        model.jnt_type(),
+        model.jnt_range(),
+        model.jnt_limited(),
+        model.jnt_stiffness(),
+    );
+    let axes = ["x", "y", "z"];
+    for j in 0..njnt {
+        let name = joint_name(model, j);
+        let bounds = d.joints.get(&name);
+        let field = format!("joints.{name}");
+        let n_pos = positional(types[j]);
+        let explicit = match bounds.map(|b| (&b.low, &b.high)) {
+            Some((Some(low), Some(high))) => {
+                if low.len() != n_pos || high.len() != n_pos {
+                    return Err(MujocoError::scene(
+                        file,
+                        &field,
+                        format!(
+                            "low and high need {n_pos} value(s) for this joint ({} given)",
+                            low.len().max(high.len())
+                        ),
+                    ));
+                }
+                let ordered = |(l, h): (&f64, &f64)| l.is_finite() && h.is_finite() && l < h;
+                if !low.iter().zip(high).all(ordered) {
+                    return Err(MujocoError::scene(
+                        file,
+                        &field,
+                        "low must be below high (finite numbers)",
+                    ));
+                }
+                Some((low.clone(), high.clone()))
+            }
+            Some((None, None)) | None => None,
+            _ => return Err(MujocoError::scene(file, &field, "give both low and high")),
+        };
+        match types[j] {
+            MjtJoint::mjJNT_FREE | MjtJoint::mjJNT_BALL => {
+                if types[j] == MjtJoint::mjJNT_FREE {
+                    let (low, high) = explicit.ok_or_else(|| {
+                        MujocoError::scene(
+                            file,
+                            &field,
+                            "a free joint needs position bounds: low = [x, y, z], high = [x, y, z]",
+                        )
+                    })?;
+                    for k in 0..3 {
+                        layout.push(
+                            format!("qpos.{name}.{}", axes[k]),
+                            1,
+                            continuous(low[k], high[k]),
+                        );
+                    }
+                }
+                quats.push(layout.len());
+                layout.push(format!("qpos.{name}.quat"), 4, continuous(-1.0, 1.0));
+            }
+            kind => {
+                let (low, high) = match explicit {
+                    Some((l, h)) => (l[0], h[0]),
+                    None if limited[j] => (
+                        ranges[j][0] - d.limit_margin,
+                        ranges[j][1] + d.limit_margin,
+                    ),
+                    None if kind == MjtJoint::mjJNT_HINGE && stiffness[j] == 0.0 => {
+                        wrapped.push(layout.len());
+                        (-std::f64::consts::PI, std::f64::consts::PI)
+                    }
+                    None => {
+                        return Err(MujocoError::scene(
+                            file,
+                            &field,
+                            "the joint is unlimited: give its bounds as low = [..], high = [..] (they become the state layout's bounds and the simulator is kept inside them)",
+                        ))
+                    }
+                };
+                layout.push(format!("qpos.{name}"), 1, continuous(low, high));
+            }
+        }
+    }
+    for j in 0..njnt {
+        let name = joint_name(model, j);
+        let dofs = match types[j] {
+            MjtJoint::mjJNT_FREE => 6,
+            MjtJoint::mjJNT_BALL => 3,
+            _ => 1,
+        };
+        let limit = d
+            .joints
+            .get(&name)
+            .and_then(|b| b.qvel)
+            .unwrap_or(d.qvel_limit);
+        if !(limit.is_finite() && limit > 0.0) {
+            return Err(MujocoError::scene(
+                file,
+                format!("joints.{name}.qvel"),
+                "must be a positive number",
+            ));
+        }
+        layout.push(format!("qvel.{name}"), dofs, continuous(-limit, limit));
+    }
+    let (actnum, actlimited, actrange) = (
+        model.actuator_actnum(),
+        model.actuator_actlimited(),
+        model.actuator_actrange(),
+    );
+    for u in 0..model.ffi().nu as usize {
+        let n = actnum[u].max(0) as usize;
+        if n == 0 {
+            continue;
+        }
+        let name = model
+            .id_to_name(MjtObjBase::mjOBJ_ACTUATOR, u)
+            .map_or_else(|| format!("actuator{u}"), str::to_string);
+        let (low, high) = if actlimited[u] {
+            (actrange[u][0], actrange[u][1])
+        } else {
+            (-d.act_limit, d.act_limit)
+        };
+        layout.push(format!("act.{name}"), n, continuous(low, high));
+    }
+    let expected = model.state_size(STATE_SPEC_U32);
+    if layout.len() != expected {
+        return Err(MujocoError::scene(
+            file,
+            "mjcf",
+            format!(
+                "internal: layout covers {} values but mj_stateSize is {expected}",
+                layout.len()
+            ),
+        ));
+    }
+    Ok(StateMap::new(layout, wrapped, quats))
+}
+
+const STATE_SPEC_U32: u32 = crate::state_map::STATE_SPEC;
+
+fn build_qpos_noise(
+    file: &str,
+    d: &SceneDescription,
+    model: &MjModel,
+) -> Result<Vec<f64>, MujocoError> {
+    let mut noise = vec![0.0; model.ffi().nq as usize];
+    let (types, adr) = (model.jnt_type(), model.jnt_qposadr());
+    for (name, widths) in &d.reset.noise {
+        let field = format!("reset.noise.{name}");
+        let j = model
+            .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
+            .ok_or_else(|| {
+                MujocoError::scene(file, &field, "the model has no joint of that name")
+            })?;
+        let n = positional(types[j]);
+        if widths.len() != n {
+            return Err(MujocoError::scene(
+                file,
+                &field,
+                format!(
+                    "needs {n} half-width(s) for this joint, {} given",
+                    widths.len()
+                ),
+            ));
+        }
+        if widths.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
+            return Err(MujocoError::scene(file, &field, "half-widths must be >= 0"));
+        }
+        let a = adr[j] as usize;
+        noise[a..a + n].copy_from_slice(widths);
+    }
+    for j in 0..model.ffi().njnt as usize {
+        let name = joint_name(model, j);
+        if matches!(types[j], MjtJoint::mjJNT_SLIDE | MjtJoint::mjJNT_HINGE)
+            && !d.reset.noise.contains_key(&name)
+        {
+            noise[adr[j] as usize] = d.reset.qpos_noise;
+        }
+    }
+    Ok(noise)
+}
