@@ -1,0 +1,248 @@
+"""The env as the Rust side sees it: a fixed agent order, padded numpy views, an optional
+reset_to hook. It is itself a PettingZoo ParallelEnv, so `parallel_api_test` can check exactly
+the layer the worker drives."""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils.env import ParallelEnv
+
+# Infinite space bounds become this in the layout (JSON has no infinity).
+BIG = float(np.finfo(np.float32).max)
+
+
+class BridgeError(Exception):
+    """The env cannot be bridged (unsupported spaces, missing episode limit)."""
+
+
+def _obs_kind(agent, space):
+    """(flat size, one-hot start or None, has action_mask) of an observation space."""
+    mask = False
+    if isinstance(space, spaces.Dict):
+        if "observation" not in space.spaces:
+            raise BridgeError(
+                f"agent {agent}: a Dict observation space needs an 'observation' key "
+                f"(and optionally 'action_mask'); got keys {list(space.spaces)}"
+            )
+        mask = "action_mask" in space.spaces
+        space = space.spaces["observation"]
+    if isinstance(space, spaces.Box):
+        return int(np.prod(space.shape)), None, mask
+    if isinstance(space, spaces.Discrete):
+        return int(space.n), int(space.start), mask
+    raise BridgeError(
+        f"agent {agent}: observation space {space} is not supported "
+        "(supported: Box, Discrete, Dict with 'observation' and 'action_mask')"
+    )
+
+
+def _action_kind(agent, space):
+    if isinstance(space, spaces.Discrete):
+        return int(space.n), int(space.start)
+    raise BridgeError(
+        f"agent {agent}: action space {space} is not supported; only Discrete actions are "
+        "(for MPE2 pass continuous_actions = false)"
+    )
+
+
+def _finite(x):
+    return float(np.clip(x, -BIG, BIG))
+
+
+class Bridge(ParallelEnv):
+    """Wraps a parallel env; after every reset/step the arrays `obs`, `state`, `avail`, `alive`
+    hold the padded view (dead agents: zero obs, only action 0 available)."""
+
+    metadata = {"name": "iie_bridge"}
+
+    def __init__(self, env, hook=None, episode_limit=None):
+        self.env = env
+        self.hook = hook
+        self.possible_agents = list(env.possible_agents)
+        self.agents = []
+        self.metadata = dict(getattr(env, "metadata", {}) or {})
+        self.render_mode = getattr(env, "render_mode", None)
+        self.index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.obs_kinds = [
+            _obs_kind(a, env.observation_space(a)) for a in self.possible_agents
+        ]
+        self.act_kinds = [
+            _action_kind(a, env.action_space(a)) for a in self.possible_agents
+        ]
+        n = len(self.possible_agents)
+        self.n_agents = n
+        self.obs_dim = max(k[0] for k in self.obs_kinds)
+        self.n_actions = max(k[0] for k in self.act_kinds)
+        self.episode_limit = episode_limit or getattr(env.unwrapped, "max_cycles", None)
+        if not self.episode_limit:
+            raise BridgeError(
+                "the env has no `max_cycles`; set `episode_limit` in the [env] table"
+            )
+        self.obs = np.zeros((n, self.obs_dim), np.float32)
+        self.avail = np.zeros((n, self.n_actions), np.uint8)
+        self.alive = np.zeros(n, np.uint8)
+        self.t = 0
+        self.last_obs, self.last_infos = env.reset(seed=0)
+        self.agents = list(env.agents)
+        self.state_source, self.layout = self._state_layout()
+        self.state_buf = np.zeros(sum(g["len"] for g in self.layout), np.float32)
+        self._refresh(self.last_obs, self.last_infos)
+
+    # -- spaces and layout -------------------------------------------------------------
+
+    def observation_space(self, agent):
+        return self.env.observation_space(agent)
+
+    def action_space(self, agent):
+        return self.env.action_space(agent)
+
+    def _state_layout(self):
+        if self.hook is not None:
+            return "hook", self.hook.layout()
+        try:
+            probe = np.asarray(self.env.state(), dtype=np.float32).ravel()
+        except (NotImplementedError, AttributeError):
+            probe = None
+        if probe is not None:
+            space = getattr(self.env, "state_space", None)
+            low, high = -BIG, BIG
+            if isinstance(space, spaces.Box):
+                low, high = _finite(np.min(space.low)), _finite(np.max(space.high))
+            kind = {"type": "continuous", "low": low, "high": high}
+            return "state", [{"name": "state", "len": int(probe.size), "kind": kind}]
+        groups = []
+        for a, (size, onehot, _) in zip(self.possible_agents, self.obs_kinds):
+            space = self.env.observation_space(a)
+            if isinstance(space, spaces.Dict):
+                space = space.spaces["observation"]
+            if onehot is None:
+                kind = {
+                    "type": "continuous",
+                    "low": _finite(np.min(space.low)),
+                    "high": _finite(np.max(space.high)),
+                }
+            else:
+                kind = {"type": "one_hot", "allow_none": True}
+            groups.append({"name": f"obs[{a}]", "len": self.obs_dim, "kind": kind})
+            if onehot is not None or size != self.obs_dim:
+                # padded rows: one group per agent row keeps the layout honest
+                kind_pad = {"type": "continuous", "low": 0.0, "high": 0.0}
+                groups[-1]["len"] = size
+                if size < self.obs_dim:
+                    groups.append(
+                        {"name": f"obs[{a}].pad", "len": self.obs_dim - size, "kind": kind_pad}
+                    )
+        return "obs", groups
+
+    # -- views -------------------------------------------------------------------------
+
+    def _refresh(self, obs, infos):
+        live = set(self.env.agents)
+        for i, a in enumerate(self.possible_agents):
+            row, mask = self.obs[i], self.avail[i]
+            if a not in live or a not in obs:
+                row[:] = 0.0
+                mask[:] = 0
+                mask[0] = 1
+                self.alive[i] = 0
+                continue
+            self.alive[i] = 1
+            size, onehot, has_mask = self.obs_kinds[i]
+            o = obs[a]
+            m = None
+            if has_mask:
+                m = o["action_mask"]
+            if isinstance(o, dict):
+                o = o["observation"]
+            if m is None and isinstance(infos.get(a), dict):
+                m = infos[a].get("action_mask")
+            if onehot is None:
+                flat = np.asarray(o, dtype=np.float32).ravel()
+                row[: flat.size] = flat
+                row[flat.size :] = 0.0
+            else:
+                row[:] = 0.0
+                row[int(o) - onehot] = 1.0
+            n_i = self.act_kinds[i][0]
+            if m is None:
+                mask[:n_i] = 1
+            else:
+                mask[:n_i] = np.asarray(m, dtype=np.uint8).ravel()[:n_i] != 0
+            mask[n_i:] = 0
+        if self.state_source == "hook":
+            self.hook.get_state(self.state_buf)
+        elif self.state_source == "state":
+            self.state_buf[:] = np.asarray(self.env.state(), dtype=np.float32).ravel()
+        else:
+            self.state_buf[:] = self.obs.ravel()
+
+    # -- the parallel API --------------------------------------------------------------
+
+    def reset(self, seed=None, options=None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self.agents = list(self.env.agents)
+        self.t = 0
+        self._refresh(obs, infos)
+        return obs, infos
+
+    def step(self, actions):
+        obs, rewards, terms, truncs, infos = self.env.step(actions)
+        self.agents = list(self.env.agents)
+        self.t += 1
+        self.last_rewards, self.last_terms, self.last_infos = rewards, terms, infos
+        self._refresh(obs, infos)
+        return obs, rewards, terms, truncs, infos
+
+    def state(self):
+        return self.state_buf.copy()
+
+    def close(self):
+        self.env.close()
+
+    # -- what the worker needs ---------------------------------------------------------
+
+    def step_indices(self, action_ids):
+        """Steps with one action index per possible agent; dead agents' entries are ignored.
+        Returns (team reward, terminated, truncated, won)."""
+        actions = {}
+        for a in self.env.agents:
+            i = self.index[a]
+            actions[a] = int(action_ids[i]) + self.act_kinds[i][1]
+        _, rewards, terms, truncs, infos = self.step(actions)
+        reward = float(sum(rewards.values()))
+        won = any(
+            isinstance(v, dict) and bool(v.get("won") or v.get("battle_won"))
+            for v in infos.values()
+        )
+        ended = not self.env.agents
+        terminated = ended and any(bool(v) for v in terms.values())
+        truncated = ended and not terminated
+        return reward, terminated, truncated, won
+
+    def reset_to(self, values, timestep, seed):
+        if self.hook is None:
+            raise BridgeError("this env has no reset_to hook")
+        self.env.reset(seed=seed)
+        self.hook.set_state(np.asarray(values, dtype=np.float64), timestep)
+        self.agents = list(self.env.agents)
+        self.t = timestep
+        raw = self.env.unwrapped
+        obs = {a: raw.observe(a) for a in self.env.agents}
+        infos = {a: {} for a in self.env.agents}
+        self._refresh(obs, infos)
+        return obs, infos
+
+    def spec(self, name):
+        return {
+            "name": name,
+            "agents": self.possible_agents,
+            "n_agents": self.n_agents,
+            "obs_dim": self.obs_dim,
+            "n_actions": self.n_actions,
+            "state_dim": int(self.state_buf.size),
+            "episode_limit": int(self.episode_limit),
+            "layout": self.layout,
+            "reset_to": None if self.hook is None else self.hook.support(),
+            "return_bounds": None if self.hook is None else self.hook.return_bounds(),
+        }

@@ -1,0 +1,385 @@
+//! The runtime env: a [`ResettableMultiAgentEnv`] whose dynamics run in the worker.
+
+use std::time::Duration;
+
+use serde::Deserialize;
+
+use iie_framework::encoder::{LayoutEncoder, ResetTarget, StateResetEncoder};
+use iie_framework::env::{
+    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
+};
+use iie_framework::error::{Error, Result};
+use iie_framework::spec::{EnvSpec, FeatureKind, StateLayout};
+
+use crate::config::PettingZooConfig;
+use crate::error::PettingZooError;
+use crate::protocol::{self, tag, ObsLayout};
+use crate::worker::Worker;
+
+/// The spec as the worker reports it.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorkerSpec {
+    name: String,
+    agents: Vec<String>,
+    n_agents: usize,
+    obs_dim: usize,
+    n_actions: usize,
+    state_dim: usize,
+    episode_limit: usize,
+    layout: Vec<WorkerGroup>,
+    reset_to: Option<WorkerResetTo>,
+    return_bounds: Option<(f32, f32)>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorkerGroup {
+    name: String,
+    len: usize,
+    kind: FeatureKind,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorkerResetTo {
+    kind: String,
+    tolerance: f32,
+    deterministic: bool,
+}
+
+/// What `parallel_api_test` said, for the raw env and for the worker's bridge around it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct ApiTestReport {
+    pub env: ApiTestRun,
+    pub bridge: ApiTestRun,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct ApiTestRun {
+    /// What the test printed ("Passed Parallel API test").
+    pub output: String,
+    /// Warnings raised from PettingZoo's code while it ran.
+    pub warnings: Vec<String>,
+}
+
+/// The plain-Python baseline: the same env stepped in a Python loop inside the worker.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+pub struct PlainLoop {
+    pub steps: u64,
+    pub seconds: f64,
+    pub episodes: u64,
+}
+
+/// A PettingZoo parallel env running in a worker process.
+#[derive(Debug)]
+pub struct PettingZooEnv {
+    worker: Worker,
+    spec: EnvSpec,
+    agents: Vec<String>,
+    frame: ObsLayout,
+    caps: Capabilities,
+    encoder: Option<LayoutEncoder>,
+    obs: Vec<f32>,
+    state: Vec<f32>,
+    avail: Vec<bool>,
+    alive: Vec<bool>,
+    t: usize,
+    seed: u64,
+    started: bool,
+    done: bool,
+}
+
+impl PettingZooEnv {
+    /// Starts the worker, imports the env's module and builds the env.
+    pub fn new(config: &PettingZooConfig) -> Result<Self, PettingZooError> {
+        config.validate()?;
+        let python = config.resolve_python()?;
+        let script = config.resolve_worker()?;
+        let mut worker =
+            Worker::spawn(&python, &script, Duration::from_secs_f64(config.timeout_s))?;
+        let init = serde_json::json!({
+            "env": config.env,
+            "kwargs": config.kwargs,
+            "sys_path": config.resolve_sys_path(),
+            "episode_limit": config.episode_limit,
+        });
+        protocol::begin(&mut worker.tx, tag::INIT);
+        worker.tx.extend_from_slice(init.to_string().as_bytes());
+        let reply = match worker.call("init") {
+            Ok((tag::JSON, body)) => serde_json::from_slice::<WorkerSpec>(body)
+                .map_err(|e| format!("the spec is not the expected JSON ({e})")),
+            Ok((other, _)) => Err(format!("reply tag {other} to init")),
+            // A failed import or constructor leaves nothing to drive: stop the worker.
+            Err(e) if !e.is_fatal() => return Err(worker.fail(e)),
+            Err(e) => return Err(e),
+        };
+        let ws = reply
+            .map_err(|reason| worker.fail(PettingZooError::Protocol { op: "init", reason }))?;
+        Self::from_spec(worker, ws, config)
+    }
+
+    fn from_spec(
+        mut worker: Worker,
+        ws: WorkerSpec,
+        config: &PettingZooConfig,
+    ) -> Result<Self, PettingZooError> {
+        let mut layout = StateLayout::new();
+        for g in &ws.layout {
+            layout.push(g.name.clone(), g.len, g.kind);
+        }
+        let n = ws.n_agents;
+        let limit = ws.episode_limit;
+        let spec = EnvSpec {
+            name: format!("pettingzoo/{}", ws.name),
+            n_agents: n,
+            obs_dim: ws.obs_dim,
+            state_dim: ws.state_dim,
+            n_actions: ws.n_actions,
+            episode_limit: limit,
+            // Finished agents are padded: the framework's no-op is action 0, never sent.
+            noop_action: Some(0),
+            return_bounds: config
+                .return_bounds
+                .or(ws.return_bounds)
+                .unwrap_or((-((limit * n) as f32), (limit * n) as f32)),
+            state_layout: layout.clone(),
+        };
+        if let Err(reason) = spec.validate().and_then(|()| {
+            if ws.agents.len() == n {
+                Ok(())
+            } else {
+                Err(format!("{} agent names for {n} agents", ws.agents.len()))
+            }
+        }) {
+            return Err(worker.fail(PettingZooError::Protocol {
+                op: "init",
+                reason: format!("inconsistent spec: {reason}"),
+            }));
+        }
+        let reset_to = match &ws.reset_to {
+            None => ResetToSupport::Unsupported,
+            Some(r) if r.kind == "exact" => ResetToSupport::Exact {
+                tolerance: r.tolerance,
+            },
+            Some(r) => ResetToSupport::Approximate {
+                tolerance: r.tolerance,
+            },
+        };
+        let caps = Capabilities {
+            reset_to,
+            deterministic_transitions: ws.reset_to.as_ref().is_some_and(|r| r.deterministic),
+            render: false,
+        };
+        let frame = ObsLayout {
+            n_agents: n,
+            obs_dim: ws.obs_dim,
+            state_dim: ws.state_dim,
+            n_actions: ws.n_actions,
+        };
+        Ok(Self {
+            worker,
+            encoder: ws.reset_to.as_ref().map(|_| LayoutEncoder::new(layout)),
+            obs: vec![0.0; n * ws.obs_dim],
+            state: vec![0.0; ws.state_dim],
+            avail: vec![false; n * ws.n_actions],
+            alive: vec![false; n],
+            agents: ws.agents,
+            spec,
+            frame,
+            caps,
+            t: 0,
+            seed: 0,
+            started: false,
+            done: false,
+        })
+    }
+
+    /// PettingZoo's agent names, in the framework's agent order.
+    pub fn agent_names(&self) -> &[String] {
+        &self.agents
+    }
+
+    /// The worker's process id.
+    pub fn worker_pid(&self) -> u32 {
+        self.worker.pid()
+    }
+
+    /// Whether a fault stopped (and reaped) the worker.
+    pub fn worker_stopped(&self) -> bool {
+        self.worker.is_stopped()
+    }
+
+    /// The tail of the worker's stderr (the env's own prints and warnings go there).
+    pub fn worker_stderr(&self) -> String {
+        self.worker.stderr()
+    }
+
+    /// Runs PettingZoo's `parallel_api_test` inside the worker on fresh instances of the env.
+    pub fn parallel_api_test(&mut self, cycles: u32) -> Result<ApiTestReport, PettingZooError> {
+        protocol::begin(&mut self.worker.tx, tag::API_TEST);
+        self.worker.tx.extend_from_slice(&cycles.to_le_bytes());
+        self.json("parallel_api_test")
+    }
+
+    /// Steps a fresh instance of the env `steps` times in a plain Python loop (the baseline).
+    pub fn plain_python_loop(
+        &mut self,
+        steps: u32,
+        seed: u64,
+    ) -> Result<PlainLoop, PettingZooError> {
+        protocol::begin(&mut self.worker.tx, tag::BENCH);
+        self.worker.tx.extend_from_slice(&steps.to_le_bytes());
+        self.worker.tx.extend_from_slice(&seed.to_le_bytes());
+        self.json("plain_python_loop")
+    }
+
+    fn json<T: for<'de> Deserialize<'de>>(
+        &mut self,
+        op: &'static str,
+    ) -> Result<T, PettingZooError> {
+        let parsed = match self.worker.call(op)? {
+            (tag::JSON, body) => serde_json::from_slice(body).map_err(|e| e.to_string()),
+            (other, _) => Err(format!("reply tag {other}, expected J")),
+        };
+        parsed.map_err(|reason| self.worker.fail(PettingZooError::Protocol { op, reason }))
+    }
+
+    /// Sends the request in `worker.tx` and loads the `O` reply into the views.
+    fn exchange(&mut self, op: &'static str) -> Result<protocol::ObsHeader, PettingZooError> {
+        let decoded = match self.worker.call(op) {
+            Ok((tag::OBS, body)) => self.frame.decode(
+                body,
+                &mut self.obs,
+                &mut self.state,
+                &mut self.alive,
+                &mut self.avail,
+                op,
+            ),
+            Ok((other, _)) => Err(PettingZooError::Protocol {
+                op,
+                reason: format!("reply tag {other}, expected an observation frame"),
+            }),
+            Err(e) => {
+                // A Python exception leaves the episode in an unknown state.
+                self.started = false;
+                return Err(e);
+            }
+        };
+        decoded.map_err(|e| {
+            self.started = false;
+            self.worker.fail(e)
+        })
+    }
+
+    fn all_finished(&self) -> bool {
+        !self.alive.iter().any(|&a| a)
+    }
+}
+
+impl ResettableMultiAgentEnv for PettingZooEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<()> {
+        protocol::begin(&mut self.worker.tx, tag::RESET);
+        self.worker.tx.extend_from_slice(&seed.to_le_bytes());
+        self.exchange("reset")?;
+        self.seed = seed;
+        self.t = 0;
+        self.started = true;
+        self.done = self.all_finished();
+        Ok(())
+    }
+
+    fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
+        if !self.started {
+            return Err(Error::NotReset);
+        }
+        if self.done {
+            return Err(Error::EpisodeFinished);
+        }
+        check_actions(&self.spec, &self.avail, actions)?;
+        protocol::begin(&mut self.worker.tx, tag::STEP);
+        for &a in actions {
+            // check_actions bounded a by n_actions, which came from a u32-sized space
+            self.worker.tx.extend_from_slice(&(a as u32).to_le_bytes());
+        }
+        let h = self.exchange("step")?;
+        self.t += 1;
+        // The worker reports why the last agents left; the limit is enforced here as well, for
+        // envs that would run on.
+        let terminated = h.terminated;
+        let truncated = !terminated
+            && (h.truncated || self.all_finished() || self.t >= self.spec.episode_limit);
+        self.done = terminated || truncated;
+        Ok(StepResult {
+            reward: h.reward,
+            terminated,
+            truncated,
+            won: h.won,
+            ..StepResult::default()
+        })
+    }
+
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    fn state(&self) -> &[f32] {
+        &self.state
+    }
+
+    fn avail_actions(&self) -> &[bool] {
+        &self.avail
+    }
+
+    fn timestep(&self) -> usize {
+        self.t
+    }
+
+    fn agent_alive(&self, agent: usize) -> bool {
+        self.alive.get(agent).copied().unwrap_or(false)
+    }
+
+    fn capabilities(&self) -> Capabilities {
+        self.caps
+    }
+
+    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
+        self.encoder.as_ref().map(|e| e as &dyn StateResetEncoder)
+    }
+
+    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
+        let Some(encoder) = &self.encoder else {
+            return Err(Error::ResetToUnsupported {
+                env: self.spec.name.clone(),
+            });
+        };
+        if target.timestep >= self.spec.episode_limit {
+            return Err(Error::InvalidTarget {
+                reason: format!(
+                    "timestep {} is not below episode_limit {}",
+                    target.timestep, self.spec.episode_limit
+                ),
+            });
+        }
+        // Re-projecting guards against hand-made targets that skipped the encoder.
+        let checked = encoder.decode(&target.values)?;
+        protocol::begin(&mut self.worker.tx, tag::RESET_TO);
+        let timestep = u32::try_from(target.timestep).map_err(|_| Error::InvalidTarget {
+            reason: format!("timestep {} does not fit in u32", target.timestep),
+        })?;
+        self.worker.tx.extend_from_slice(&timestep.to_le_bytes());
+        self.worker.tx.extend_from_slice(&self.seed.to_le_bytes());
+        for v in &checked.target.values {
+            self.worker.tx.extend_from_slice(&v.to_le_bytes());
+        }
+        self.exchange("reset_to")?;
+        self.t = target.timestep;
+        self.started = true;
+        self.done = self.all_finished();
+        Ok(())
+    }
+}

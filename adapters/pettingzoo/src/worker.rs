@@ -1,0 +1,324 @@
+//! The worker subprocess: spawn, framed request/reply with a deadline, and reaping.
+//!
+//! Replies are read with `poll` + `read` against a deadline, so a silent, dead or babbling
+//! worker becomes an error instead of a hang. After any fatal fault the child is killed and
+//! waited for before the error is returned.
+
+use std::collections::VecDeque;
+use std::io::{Read, Write};
+use std::os::unix::process::ExitStatusExt;
+use std::path::Path;
+use std::process::{Child, ChildStdin, ChildStdout, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use rustix::event::{poll, PollFd, PollFlags, Timespec};
+use serde::Deserialize;
+
+use crate::error::PettingZooError;
+use crate::protocol::{self, tag};
+
+/// Bytes of the worker's stderr kept for error messages.
+const STDERR_TAIL: usize = 16 * 1024;
+
+/// A running worker.
+#[derive(Debug)]
+pub struct Worker {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: ChildStdout,
+    stderr_tail: Arc<Mutex<VecDeque<u8>>>,
+    stderr_thread: Option<JoinHandle<()>>,
+    timeout: Duration,
+    /// Set once a fatal fault stopped the worker.
+    stopped: Option<String>,
+    /// The outgoing frame, reused.
+    pub(crate) tx: Vec<u8>,
+    rx: Vec<u8>,
+}
+
+#[derive(Deserialize)]
+struct PythonError {
+    #[serde(rename = "type")]
+    kind: String,
+    message: String,
+    traceback: String,
+}
+
+impl Worker {
+    pub fn spawn(python: &Path, script: &Path, timeout: Duration) -> Result<Self, PettingZooError> {
+        let mut child = Command::new(python)
+            .arg(script)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .env("PYTHONDONTWRITEBYTECODE", "1")
+            .spawn()
+            .map_err(|source| PettingZooError::Spawn {
+                python: python.display().to_string(),
+                worker: script.display().to_string(),
+                source,
+            })?;
+        let (Some(stdin), Some(stdout), Some(mut stderr)) =
+            (child.stdin.take(), child.stdout.take(), child.stderr.take())
+        else {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(PettingZooError::Spawn {
+                python: python.display().to_string(),
+                worker: script.display().to_string(),
+                source: std::io::Error::other("the child's pipes were not created"),
+            });
+        };
+        let stderr_tail = Arc::new(Mutex::new(VecDeque::with_capacity(STDERR_TAIL)));
+        let tail = Arc::clone(&stderr_tail);
+        // Drains stderr so a chatty env never blocks on a full pipe; keeps the tail.
+        let stderr_thread = std::thread::spawn(move || {
+            let mut chunk = [0u8; 4096];
+            while let Ok(n) = stderr.read(&mut chunk) {
+                if n == 0 {
+                    break;
+                }
+                if let Ok(mut t) = tail.lock() {
+                    t.extend(&chunk[..n]);
+                    let excess = t.len().saturating_sub(STDERR_TAIL);
+                    t.drain(..excess);
+                }
+            }
+        });
+        Ok(Self {
+            child,
+            stdin,
+            stdout,
+            stderr_tail,
+            stderr_thread: Some(stderr_thread),
+            timeout,
+            stopped: None,
+            tx: Vec::with_capacity(256),
+            rx: Vec::with_capacity(4096),
+        })
+    }
+
+    /// The child's process id (tests use it to check the child was reaped).
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    pub fn is_stopped(&self) -> bool {
+        self.stopped.is_some()
+    }
+
+    /// Sends the frame in `self.tx` (built with [`protocol::begin`]) and returns the reply's
+    /// tag and body. A Python exception comes back as [`PettingZooError::Python`]; every other
+    /// error stops the worker.
+    pub fn call(&mut self, op: &'static str) -> Result<(u8, &[u8]), PettingZooError> {
+        if let Some(cause) = &self.stopped {
+            return Err(PettingZooError::Stopped {
+                cause: cause.clone(),
+            });
+        }
+        protocol::finish(&mut self.tx);
+        if let Err(e) = self.send_and_receive(op) {
+            return Err(self.stop(e));
+        }
+        let tag = self.rx[0];
+        if tag == tag::ERROR {
+            let e: PythonError = match serde_json::from_slice(&self.rx[1..]) {
+                Ok(e) => e,
+                Err(e) => {
+                    let err = PettingZooError::Protocol {
+                        op,
+                        reason: format!("an error frame that is not JSON ({e})"),
+                    };
+                    return Err(self.stop(err));
+                }
+            };
+            // The worker ends itself after a malformed request; reap it.
+            let fatal = e.kind == "ProtocolError";
+            let err = PettingZooError::Python {
+                op,
+                kind: e.kind,
+                message: e.message,
+                traceback: e.traceback,
+            };
+            return Err(if fatal { self.stop(err) } else { err });
+        }
+        Ok((tag, &self.rx[1..]))
+    }
+
+    fn send_and_receive(&mut self, op: &'static str) -> Result<(), PettingZooError> {
+        match self
+            .stdin
+            .write_all(&self.tx)
+            .and_then(|()| self.stdin.flush())
+        {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                return Err(self.exited(op));
+            }
+            Err(source) => return Err(PettingZooError::Io { op, source }),
+        }
+        let deadline = Instant::now() + self.timeout;
+        let mut header = [0u8; 4];
+        self.read_exact_by(&mut header, deadline, op, true)?;
+        let len = protocol::frame_len(header, op)?;
+        let mut rx = std::mem::take(&mut self.rx);
+        rx.resize(len, 0);
+        let read = self.read_exact_by(&mut rx, deadline, op, false);
+        self.rx = rx;
+        read
+    }
+
+    /// Fills `buf` from stdout before `deadline`.
+    fn read_exact_by(
+        &mut self,
+        buf: &mut [u8],
+        deadline: Instant,
+        op: &'static str,
+        at_frame_start: bool,
+    ) -> Result<(), PettingZooError> {
+        let mut got = 0;
+        while got < buf.len() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let timespec = Timespec {
+                tv_sec: left.as_secs() as i64,
+                tv_nsec: i64::from(left.subsec_nanos()),
+            };
+            let mut fds = [PollFd::new(&self.stdout, PollFlags::IN)];
+            let ready = match poll(&mut fds, Some(&timespec)) {
+                Ok(n) => n,
+                Err(rustix::io::Errno::INTR) => continue,
+                Err(e) => {
+                    return Err(PettingZooError::Io {
+                        op,
+                        source: e.into(),
+                    })
+                }
+            };
+            if ready == 0 {
+                return Err(PettingZooError::Timeout {
+                    op,
+                    seconds: self.timeout.as_secs_f64(),
+                    stderr: String::new(),
+                });
+            }
+            match self.stdout.read(&mut buf[got..]) {
+                Ok(0) => {
+                    if at_frame_start && got == 0 {
+                        return Err(self.exited(op));
+                    }
+                    let mut e = self.exited(op);
+                    if let PettingZooError::Exited { status, .. } = &mut e {
+                        status.push_str(", in the middle of a reply");
+                    }
+                    return Err(e);
+                }
+                Ok(n) => got += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(source) => return Err(PettingZooError::Io { op, source }),
+            }
+        }
+        Ok(())
+    }
+
+    /// The worker closed its end: wait (briefly) for its status.
+    fn exited(&mut self, op: &'static str) -> PettingZooError {
+        let status = self.wait_for(Duration::from_secs(2));
+        PettingZooError::Exited {
+            op,
+            status: describe(status),
+            stderr: String::new(),
+        }
+    }
+
+    fn wait_for(&mut self, patience: Duration) -> Option<ExitStatus> {
+        let until = Instant::now() + patience;
+        loop {
+            match self.child.try_wait() {
+                Ok(Some(status)) => return Some(status),
+                Ok(None) if Instant::now() < until => std::thread::sleep(Duration::from_millis(5)),
+                _ => return None,
+            }
+        }
+    }
+
+    /// Kills and reaps the child, records why, and adds the stderr tail to `err`.
+    fn stop(&mut self, mut err: PettingZooError) -> PettingZooError {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        // The drain thread ends at EOF, which the kill guarantees (unless a grandchild holds
+        // the pipe: then give up waiting after a moment).
+        if let Some(handle) = self.stderr_thread.take() {
+            let until = Instant::now() + Duration::from_millis(500);
+            while !handle.is_finished() && Instant::now() < until {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            if handle.is_finished() {
+                let _ = handle.join();
+            }
+        }
+        let tail = self.stderr();
+        match &mut err {
+            PettingZooError::Exited { stderr, .. } | PettingZooError::Timeout { stderr, .. } => {
+                *stderr = tail;
+            }
+            PettingZooError::Protocol { reason, .. } if !tail.is_empty() => {
+                reason.push_str(&format!("; its stderr ends with:\n{tail}"));
+            }
+            _ => {}
+        }
+        self.stopped = Some(err.to_string());
+        err
+    }
+
+    /// The last bytes the worker wrote to stderr.
+    pub fn stderr(&self) -> String {
+        self.stderr_tail
+            .lock()
+            .map(|t| String::from_utf8_lossy(&t.iter().copied().collect::<Vec<u8>>()).into_owned())
+            .unwrap_or_default()
+    }
+
+    /// Stops the worker on a fault found by the caller (a reply that fails validation).
+    pub fn fail(&mut self, err: PettingZooError) -> PettingZooError {
+        self.stop(err)
+    }
+}
+
+fn describe(status: Option<ExitStatus>) -> String {
+    match status {
+        Some(s) => match (s.code(), s.signal()) {
+            (Some(code), _) => format!("exit code {code}"),
+            (None, Some(sig)) => format!("killed by signal {sig}{}", signal_name(sig)),
+            _ => s.to_string(),
+        },
+        None => "still running after closing its output; killed".into(),
+    }
+}
+
+fn signal_name(sig: i32) -> &'static str {
+    match sig {
+        6 => " (SIGABRT)",
+        9 => " (SIGKILL)",
+        11 => " (SIGSEGV)",
+        15 => " (SIGTERM)",
+        _ => "",
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        if self.stopped.is_none() {
+            protocol::begin(&mut self.tx, tag::QUIT);
+            protocol::finish(&mut self.tx);
+            let _ = self.stdin.write_all(&self.tx);
+            let _ = self.stdin.flush();
+            if self.wait_for(Duration::from_secs(1)).is_some() {
+                return;
+            }
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

@@ -1,0 +1,111 @@
+//! The framework's conformance suite against the bridge on mpe2.simple_spread_v3, and the
+//! PettingZoo API test inside the worker.
+
+#![allow(clippy::unwrap_used)] // tests may unwrap, helpers included
+
+mod common;
+
+use iie_framework::prelude::*;
+use iie_pettingzoo::prelude::*;
+
+iie_framework::conformance_tests!(
+    simple_spread_n3,
+    || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+        Ok(Box::new(PettingZooEnv::new(&common::simple_spread())?))
+    }
+);
+
+#[test]
+fn pettingzoo_parallel_api_test_passes_on_the_env_and_the_bridge() {
+    let mut env = PettingZooEnv::new(&common::simple_spread()).unwrap();
+    let report = env.parallel_api_test(200).unwrap();
+    for run in [&report.env, &report.bridge] {
+        assert!(
+            run.output.contains("Passed Parallel API test"),
+            "{report:?}"
+        );
+        assert!(run.warnings.is_empty(), "{report:?}");
+    }
+}
+
+#[test]
+fn parallel_api_test_failures_come_back_as_python_errors() {
+    // The fault env raises on its second step, inside parallel_api_test too.
+    let mut env = PettingZooEnv::new(&common::fault_env("raise", 2)).unwrap();
+    let err = env.parallel_api_test(10).unwrap_err();
+    assert!(
+        matches!(&err, PettingZooError::Python { op: "parallel_api_test", kind, .. } if kind == "ValueError"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_mpe_spec_names_its_state_and_supports_reset_to() {
+    let env = PettingZooEnv::new(&common::simple_spread()).unwrap();
+    let spec = env.spec();
+    assert_eq!(spec.name, "pettingzoo/mpe2.simple_spread_v3");
+    assert_eq!((spec.n_agents, spec.obs_dim, spec.n_actions), (3, 18, 5));
+    assert_eq!(spec.episode_limit, 25);
+    // 3 agents x (pos, vel) + 3 landmarks x pos
+    assert_eq!(spec.state_dim, 18);
+    assert!(spec.state_layout.group("agent_1.vel").is_some());
+    assert!(spec.state_layout.group("landmark[2].pos").is_some());
+    assert!(matches!(
+        env.capabilities().reset_to,
+        ResetToSupport::Exact { .. }
+    ));
+    assert_eq!(env.agent_names(), ["agent_0", "agent_1", "agent_2"]);
+}
+
+#[test]
+fn reset_to_puts_agents_where_asked() {
+    let mut env = PettingZooEnv::new(&common::simple_spread()).unwrap();
+    env.reset(3).unwrap();
+    let mut values = env.state().to_vec();
+    values[0] = 0.5; // agent_0.pos.x
+    values[1] = -0.25;
+    values[2] = 1.0; // agent_0.vel.x
+    let target = ResetTarget {
+        timestep: 10,
+        values: values.clone(),
+    };
+    env.reset_to(&target).unwrap();
+    assert_eq!(env.state(), &values[..]);
+    assert_eq!(env.timestep(), 10);
+    // obs of agent_0 is [vel, pos, ...]: the observation was recomputed, not stale
+    assert_eq!(&env.agent_obs(0)[..4], &[1.0, 0.0, 0.5, -0.25]);
+    // moving right from vel 1.0: x grows by vel*dt = 0.1 before the new velocity applies
+    env.step(&[0, 0, 0]).unwrap();
+    assert!((env.state()[0] - 0.6).abs() < 1e-6, "{:?}", env.state());
+    // the limit continues from the target's timestep: 15 more steps end the episode
+    let mut last = StepResult::default();
+    for _ in 0..14 {
+        last = env.step(&[0, 0, 0]).unwrap();
+    }
+    assert!(last.truncated && env.timestep() == 25, "{last:?}");
+    assert!(matches!(env.step(&[0, 0, 0]), Err(Error::EpisodeFinished)));
+}
+
+#[test]
+fn mpe_scenarios_with_setters_round_trip_in_python() {
+    // Every scenario iie_mpe lists: reset_to(state) reproduces observations and the next steps.
+    let python = common::simple_spread().resolve_python().unwrap();
+    let out = std::process::Command::new(python)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/python/mpe_round_trip.py"
+        ))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/python"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("simple_spread_v3 ok") && text.contains("simple_reference_v3 ok"),
+        "{text}"
+    );
+}
