@@ -1,1 +1,41 @@
-//! Built-in SMAC-like combat simulator (see issue: combat sim).
+//! `iie-combat`: a SMAC-like unit micromanagement simulator with exact reset-to-state.
+//!
+//! Units with SC2 statistics fight on maps read from TOML files (the SMAC registry and
+//! SMACv2-style procedural scenarios are built in). Observations, state, actions and rewards
+//! follow SMAC's layout and sizes; `reset_to` restores any (projected) state vector.
+
+pub mod ai;
+pub mod bench;
+pub mod config;
+pub mod encoder;
+pub mod env;
+pub mod error;
+pub mod map;
+pub mod nav;
+pub mod obs;
+pub mod policies;
+pub mod render;
+pub mod reward;
+pub mod sim;
+pub mod spawn;
+pub mod terrain;
+pub mod units;
+
+pub use config::CombatConfig;
+pub use env::CombatEnv;
+pub use error::CombatError;
+pub use map::map_names;
+pub use render::replay_html;
+
+/// The names most users need.
+pub mod prelude {
+    pub use crate::bench::bench_rows;
+    pub use crate::config::CombatConfig;
+    pub use crate::env::CombatEnv;
+    pub use crate::error::CombatError;
+    pub use crate::map::{map_names, MapSpec};
+    pub use crate::policies::{ScriptedPolicy, Tactic};
+    pub use crate::render::replay_html;
+    pub use crate::reward::RewardMode;
+    pub use crate::units::UnitKind;
+}

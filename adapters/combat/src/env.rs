@@ -1,0 +1,303 @@
+//! `CombatEnv`: the simulator behind the framework's environment trait.
+
+use std::sync::Arc;
+
+use iie_framework::encoder::{ResetTarget, StateResetEncoder};
+use iie_framework::env::{
+    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
+};
+use iie_framework::error::{Error, Result};
+use iie_framework::spec::EnvSpec;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::encoder::{apply_hidden, write_hidden, CombatEncoder, Scenario};
+use crate::map::MapSpec;
+use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, NOOP, STOP};
+use crate::reward::{RewardMode, RewardTracker, MAX_RETURN};
+use crate::sim::{Order, World, MOVE_AMOUNT};
+
+/// State round trips lose at most float rounding (hp fraction -> hp -> hp fraction).
+pub const RESET_TOLERANCE: f32 = 1e-5;
+
+#[derive(Debug, Clone)]
+pub struct CombatEnv {
+    scenario: Arc<Scenario>,
+    spec: EnvSpec,
+    encoder: CombatEncoder,
+    pub(crate) world: World,
+    reward: RewardTracker,
+    last_actions: Vec<usize>,
+    t: usize,
+    done: bool,
+    started: bool,
+    obs: Vec<f32>,
+    state: Vec<f32>,
+    avail: Vec<bool>,
+}
+
+impl CombatEnv {
+    /// `episode_limit` overrides the map's.
+    pub fn new(map: MapSpec, reward: RewardMode, episode_limit: Option<usize>) -> Result<Self> {
+        let limit = episode_limit.unwrap_or(map.episode_limit);
+        if limit == 0 {
+            return Err(Error::Config {
+                field: "episode_limit".into(),
+                reason: "must be positive".into(),
+            });
+        }
+        let scenario = Arc::new(Scenario::new(map));
+        let l = &scenario.layout;
+        let spec = EnvSpec {
+            name: format!("combat/{}", scenario.map.name),
+            n_agents: l.n_allies,
+            obs_dim: l.obs_dim,
+            state_dim: l.state_dim,
+            n_actions: l.n_actions,
+            episode_limit: limit,
+            noop_action: Some(NOOP),
+            return_bounds: (0.0, MAX_RETURN),
+            state_layout: scenario.state_layout.clone(),
+        };
+        spec.validate().map_err(|reason| Error::Config {
+            field: "map".into(),
+            reason,
+        })?;
+        let n = scenario.n_units();
+        let mut world = World::new(
+            scenario.map.terrain.clone(),
+            n,
+            l.n_allies,
+            scenario.map.ally_start,
+        );
+        world.ai_goal_follows_allies = scenario.map.is_procedural();
+        Ok(Self {
+            encoder: CombatEncoder::new(scenario.clone()),
+            reward: RewardTracker::new(reward, l.n_enemies),
+            last_actions: vec![usize::MAX; l.n_allies],
+            obs: vec![0.0; l.n_allies * l.obs_dim],
+            state: vec![0.0; l.state_dim],
+            avail: vec![false; l.n_allies * l.n_actions],
+            t: 0,
+            done: false,
+            started: false,
+            world,
+            spec,
+            scenario,
+        })
+    }
+
+    pub fn map(&self) -> &MapSpec {
+        &self.scenario.map
+    }
+
+    pub fn layout(&self) -> &Layout {
+        &self.scenario.layout
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The full state: the SMAC state followed by every hidden variable, so `reset_to`
+    /// continues exactly as this env would.
+    pub fn snapshot(&self) -> ResetTarget {
+        let mut values = self.state.clone();
+        write_hidden(
+            &self.world.units,
+            self.world.n_allies,
+            &self.reward.low_water,
+            &mut values,
+        );
+        ResetTarget {
+            timestep: self.t,
+            values,
+        }
+    }
+
+    fn refresh_views(&mut self) {
+        self.scenario.layout.write_views(
+            &self.world,
+            &self.last_actions,
+            &mut self.obs,
+            &mut self.state,
+            &mut self.avail,
+        );
+    }
+
+    fn set_orders(&mut self, actions: &[usize]) {
+        let na = self.world.n_allies;
+        for (i, &a) in actions.iter().enumerate() {
+            let u = self.world.units[i];
+            self.world.orders[i] = match a {
+                NOOP | STOP => Order::Idle,
+                2..=5 => {
+                    let (dx, dy) = MOVE_DIRS[a - 2];
+                    Order::Move {
+                        x: u.x + dx * MOVE_AMOUNT,
+                        y: u.y + dy * MOVE_AMOUNT,
+                    }
+                }
+                _ if u.kind.is_healer() => Order::Heal(a - FIRST_TARGET),
+                _ => Order::Attack(na + a - FIRST_TARGET),
+            };
+        }
+    }
+
+    fn outcome(&self) -> (bool, bool) {
+        let (allies, enemies) = self.world.fighting();
+        let terminated = allies == 0 || enemies == 0;
+        (terminated, allies > 0 && enemies == 0)
+    }
+}
+
+impl ResettableMultiAgentEnv for CombatEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<()> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let goal = crate::spawn::spawn(&self.scenario.map, &mut rng, &mut self.world.units);
+        self.world.ai_goal = goal;
+        self.world.orders.fill(Order::Idle);
+        self.world.strikes.clear();
+        self.reward.restart(&self.world, None);
+        self.last_actions.fill(usize::MAX);
+        self.t = 0;
+        self.done = false;
+        self.started = true;
+        self.refresh_views();
+        Ok(())
+    }
+
+    fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
+        if !self.started {
+            return Err(Error::NotReset);
+        }
+        if self.done {
+            return Err(Error::EpisodeFinished);
+        }
+        check_actions(&self.spec, &self.avail, actions)?;
+        self.set_orders(actions);
+        self.last_actions.copy_from_slice(actions);
+        self.world.step();
+        self.t += 1;
+        let (terminated, won) = self.outcome();
+        let truncated = !terminated && self.t >= self.spec.episode_limit;
+        self.done = terminated || truncated;
+        let (reward, _) = self.reward.step(&self.world, won);
+        self.refresh_views();
+        let mut result = StepResult {
+            reward,
+            terminated,
+            truncated,
+            won,
+            ..StepResult::default()
+        };
+        let na = self.world.n_allies;
+        let dead = |units: &[crate::sim::Unit]| units.iter().filter(|u| !u.alive).count() as f64;
+        result
+            .metrics
+            .set("dead_allies", dead(&self.world.units[..na]));
+        result
+            .metrics
+            .set("dead_enemies", dead(&self.world.units[na..]));
+        Ok(result)
+    }
+
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    fn state(&self) -> &[f32] {
+        &self.state
+    }
+
+    fn avail_actions(&self) -> &[bool] {
+        &self.avail
+    }
+
+    fn timestep(&self) -> usize {
+        self.t
+    }
+
+    fn agent_alive(&self, agent: usize) -> bool {
+        agent < self.world.n_allies && self.world.units[agent].alive
+    }
+
+    fn capabilities(&self) -> Capabilities {
+        Capabilities {
+            reset_to: ResetToSupport::Exact {
+                tolerance: RESET_TOLERANCE,
+            },
+            // The SMAC state omits enemy cooldowns, AI targets and shield timers, so the same
+            // state vector can continue differently; `snapshot()` targets carry them.
+            deterministic_transitions: false,
+            render: true,
+        }
+    }
+
+    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
+        Some(&self.encoder)
+    }
+
+    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
+        let state_dim = self.spec.state_dim;
+        let full = state_dim + self.scenario.hidden_len();
+        if target.values.len() != state_dim && target.values.len() != full {
+            return Err(Error::InvalidTarget {
+                reason: format!(
+                    "{} values; expected the state ({state_dim}) or a snapshot ({full})",
+                    target.values.len()
+                ),
+            });
+        }
+        if target.timestep >= self.spec.episode_limit {
+            return Err(Error::InvalidTarget {
+                reason: format!(
+                    "timestep {} is not below episode_limit {}",
+                    target.timestep, self.spec.episode_limit
+                ),
+            });
+        }
+        // Re-decoding guards against hand-made targets that skipped the encoder.
+        let checked = self.encoder.decode(&target.values[..state_dim])?;
+        let (mut units, last) = self.encoder.units_from_state(&checked.target.values);
+        let low_water = if target.values.len() == full {
+            let low = apply_hidden(
+                &mut units,
+                self.world.n_allies,
+                &target.values[state_dim..],
+                &self.scenario.map,
+            )
+            .map_err(|reason| Error::InvalidTarget { reason })?;
+            Some(low)
+        } else {
+            None
+        };
+        self.world.units.clear();
+        self.world.units.extend_from_slice(&units);
+        self.world.orders.fill(Order::Idle);
+        self.world.strikes.clear();
+        self.world.ai_goal = self.scenario.map.ally_start;
+        if self.world.ai_goal_follows_allies {
+            // Recomputed from the allies at the next step.
+            self.world.ai_goal = (self.scenario.map.width / 2.0, self.scenario.map.height / 2.0);
+        }
+        self.reward.restart(&self.world, low_water.as_deref());
+        self.last_actions.copy_from_slice(&last);
+        self.t = target.timestep;
+        self.started = true;
+        self.done = self.outcome().0;
+        self.refresh_views();
+        Ok(())
+    }
+
+    fn render_svg(&self) -> Option<String> {
+        if !self.started {
+            return None;
+        }
+        Some(crate::render::svg(self))
+    }
+}

@@ -1,0 +1,220 @@
+//! Scripted baselines that act from observations only (like a learned agent would): random,
+//! standing still, focus fire, and kiting for ranged-vs-melee maps.
+
+use iie_framework::runner::{sample_available, Policy};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::map::Roster;
+use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, N_MOVES, NOOP, SIGHT_RANGE, STOP};
+use crate::units::UnitKind;
+use crate::CombatEnv;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tactic {
+    /// Uniform over available actions.
+    Random,
+    /// Always `stop` (units still fire at whatever walks into range).
+    Stand,
+    /// Attack the weakest enemy in range, else close in on the nearest visible one; healers
+    /// heal the most hurt ally.
+    FocusFire,
+    /// Focus fire, but step away from melee enemies closer than `danger`.
+    Kite { danger: f32 },
+}
+
+#[derive(Debug, Clone)]
+pub struct ScriptedPolicy {
+    tactic: Tactic,
+    layout: Layout,
+    /// Kinds by slot where the map fixes them (None on procedural maps: read from obs).
+    allies: Option<Vec<UnitKind>>,
+    enemies: Option<Vec<UnitKind>>,
+    rng: ChaCha8Rng,
+}
+
+impl ScriptedPolicy {
+    pub fn new(env: &CombatEnv, tactic: Tactic, seed: u64) -> Self {
+        let (allies, enemies) = match &env.map().roster {
+            Roster::Fixed { allies, enemies } => (Some(allies.clone()), Some(enemies.clone())),
+            Roster::Procedural(_) => (None, None),
+        };
+        Self {
+            tactic,
+            layout: env.layout().clone(),
+            allies,
+            enemies,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    pub fn random(env: &CombatEnv, seed: u64) -> Self {
+        Self::new(env, Tactic::Random, seed)
+    }
+
+    pub fn focus_fire(env: &CombatEnv) -> Self {
+        Self::new(env, Tactic::FocusFire, 0)
+    }
+
+    pub fn kiting(env: &CombatEnv) -> Self {
+        Self::new(env, Tactic::Kite { danger: 3.0 }, 0)
+    }
+
+    pub fn stand(env: &CombatEnv) -> Self {
+        Self::new(env, Tactic::Stand, 0)
+    }
+
+    /// The kind a one-hot at `o[..bits]` names, if the layout has type features.
+    fn kind_from_bits(&self, o: &[f32]) -> Option<UnitKind> {
+        let bits = self.layout.types.len();
+        o[..bits]
+            .iter()
+            .position(|&v| v > 0.5)
+            .map(|k| self.layout.types[k])
+    }
+
+    fn own_kind(&self, agent: usize, o: &[f32]) -> Option<UnitKind> {
+        if let Some(a) = &self.allies {
+            return Some(a[agent]);
+        }
+        let off = self.layout.obs_own() + 1 + usize::from(self.layout.ally_shield);
+        self.kind_from_bits(&o[off..])
+    }
+
+    fn enemy_kind(&self, e: usize, o: &[f32]) -> Option<UnitKind> {
+        if let Some(en) = &self.enemies {
+            return Some(en[e]);
+        }
+        let off = self.layout.obs_enemy(e) + 5 + usize::from(self.layout.enemy_shield);
+        self.kind_from_bits(&o[off..])
+    }
+
+    fn sight(&self, kind: Option<UnitKind>) -> f32 {
+        match kind {
+            Some(k) if self.layout.smacv2 => k.stats().sight,
+            _ => SIGHT_RANGE,
+        }
+    }
+
+    fn act_one(&mut self, agent: usize, o: &[f32], mask: &[bool]) -> usize {
+        if !mask[STOP] {
+            return NOOP;
+        }
+        let danger = match self.tactic {
+            Tactic::Random => return sample_available(mask, &mut self.rng),
+            Tactic::Stand => return STOP,
+            Tactic::FocusFire => None,
+            Tactic::Kite { danger } => Some(danger),
+        };
+        let kind = self.own_kind(agent, o);
+        let sight = self.sight(kind);
+        if kind.is_some_and(UnitKind::is_healer) {
+            return self.heal(agent, o, mask, sight);
+        }
+        let l = &self.layout;
+        let enemy_shield = usize::from(l.enemy_shield);
+        let mut weakest = (f32::INFINITY, usize::MAX);
+        let mut nearest = (f32::INFINITY, 0.0, 0.0);
+        let mut threat = (f32::INFINITY, 0.0, 0.0);
+        for e in 0..l.n_enemies {
+            let f = &o[l.obs_enemy(e)..];
+            if f[4] <= 0.0 {
+                continue; // dead or out of sight: all zeros
+            }
+            let health = f[4] + if enemy_shield > 0 { f[5] } else { 0.0 };
+            if mask[FIRST_TARGET + e] && health < weakest.0 {
+                weakest = (health, e);
+            }
+            let d = f[1] * sight;
+            if d < nearest.0 {
+                nearest = (d, f[2], f[3]);
+            }
+            let melee = self.enemy_kind(e, o).is_some_and(UnitKind::is_melee);
+            if melee && d < threat.0 {
+                threat = (d, f[2], f[3]);
+            }
+        }
+        if let Some(danger) = danger {
+            if threat.0 < danger {
+                if let Some(a) = flee(mask, threat.1 * sight, threat.2 * sight) {
+                    return a;
+                }
+            }
+        }
+        if weakest.1 != usize::MAX {
+            return FIRST_TARGET + weakest.1;
+        }
+        if nearest.0.is_finite() {
+            if let Some(a) = approach(mask, nearest.1, nearest.2) {
+                return a;
+            }
+        }
+        STOP
+    }
+
+    /// Heal the most hurt ally in reach; else stay near the allies' centre.
+    fn heal(&self, agent: usize, o: &[f32], mask: &[bool], sight: f32) -> usize {
+        let l = &self.layout;
+        let mut hurt = (1.0f32, usize::MAX);
+        let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+        for j in (0..l.n_allies).filter(|&j| j != agent) {
+            let k = if j < agent { j } else { j - 1 };
+            let f = &o[l.obs_ally(k)..];
+            if f[0] <= 0.0 {
+                continue;
+            }
+            sx += f[2];
+            sy += f[3];
+            n += 1.0;
+            if j < l.n_enemies && mask[FIRST_TARGET + j] && f[4] < hurt.0 {
+                hurt = (f[4], j);
+            }
+        }
+        if hurt.1 != usize::MAX {
+            return FIRST_TARGET + hurt.1;
+        }
+        if n > 0.0 && (sx / n).hypot(sy / n) * sight > 2.0 {
+            if let Some(a) = approach(mask, sx / n, sy / n) {
+                return a;
+            }
+        }
+        STOP
+    }
+}
+
+/// The available move most aligned with (dx, dy).
+fn approach(mask: &[bool], dx: f32, dy: f32) -> Option<usize> {
+    (0..N_MOVES)
+        .filter(|&m| mask[2 + m])
+        .map(|m| (MOVE_DIRS[m].0 * dx + MOVE_DIRS[m].1 * dy, m))
+        .filter(|(score, _)| *score > 0.0)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, m)| 2 + m)
+}
+
+/// The available move that leaves the threat at (dx, dy) farthest away.
+fn flee(mask: &[bool], dx: f32, dy: f32) -> Option<usize> {
+    (0..N_MOVES)
+        .filter(|&m| mask[2 + m])
+        .map(|m| {
+            let (mx, my) = MOVE_DIRS[m];
+            ((dx - mx * 2.0).hypot(dy - my * 2.0), m)
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, m)| 2 + m)
+}
+
+impl Policy for ScriptedPolicy {
+    fn begin_episode(&mut self, _n_agents: usize) {}
+
+    fn act(&mut self, obs: &[f32], avail: &[bool], _explore: bool, actions: &mut [usize]) {
+        let (d, n) = (self.layout.obs_dim, self.layout.n_actions);
+        for (agent, a) in actions.iter_mut().enumerate() {
+            *a = self.act_one(
+                agent,
+                &obs[agent * d..(agent + 1) * d],
+                &avail[agent * n..(agent + 1) * n],
+            );
+        }
+    }
+}

@@ -1,0 +1,543 @@
+//! The battle itself: units, orders and one game tick (1/16 s). A tick decides every unit's
+//! intent from the tick's starting state, then resolves attacks and heals, then movement and
+//! unit-unit separation, then deaths, cooldowns and regeneration. Nothing here allocates.
+
+use std::sync::Arc;
+
+use crate::nav::{Mobility, NavGrid};
+use crate::terrain::Terrain;
+use crate::units::{UnitKind, UnitStats, Weapon};
+
+/// Game ticks per second.
+pub const TICKS_PER_SECOND: f32 = 16.0;
+pub const DT: f32 = 1.0 / TICKS_PER_SECOND;
+/// Ticks per environment step (SMAC's `step_mul`).
+pub const TICKS_PER_STEP: usize = 8;
+/// Distance a move action targets (SMAC's `move_amount`).
+pub const MOVE_AMOUNT: f32 = 2.0;
+/// Shields regenerate after this long without damage.
+pub const SHIELD_DELAY: f32 = 10.0;
+pub const SHIELD_REGEN: f32 = 2.0;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unit {
+    pub kind: UnitKind,
+    pub enemy: bool,
+    pub x: f32,
+    pub y: f32,
+    pub hp: f32,
+    pub shield: f32,
+    /// Seconds until the weapon is ready.
+    pub cooldown: f32,
+    pub energy: f32,
+    /// Seconds since last damaged, capped at [`SHIELD_DELAY`].
+    pub since_damage: f32,
+    /// The built-in AI's current target (-1: none).
+    pub target: i32,
+    /// Who last damaged this unit (-1: nobody).
+    pub attacker: i32,
+    pub alive: bool,
+}
+
+impl Unit {
+    pub fn new(kind: UnitKind, enemy: bool, x: f32, y: f32) -> Self {
+        let s = kind.stats();
+        Self {
+            kind,
+            enemy,
+            x,
+            y,
+            hp: s.hp,
+            shield: s.shield,
+            cooldown: 0.0,
+            energy: s.start_energy,
+            since_damage: SHIELD_DELAY,
+            target: -1,
+            attacker: -1,
+            alive: true,
+        }
+    }
+
+    /// A dead unit: zero everything, keep the kind and team.
+    pub fn dead(kind: UnitKind, enemy: bool) -> Self {
+        Self {
+            hp: 0.0,
+            shield: 0.0,
+            energy: 0.0,
+            since_damage: 0.0,
+            alive: false,
+            ..Self::new(kind, enemy, 0.0, 0.0)
+        }
+    }
+
+    #[inline]
+    pub fn stats(&self) -> &'static UnitStats {
+        self.kind.stats()
+    }
+
+    #[inline]
+    pub fn dist2(&self, other: &Unit) -> f32 {
+        let (dx, dy) = (other.x - self.x, other.y - self.y);
+        dx * dx + dy * dy
+    }
+
+    /// Centre distance below which `self` reaches `other` with a reach of `range`.
+    #[inline]
+    pub fn reach(&self, other: &Unit, range: f32) -> f32 {
+        range + self.stats().radius + other.stats().radius
+    }
+}
+
+/// What an agent was told to do this step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Order {
+    Idle,
+    Move { x: f32, y: f32 },
+    Attack(usize),
+    Heal(usize),
+}
+
+/// One unit's decision for one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Intent {
+    pub goal: Option<(f32, f32)>,
+    pub strike: i32,
+    pub heal: i32,
+}
+
+impl Intent {
+    pub const NONE: Intent = Intent {
+        goal: None,
+        strike: -1,
+        heal: -1,
+    };
+    pub fn goal(x: f32, y: f32) -> Self {
+        Self {
+            goal: Some((x, y)),
+            ..Self::NONE
+        }
+    }
+}
+
+/// An attack or heal this step, for rendering: (from, to, is_heal).
+pub type Strike = (u16, u16, bool);
+
+#[derive(Debug, Clone)]
+pub struct World {
+    /// Allies (the agents) first, then enemies.
+    pub units: Vec<Unit>,
+    pub n_allies: usize,
+    pub orders: Vec<Order>,
+    pub(crate) intents: Vec<Intent>,
+    pub terrain: Terrain,
+    nav: Option<Arc<NavGrid>>,
+    /// Where the built-in AI attack-moves to when it has no target.
+    pub ai_goal: (f32, f32),
+    /// Recompute `ai_goal` as the allies' centroid every step (procedural scenarios).
+    pub ai_goal_follows_allies: bool,
+    pub strikes: Vec<Strike>,
+}
+
+impl World {
+    pub fn new(terrain: Terrain, n_units: usize, n_allies: usize, ai_goal: (f32, f32)) -> Self {
+        let nav = (!terrain.is_open()).then(|| NavGrid::shared(&terrain));
+        Self {
+            units: Vec::with_capacity(n_units),
+            n_allies,
+            orders: vec![Order::Idle; n_units],
+            intents: vec![Intent::NONE; n_units],
+            terrain,
+            nav,
+            ai_goal,
+            ai_goal_follows_allies: false,
+            strikes: Vec::with_capacity(n_units * (TICKS_PER_STEP + 1)),
+        }
+    }
+
+    #[inline]
+    pub fn hostile(&self, a: usize, b: usize) -> bool {
+        self.units[a].enemy != self.units[b].enemy
+    }
+
+    /// The point to head for on the way to `goal` (around terrain if there is any).
+    #[inline]
+    pub(crate) fn waypoint(&self, i: usize, goal: (f32, f32)) -> (f32, f32) {
+        match &self.nav {
+            Some(nav) => {
+                let u = &self.units[i];
+                nav.waypoint(Mobility::of(u.stats()), (u.x, u.y), goal)
+            }
+            None => goal,
+        }
+    }
+
+    /// Plays one environment step (8 ticks) under the current orders.
+    pub fn step(&mut self) {
+        self.strikes.clear();
+        if self.ai_goal_follows_allies {
+            let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+            for u in self.units[..self.n_allies].iter().filter(|u| u.alive) {
+                sx += u.x;
+                sy += u.y;
+                n += 1.0;
+            }
+            if n > 0.0 {
+                self.ai_goal = (sx / n, sy / n);
+            }
+        }
+        for _ in 0..TICKS_PER_STEP {
+            self.tick();
+        }
+    }
+
+    pub fn tick(&mut self) {
+        for i in 0..self.units.len() {
+            self.intents[i] = if !self.units[i].alive {
+                Intent::NONE
+            } else if i < self.n_allies {
+                self.decide_agent(i)
+            } else {
+                crate::ai::decide(self, i)
+            };
+        }
+        for i in 0..self.units.len() {
+            let intent = self.intents[i];
+            if intent.strike >= 0 {
+                self.strike(i, intent.strike as usize);
+            } else if intent.heal >= 0 {
+                self.heal(i, intent.heal as usize);
+            }
+        }
+        for i in 0..self.units.len() {
+            if let Some(goal) = self.intents[i].goal {
+                self.move_toward(i, goal);
+            }
+        }
+        self.separate();
+        self.finish_tick();
+    }
+
+    fn decide_agent(&self, i: usize) -> Intent {
+        match self.orders[i] {
+            Order::Move { x, y } => Intent::goal(x, y),
+            Order::Attack(t) if self.units[t].alive => self.engage(i, t),
+            Order::Heal(t) if self.units[t].alive && self.units[t].hp < self.units[t].stats().hp => {
+                self.engage_heal(i, t)
+            }
+            _ => self.auto(i),
+        }
+    }
+
+    /// Attack `t`: fire when in range and ready, hold while cooling down, else close in.
+    pub(crate) fn engage(&self, i: usize, t: usize) -> Intent {
+        let (u, v) = (&self.units[i], &self.units[t]);
+        let reach = u.reach(v, u.stats().range);
+        if u.dist2(v) <= reach * reach {
+            if u.cooldown <= 0.0 {
+                Intent {
+                    strike: t as i32,
+                    ..Intent::NONE
+                }
+            } else {
+                Intent::NONE
+            }
+        } else {
+            let (x, y) = self.waypoint(i, (v.x, v.y));
+            Intent::goal(x, y)
+        }
+    }
+
+    pub(crate) fn engage_heal(&self, i: usize, t: usize) -> Intent {
+        let (u, v) = (&self.units[i], &self.units[t]);
+        let reach = u.reach(v, u.stats().range);
+        if u.dist2(v) <= reach * reach {
+            if u.energy > 0.0 {
+                Intent {
+                    heal: t as i32,
+                    ..Intent::NONE
+                }
+            } else {
+                Intent::NONE
+            }
+        } else {
+            Intent::goal(v.x, v.y)
+        }
+    }
+
+    /// Standing still: fire at the nearest hostile in range (heal the most hurt friend in
+    /// range, for healers), never move.
+    pub(crate) fn auto(&self, i: usize) -> Intent {
+        let u = &self.units[i];
+        let s = u.stats();
+        let healer = u.kind.is_healer();
+        if !healer && u.cooldown > 0.0 {
+            return Intent::NONE;
+        }
+        let mut best = (f32::INFINITY, -1i32);
+        for (j, v) in self.units.iter().enumerate() {
+            if !v.alive || j == i {
+                continue;
+            }
+            let reach = u.reach(v, s.range);
+            let d2 = u.dist2(v);
+            if d2 > reach * reach {
+                continue;
+            }
+            let score = if healer {
+                let vs = v.stats();
+                if v.enemy != u.enemy || !vs.biological || v.hp >= vs.hp || u.energy <= 0.0 {
+                    continue;
+                }
+                v.hp / vs.hp
+            } else {
+                if v.enemy == u.enemy || !s.can_hit(v.stats()) {
+                    continue;
+                }
+                d2
+            };
+            if score < best.0 {
+                best = (score, j as i32);
+            }
+        }
+        if best.1 < 0 {
+            Intent::NONE
+        } else if healer {
+            Intent {
+                heal: best.1,
+                ..Intent::NONE
+            }
+        } else {
+            Intent {
+                strike: best.1,
+                ..Intent::NONE
+            }
+        }
+    }
+
+    /// Applies one hit; shields absorb first, armor reduces what reaches hp.
+    fn hit(&mut self, from: usize, to: usize, damage: f32) {
+        let v = &mut self.units[to];
+        if !v.alive || v.hp <= 0.0 {
+            return;
+        }
+        let armor = v.stats().armor;
+        let mut rest = damage;
+        if v.shield > 0.0 {
+            let absorbed = v.shield.min(rest);
+            v.shield -= absorbed;
+            rest -= absorbed;
+        }
+        if rest > 0.0 {
+            v.hp = (v.hp - (rest - armor).max(0.5)).max(0.0);
+        }
+        v.since_damage = 0.0;
+        v.attacker = from as i32;
+    }
+
+    fn strike(&mut self, i: usize, t: usize) {
+        let u = self.units[i];
+        let s = u.stats();
+        self.strikes.push((i as u16, t as u16, false));
+        match s.weapon {
+            Weapon::Direct { attacks, .. } => {
+                let damage = s.hit_damage(self.units[t].stats());
+                for _ in 0..attacks {
+                    self.hit(i, t, damage);
+                }
+                self.units[i].cooldown = s.cooldown;
+            }
+            Weapon::Line {
+                attacks,
+                length,
+                width,
+                ..
+            } => {
+                let v = self.units[t];
+                let (dx, dy) = (v.x - u.x, v.y - u.y);
+                let len = (dx * dx + dy * dy).sqrt().max(1e-6);
+                // The beam sweeps across the line of fire, centred on the target.
+                let (px, py) = (-dy / len, dx / len);
+                for _ in 0..attacks {
+                    self.hit(i, t, s.hit_damage(v.stats()));
+                    for k in 0..self.units.len() {
+                        let w = self.units[k];
+                        if k == t || !w.alive || w.enemy == u.enemy || !s.can_hit(w.stats()) {
+                            continue;
+                        }
+                        let (wx, wy) = (w.x - v.x, w.y - v.y);
+                        let along = (wx * px + wy * py).clamp(-length / 2.0, length / 2.0);
+                        let (cx, cy) = (wx - along * px, wy - along * py);
+                        let near = width / 2.0 + w.stats().radius;
+                        if cx * cx + cy * cy <= near * near {
+                            self.hit(i, k, s.hit_damage(w.stats()));
+                        }
+                    }
+                }
+                self.units[i].cooldown = s.cooldown;
+            }
+            Weapon::Kamikaze { damage, radius } => {
+                for k in 0..self.units.len() {
+                    let w = self.units[k];
+                    if !w.alive || w.enemy == u.enemy || !s.can_hit(w.stats()) {
+                        continue;
+                    }
+                    let near = radius + w.stats().radius;
+                    if u.dist2(&w) <= near * near {
+                        self.hit(i, k, damage);
+                    }
+                }
+                self.units[i].hp = 0.0;
+            }
+            Weapon::Heal { .. } => {}
+        }
+    }
+
+    fn heal(&mut self, i: usize, t: usize) {
+        let Weapon::Heal {
+            rate,
+            hp_per_energy,
+        } = self.units[i].stats().weapon
+        else {
+            return;
+        };
+        let missing = self.units[t].stats().hp - self.units[t].hp;
+        let amount = (rate * DT).min(missing).min(self.units[i].energy * hp_per_energy);
+        if amount <= 0.0 {
+            return;
+        }
+        self.units[t].hp += amount;
+        self.units[i].energy = (self.units[i].energy - amount / hp_per_energy).max(0.0);
+        self.strikes.push((i as u16, t as u16, true));
+    }
+
+    /// Walks toward `goal` at the unit's speed, sliding along terrain it may not enter.
+    fn move_toward(&mut self, i: usize, goal: (f32, f32)) {
+        let u = self.units[i];
+        let s = u.stats();
+        if s.speed <= 0.0 {
+            return;
+        }
+        let (dx, dy) = (goal.0 - u.x, goal.1 - u.y);
+        let d = (dx * dx + dy * dy).sqrt();
+        if d < 1e-6 {
+            return;
+        }
+        let step = s.speed * DT;
+        let (nx, ny) = if d <= step {
+            goal
+        } else {
+            (u.x + dx / d * step, u.y + dy / d * step)
+        };
+        self.place(i, nx, ny);
+    }
+
+    /// Moves unit `i` to (x, y) clamped to the map, or as far along one axis as terrain allows.
+    fn place(&mut self, i: usize, x: f32, y: f32) {
+        let u = self.units[i];
+        let s = u.stats();
+        let r = s.radius;
+        let x = x.clamp(r, self.terrain.width - r);
+        let y = y.clamp(r, self.terrain.height - r);
+        let t = &self.terrain;
+        let (x, y) = if t.walkable(s, x, y) {
+            (x, y)
+        } else if t.walkable(s, x, u.y) {
+            (x, u.y)
+        } else if t.walkable(s, u.x, y) {
+            (u.x, y)
+        } else {
+            (u.x, u.y)
+        };
+        self.units[i].x = x;
+        self.units[i].y = y;
+    }
+
+    /// Pushes overlapping units of the same layer (ground or air) apart; static units stay.
+    fn separate(&mut self) {
+        let n = self.units.len();
+        for i in 0..n {
+            if !self.units[i].alive {
+                continue;
+            }
+            for j in i + 1..n {
+                let (a, b) = (self.units[i], self.units[j]);
+                if !b.alive {
+                    continue;
+                }
+                let (sa, sb) = (a.stats(), b.stats());
+                if sa.air != sb.air {
+                    continue;
+                }
+                let min = sa.radius + sb.radius;
+                let (dx, dy) = (b.x - a.x, b.y - a.y);
+                let d2 = dx * dx + dy * dy;
+                if d2 >= min * min {
+                    continue;
+                }
+                let d = d2.sqrt();
+                let (nx, ny) = if d > 1e-6 {
+                    (dx / d, dy / d)
+                } else {
+                    (1.0, 0.0)
+                };
+                let overlap = min - d;
+                let (wa, wb) = match (sa.speed > 0.0, sb.speed > 0.0) {
+                    (true, true) => (0.5, 0.5),
+                    (true, false) => (1.0, 0.0),
+                    (false, true) => (0.0, 1.0),
+                    (false, false) => continue,
+                };
+                self.place(i, a.x - nx * overlap * wa, a.y - ny * overlap * wa);
+                self.place(j, b.x + nx * overlap * wb, b.y + ny * overlap * wb);
+            }
+        }
+    }
+
+    fn finish_tick(&mut self) {
+        for u in self.units.iter_mut() {
+            if !u.alive {
+                continue;
+            }
+            if u.hp <= 0.0 {
+                *u = Unit {
+                    x: u.x,
+                    y: u.y,
+                    ..Unit::dead(u.kind, u.enemy)
+                };
+                continue;
+            }
+            let s = u.stats();
+            u.cooldown = (u.cooldown - DT).max(0.0);
+            u.since_damage = (u.since_damage + DT).min(SHIELD_DELAY);
+            if u.since_damage >= SHIELD_DELAY && u.shield < s.shield {
+                u.shield = (u.shield + SHIELD_REGEN * DT).min(s.shield);
+            }
+            if s.regen > 0.0 {
+                u.hp = (u.hp + s.regen * DT).min(s.hp);
+            }
+            if s.max_energy > 0.0 {
+                u.energy = (u.energy + s.energy_regen * DT).min(s.max_energy);
+            }
+        }
+    }
+
+    /// Live units on each side, counting a side with only healers left as beaten (SMAC).
+    pub fn fighting(&self) -> (usize, usize) {
+        let count = |units: &[Unit]| {
+            let alive = units.iter().filter(|u| u.alive).count();
+            let healers = units
+                .iter()
+                .filter(|u| u.alive && u.kind.is_healer())
+                .count();
+            if alive == healers {
+                0
+            } else {
+                alive
+            }
+        };
+        (
+            count(&self.units[..self.n_allies]),
+            count(&self.units[self.n_allies..]),
+        )
+    }
+}
