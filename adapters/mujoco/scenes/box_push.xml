@@ -1,5 +1,5 @@
-<!-- Cooperative box push: three point-mass robots (x/y slide joints, one motor per axis) push
-     a heavy box (free joint) onto the green goal. Sliding friction on the box (0.5 * 6 kg * g,
+<!-- Cooperative box push: three point-mass robots (x/y slide joints, one motor per axis) start
+     behind a heavy box (free joint) and push it onto the green goal 1.7 m ahead. Sliding friction on the box (0.5 * 6 kg * g,
      about 29 N) exceeds one robot's 20 N push: at least two robots must push together.
      Collision bits: floor 1, robots 2, box and walls 3, so robots float over the floor
      without friction but hit each other, the box and the walls. -->
@@ -22,7 +22,7 @@
     <geom name="wall_w" class="wall" pos="-2.05 0 0.2" size="0.05 2.1 0.2"/>
     <geom name="wall_n" class="wall" pos="0 2.05 0.2" size="2.1 0.05 0.2"/>
     <geom name="wall_s" class="wall" pos="0 -2.05 0.2" size="2.1 0.05 0.2"/>
-    <site name="goal" type="cylinder" pos="1.0 1.0 0.15" size="0.25 0.01" rgba="0.2 0.8 0.2 0.5"/>
+    <site name="goal" type="cylinder" pos="0.9 0 0.15" size="0.25 0.01" rgba="0.2 0.8 0.2 0.5"/>
     <body name="r0" pos="0 0 0.1">
       <joint name="r0_x" axis="1 0 0"/>
       <joint name="r0_y" axis="0 1 0"/>
@@ -40,7 +40,7 @@
     </body>
     <body name="box" pos="0 0 0.15">
       <freejoint name="box"/>
-      <geom type="box" size="0.2 0.2 0.15" mass="6" friction="0.5" contype="3" conaffinity="3" rgba="0.6 0.4 0.2 1"/>
+      <geom type="box" size="0.25 0.25 0.15" mass="6" friction="0.5" contype="3" conaffinity="3" rgba="0.6 0.4 0.2 1"/>
     </body>
   </worldbody>
   <actuator>
@@ -53,6 +53,6 @@
   </actuator>
   <keyframe>
     <!-- robots r0 r1 r2 (x y each), then the box (x y z, quaternion w x y z) -->
-    <key name="home" qpos="-1.2 -0.4  -0.4 -1.2  -1.2 -1.2  -0.4 -0.4 0.15 1 0 0 0"/>
+    <key name="home" qpos="-1.5 -0.22  -1.5 0  -1.5 0.22  -0.8 0 0.15 1 0 0 0"/>
   </keyframe>
 </mujoco>

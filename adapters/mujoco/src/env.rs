@@ -117,18 +117,24 @@ impl MujocoEnv {
             .into());
         }
         self.scene.state_map.project(&mut self.state);
-        self.write_state()
+        self.write_state(false)
     }
 
-    /// Writes `self.state` into the simulator and recomputes positions (mj_forward).
-    fn write_state(&mut self) -> Result<()> {
+    /// Writes `self.state` into the simulator and recomputes positions: with `mj_forward`
+    /// (`full`), or only `mj_kinematics`, which is all observations and rewards read; the next
+    /// `mj_step` recomputes everything else from the state either way.
+    fn write_state(&mut self, full: bool) -> Result<()> {
         for (p, s) in self.physics.iter_mut().zip(&self.state) {
             *p = f64::from(*s);
         }
         self.data
             .set_state(&self.physics, STATE_SPEC)
             .map_err(|e| MujocoError::Sim(format!("mj_setState: {e}")))?;
-        self.data.forward();
+        if full {
+            self.data.forward();
+        } else {
+            self.data.kinematics();
+        }
         self.refresh_obs();
         Ok(())
     }
@@ -276,7 +282,7 @@ impl ResettableMultiAgentEnv for MujocoEnv {
         self.data.reset();
         self.state.copy_from_slice(&checked.target.values);
         self.data.set_time(self.time_at(target.timestep));
-        self.write_state()?;
+        self.write_state(true)?;
         self.t = target.timestep;
         self.started = true;
         self.done = self.scene.reward.success(&self.data).0;

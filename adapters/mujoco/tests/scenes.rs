@@ -99,7 +99,7 @@ fn decode_rejects_nan_clamps_ranges_wraps_hinges_normalises_quaternions() {
         (quat[0] - h).abs() < 1e-6 && (quat[3] - h).abs() < 1e-6,
         "{quat:?}"
     );
-    assert_eq!(d.target.values[index(&b, "qpos.box.x")], 1.85);
+    assert_eq!(d.target.values[index(&b, "qpos.box.x")], 1.8);
     // the decoded target is a valid reset and the simulator takes the normalised quaternion
     b.reset_to(&d.target).unwrap();
     assert_eq!(b.state(), d.target.values.as_slice());
@@ -153,7 +153,7 @@ fn push(x: usize, y: usize) -> usize {
 fn one_robot_cannot_move_the_box_two_can() {
     let mut b = env("box_push");
     let box_x = |b: &MujocoEnv| b.state()[index(b, "qpos.box.x")];
-    place(&mut b, [(-0.31, 0.0), (1.5, -1.5), (-1.5, 1.5)], (0.0, 0.0));
+    place(&mut b, [(-0.36, 0.0), (1.5, -1.5), (-1.5, 1.5)], (0.0, 0.0));
     let start = box_x(&b);
     for _ in 0..20 {
         b.step(&[push(2, 1), push(1, 1), push(1, 1)]).unwrap();
@@ -180,11 +180,15 @@ fn one_robot_cannot_move_the_box_two_can() {
 #[test]
 fn pushing_the_box_onto_the_goal_wins_with_progress_and_bonus() {
     let mut b = env("box_push");
-    place(&mut b, [(0.4, 0.5), (0.5, 0.4), (-1.5, 1.5)], (0.72, 0.72));
+    place(
+        &mut b,
+        [(0.19, 0.12), (0.19, -0.12), (-1.5, 1.5)],
+        (0.55, 0.0),
+    );
     let mut total = 0.0;
     let mut last = None;
     for _ in 0..40 {
-        let r = b.step(&[push(2, 2), push(2, 2), push(1, 1)]).unwrap();
+        let r = b.step(&[push(2, 1), push(2, 1), push(1, 1)]).unwrap();
         total += r.reward;
         if r.done() {
             last = Some(r);
@@ -194,8 +198,8 @@ fn pushing_the_box_onto_the_goal_wins_with_progress_and_bonus() {
     let r = last.expect("the box should reach the goal");
     assert!(r.terminated && r.won && !r.truncated, "{r:?}");
     assert!(r.metrics.get("goal_distance").unwrap() <= 0.25);
-    // progress 10/m over at least 0.15 m, plus the bonus
-    assert!(total > 11.0, "return {total}");
+    // progress 10/m over at least 0.1 m, plus the bonus
+    assert!(total > 10.9, "return {total}");
     assert!(matches!(b.step(&[4, 4, 4]), Err(Error::EpisodeFinished)));
 }
 
