@@ -1,0 +1,247 @@
+//! The rapier2d side: movable discs (agents, prey), fixed discs (obstacles) and four walls,
+//! stepped once per env step with MPE's timestep and damping.
+//!
+//! The env keeps the canonical state (positions and velocities as `f32` pairs); this module
+//! writes it into rapier before each step and reads it back after. Rapier's contact solver is
+//! history dependent (warm-start impulses, contact recycling, the order in which pairs were
+//! found), so by default the world is rebuilt from the canonical state before every step: the
+//! next state is then a pure function of the current state and the actions, which is what
+//! makes `reset_to` exact. `PhysicsMode::Persistent` keeps one world (faster, not exact).
+
+use rapier2d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// MPE's timestep (s).
+pub const DT: f32 = 0.1;
+/// MPE's damping: velocity is multiplied by `1 - MPE_DAMPING` each step.
+pub const MPE_DAMPING: f32 = 0.25;
+/// Rapier's damping coefficient `c` with `1 / (1 + DT * c) = 1 - MPE_DAMPING`.
+pub const RAPIER_DAMPING: f32 = (1.0 / (1.0 - MPE_DAMPING) - 1.0) / DT;
+/// Wall thickness beyond the arena edge; thick enough that nothing tunnels through.
+const WALL_HALF_THICKNESS: f32 = 1.0;
+
+/// How actions become motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Integrator {
+    /// MPE's order: the step moves positions with the current velocity (rapier solves
+    /// contacts and damps), then the action's `accel * dt` is added and the speed capped.
+    /// Without contacts this is MPE's explicit integrator exactly (up to f32 rounding).
+    #[default]
+    Mpe,
+    /// The action is a rapier force (scaled by `1 / (1 - damping)` so the velocity recursion
+    /// matches MPE's); rapier's semi-implicit Euler moves positions with the new velocity, so
+    /// trajectories lead MPE's by one step of acceleration. The speed cap applies after the step.
+    Rapier,
+}
+
+/// Whether the rapier world is rebuilt from the canonical state before every step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PhysicsMode {
+    /// Rebuild every step: transitions depend only on the state (exact `reset_to`).
+    #[default]
+    Rebuild,
+    /// One world for the whole episode: faster, but contact warm-starting and pair order
+    /// carry hidden state, so `reset_to` is only approximate once contacts happen.
+    Persistent,
+}
+
+/// A movable disc.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disc {
+    pub radius: f32,
+    /// Speed cap applied after each step (MPE's `max_speed`).
+    pub max_speed: f32,
+    /// Whether it collides with other discs (walls always apply).
+    pub collide: bool,
+}
+
+/// The rapier world and what is needed to rebuild it.
+pub struct Physics {
+    discs: Vec<Disc>,
+    obstacle_radii: Vec<f32>,
+    arena: f32,
+    integrator: Integrator,
+    mode: PhysicsMode,
+    world: PhysicsWorld,
+    handles: Vec<RigidBodyHandle>,
+    obstacle_handles: Vec<RigidBodyHandle>,
+    params: IntegrationParameters,
+}
+
+impl std::fmt::Debug for Physics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Physics")
+            .field("discs", &self.discs)
+            .field("obstacle_radii", &self.obstacle_radii)
+            .field("arena", &self.arena)
+            .field("integrator", &self.integrator)
+            .field("mode", &self.mode)
+            .finish_non_exhaustive()
+    }
+}
+
+const GROUP_DISC: Group = Group::GROUP_1;
+const GROUP_GHOST: Group = Group::GROUP_2;
+const GROUP_STATIC: Group = Group::GROUP_3;
+
+impl Physics {
+    pub fn new(
+        discs: Vec<Disc>,
+        obstacle_radii: Vec<f32>,
+        arena: f32,
+        integrator: Integrator,
+        mode: PhysicsMode,
+    ) -> Self {
+        let mut params = IntegrationParameters {
+            dt: DT,
+            // Warm starting and contact recycling carry impulses and contact points from one
+            // step to the next: hidden state that would break exact reset.
+            warmstart_coefficient: 0.0,
+            contact_recycling: false,
+            ..IntegrationParameters::default()
+        };
+        // CCD is not needed at these speeds (at most 0.2 per step against discs of 0.05+).
+        params.max_ccd_substeps = 0;
+        Self {
+            discs,
+            obstacle_radii,
+            arena,
+            integrator,
+            mode,
+            world: PhysicsWorld::new(),
+            handles: Vec::new(),
+            obstacle_handles: Vec::new(),
+            params,
+        }
+    }
+
+    pub fn discs(&self) -> &[Disc] {
+        &self.discs
+    }
+
+    /// A fresh world holding the given state.
+    fn rebuild(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]], obstacles: &[[f32; 2]]) {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::ZERO;
+        world.integration_parameters = self.params;
+        let a = self.arena;
+        let t = WALL_HALF_THICKNESS;
+        let walls = world.insert_body(RigidBodyBuilder::fixed());
+        for (x, y, hx, hy) in [
+            (-a - t, 0.0, t, a + 2.0 * t),
+            (a + t, 0.0, t, a + 2.0 * t),
+            (0.0, -a - t, a + 2.0 * t, t),
+            (0.0, a + t, a + 2.0 * t, t),
+        ] {
+            let wall = ColliderBuilder::cuboid(hx, hy)
+                .translation(Vector::new(x, y))
+                .friction(0.0)
+                .restitution(0.0)
+                .collision_groups(InteractionGroups::new(
+                    GROUP_STATIC,
+                    GROUP_DISC | GROUP_GHOST,
+                    InteractionTestMode::And,
+                ));
+            world
+                .colliders
+                .insert_with_parent(wall, walls, &mut world.bodies);
+        }
+        self.obstacle_handles.clear();
+        for (&r, p) in self.obstacle_radii.iter().zip(obstacles) {
+            let (h, _) = world.insert(
+                RigidBodyBuilder::fixed().translation(Vector::new(p[0], p[1])),
+                ColliderBuilder::ball(r)
+                    .friction(0.0)
+                    .restitution(0.0)
+                    .collision_groups(InteractionGroups::new(
+                        GROUP_STATIC,
+                        GROUP_DISC,
+                        InteractionTestMode::And,
+                    )),
+            );
+            self.obstacle_handles.push(h);
+        }
+        self.handles.clear();
+        for (i, disc) in self.discs.iter().enumerate() {
+            let (membership, filter) = if disc.collide {
+                (GROUP_DISC, GROUP_DISC | GROUP_STATIC)
+            } else {
+                (GROUP_GHOST, GROUP_STATIC)
+            };
+            let damping = match self.integrator {
+                Integrator::Mpe | Integrator::Rapier => RAPIER_DAMPING,
+            };
+            let (h, _) = world.insert(
+                RigidBodyBuilder::dynamic()
+                    .translation(Vector::new(pos[i][0], pos[i][1]))
+                    .linvel(Vector::new(vel[i][0], vel[i][1]))
+                    .linear_damping(damping)
+                    .lock_rotations()
+                    .can_sleep(false)
+                    .additional_mass(1.0),
+                ColliderBuilder::ball(disc.radius)
+                    .density(0.0)
+                    .friction(0.0)
+                    .restitution(0.0)
+                    .collision_groups(InteractionGroups::new(
+                        membership,
+                        filter,
+                        InteractionTestMode::And,
+                    )),
+            );
+            self.handles.push(h);
+        }
+        self.world = world;
+    }
+
+    /// Puts the world into a state (the start of an episode or a `reset_to`).
+    pub fn load(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]], obstacles: &[[f32; 2]]) {
+        self.rebuild(pos, vel, obstacles);
+    }
+
+    /// One env step: `accel` per disc (MPE's `u * accel`, mass 1). Updates `pos` and `vel`.
+    pub fn step(
+        &mut self,
+        pos: &mut [[f32; 2]],
+        vel: &mut [[f32; 2]],
+        accel: &[[f32; 2]],
+        obstacles: &[[f32; 2]],
+    ) {
+        match self.mode {
+            PhysicsMode::Rebuild => self.rebuild(pos, vel, obstacles),
+            PhysicsMode::Persistent => {
+                for (i, &h) in self.handles.iter().enumerate() {
+                    let rb = &mut self.world.bodies[h];
+                    rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
+                    rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
+                }
+            }
+        }
+        if self.integrator == Integrator::Rapier {
+            let scale = 1.0 / (1.0 - MPE_DAMPING);
+            for (i, &h) in self.handles.iter().enumerate() {
+                let rb = &mut self.world.bodies[h];
+                rb.reset_forces(false);
+                rb.add_force(Vector::new(accel[i][0], accel[i][1]) * scale, true);
+            }
+        }
+        self.world.step();
+        for (i, &h) in self.handles.iter().enumerate() {
+            let rb = &self.world.bodies[h];
+            let t = rb.translation();
+            let mut v = rb.linvel();
+            if self.integrator == Integrator::Mpe {
+                v += Vector::new(accel[i][0], accel[i][1]) * DT;
+            }
+            let speed = v.length();
+            let cap = self.discs[i].max_speed;
+            if speed > cap {
+                v *= cap / speed;
+            }
+            pos[i] = [t.x, t.y];
+            vel[i] = [v.x, v.y];
+        }
+    }
+}
