@@ -80,6 +80,14 @@ class Bridge(ParallelEnv):
                 "the env has no `max_cycles`; set `episode_limit` in the [env] table"
             )
         self.obs = np.zeros((n, self.obs_dim), np.float32)
+        # rows that need no conversion: Box of the padded width, no action mask
+        self.plain = [
+            onehot is None and not has_mask and size == self.obs_dim
+            for size, onehot, has_mask in self.obs_kinds
+        ]
+        self.full_masks = [
+            np.arange(self.n_actions) < n_i for n_i, _ in self.act_kinds
+        ]
         self.avail = np.zeros((n, self.n_actions), np.uint8)
         self.alive = np.zeros(n, np.uint8)
         self.t = 0
@@ -138,18 +146,24 @@ class Bridge(ParallelEnv):
     # -- views -------------------------------------------------------------------------
 
     def _refresh(self, obs, infos):
-        live = set(self.env.agents)
+        live = self.env.agents
+        everyone = len(live) == self.n_agents
         for i, a in enumerate(self.possible_agents):
             row, mask = self.obs[i], self.avail[i]
-            if a not in live or a not in obs:
+            if not (everyone or a in live) or a not in obs:
                 row[:] = 0.0
                 mask[:] = 0
                 mask[0] = 1
                 self.alive[i] = 0
                 continue
             self.alive[i] = 1
-            size, onehot, has_mask = self.obs_kinds[i]
             o = obs[a]
+            if self.plain[i]:
+                # the common case: a full-width Box observation and no mask
+                row[:] = o
+                mask[:] = self.full_masks[i]
+                continue
+            size, onehot, has_mask = self.obs_kinds[i]
             m = None
             if has_mask:
                 m = o["action_mask"]
@@ -166,10 +180,10 @@ class Bridge(ParallelEnv):
                 row[int(o) - onehot] = 1.0
             n_i = self.act_kinds[i][0]
             if m is None:
-                mask[:n_i] = 1
+                mask[:] = self.full_masks[i]
             else:
                 mask[:n_i] = np.asarray(m, dtype=np.uint8).ravel()[:n_i] != 0
-            mask[n_i:] = 0
+                mask[n_i:] = 0
         if self.state_source == "hook":
             self.hook.get_state(self.state_buf)
         elif self.state_source == "state":
@@ -205,16 +219,14 @@ class Bridge(ParallelEnv):
     def step_indices(self, action_ids):
         """Steps with one action index per possible agent; dead agents' entries are ignored.
         Returns (team reward, terminated, truncated, won)."""
-        actions = {}
-        for a in self.env.agents:
-            i = self.index[a]
-            actions[a] = int(action_ids[i]) + self.act_kinds[i][1]
+        index, kinds = self.index, self.act_kinds
+        actions = {a: action_ids[index[a]] + kinds[index[a]][1] for a in self.env.agents}
         _, rewards, terms, truncs, infos = self.step(actions)
         reward = float(sum(rewards.values()))
-        won = any(
-            isinstance(v, dict) and bool(v.get("won") or v.get("battle_won"))
-            for v in infos.values()
-        )
+        won = False
+        for v in infos.values():
+            if v and (v.get("won") or v.get("battle_won")):
+                won = True
         ended = not self.env.agents
         terminated = ended and any(bool(v) for v in terms.values())
         truncated = ended and not terminated

@@ -109,6 +109,12 @@ class Session:
         off += b.alive.size
         self.f_avail = np.frombuffer(self.frame, np.uint8, b.avail.size, off).reshape(b.avail.shape)
         self.step_fmt = struct.Struct(f"<{self.n}I")
+        # The bridge writes straight into the frame: a reply is a header and one write.
+        for name, view in (("obs", self.f_obs), ("state_buf", self.f_state),
+                           ("alive", self.f_alive), ("avail", self.f_avail)):
+            view[...] = getattr(b, name)
+            setattr(b, name, view)
+        self.header = struct.Struct("<BxxxfI")
 
     def new_bridge(self):
         env = self.factory()
@@ -119,11 +125,7 @@ class Session:
     def send_obs(self, reward=0.0, terminated=False, truncated=False, won=False):
         b = self.bridge
         flags = int(terminated) | (int(truncated) << 1) | (int(won) << 2)
-        struct.pack_into("<BxxxfI", self.frame, 5, flags, reward, b.t)
-        self.f_obs[...] = b.obs
-        self.f_state[...] = b.state_buf
-        self.f_alive[...] = b.alive
-        self.f_avail[...] = b.avail
+        self.header.pack_into(self.frame, 5, flags, reward, b.t)
         view = memoryview(self.frame)
         while view:
             view = view[os.write(PROTOCOL_FD, view):]

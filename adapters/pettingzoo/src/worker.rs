@@ -35,7 +35,11 @@ pub struct Worker {
     stopped: Option<String>,
     /// The outgoing frame, reused.
     pub(crate) tx: Vec<u8>,
-    rx: Vec<u8>,
+    /// Incoming bytes: `inbuf[in_lo..in_hi]` unread, `inbuf[frame]` the last reply.
+    inbuf: Vec<u8>,
+    in_lo: usize,
+    in_hi: usize,
+    frame: std::ops::Range<usize>,
 }
 
 #[derive(Deserialize)]
@@ -96,7 +100,10 @@ impl Worker {
             timeout,
             stopped: None,
             tx: Vec::with_capacity(256),
-            rx: Vec::with_capacity(4096),
+            inbuf: vec![0; 64 * 1024],
+            in_lo: 0,
+            in_hi: 0,
+            frame: 0..0,
         })
     }
 
@@ -122,9 +129,11 @@ impl Worker {
         if let Err(e) = self.send_and_receive(op) {
             return Err(self.stop(e));
         }
-        let tag = self.rx[0];
+        let frame = self.frame.clone();
+        let tag = self.inbuf[frame.start];
+        let body = frame.start + 1..frame.end;
         if tag == tag::ERROR {
-            let e: PythonError = match serde_json::from_slice(&self.rx[1..]) {
+            let e: PythonError = match serde_json::from_slice(&self.inbuf[body.clone()]) {
                 Ok(e) => e,
                 Err(e) => {
                     let err = PettingZooError::Protocol {
@@ -144,10 +153,22 @@ impl Worker {
             };
             return Err(if fatal { self.stop(err) } else { err });
         }
-        Ok((tag, &self.rx[1..]))
+        Ok((tag, &self.inbuf[body]))
     }
 
+    /// Writes the request and reads one reply frame into `inbuf[frame]`.
     fn send_and_receive(&mut self, op: &'static str) -> Result<(), PettingZooError> {
+        if self.in_hi > self.in_lo {
+            return Err(PettingZooError::Protocol {
+                op,
+                reason: format!(
+                    "{} unrequested bytes arrived before the request",
+                    self.in_hi - self.in_lo
+                ),
+            });
+        }
+        self.in_lo = 0;
+        self.in_hi = 0;
         match self
             .stdin
             .write_all(&self.tx)
@@ -155,39 +176,52 @@ impl Worker {
         {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
-                return Err(self.exited(op));
+                return Err(self.exited(op, false));
             }
             Err(source) => return Err(PettingZooError::Io { op, source }),
         }
         let deadline = Instant::now() + self.timeout;
-        let mut header = [0u8; 4];
-        self.read_exact_by(&mut header, deadline, op, true)?;
+        while self.in_hi < 4 {
+            self.fill(deadline, op, 4)?;
+        }
+        let header = [self.inbuf[0], self.inbuf[1], self.inbuf[2], self.inbuf[3]];
         let len = protocol::frame_len(header, op)?;
-        let mut rx = std::mem::take(&mut self.rx);
-        rx.resize(len, 0);
-        let read = self.read_exact_by(&mut rx, deadline, op, false);
-        self.rx = rx;
-        read
+        if self.inbuf.len() < 4 + len {
+            self.inbuf.resize(4 + len, 0);
+        }
+        while self.in_hi < 4 + len {
+            self.fill(deadline, op, 4 + len)?;
+        }
+        self.frame = 4..4 + len;
+        self.in_lo = 4 + len;
+        Ok(())
     }
 
-    /// Fills `buf` from stdout before `deadline`.
-    fn read_exact_by(
+    /// One `poll` and one `read` of what the worker wrote, before `deadline`. Reads stop at
+    /// `want` once the frame's length is known, so stray extra bytes are caught at the next
+    /// request rather than mistaken for its reply.
+    fn fill(
         &mut self,
-        buf: &mut [u8],
         deadline: Instant,
         op: &'static str,
-        at_frame_start: bool,
+        want: usize,
     ) -> Result<(), PettingZooError> {
-        let mut got = 0;
-        while got < buf.len() {
+        loop {
             let left = deadline.saturating_duration_since(Instant::now());
             let timespec = Timespec {
                 tv_sec: left.as_secs() as i64,
                 tv_nsec: i64::from(left.subsec_nanos()),
             };
             let mut fds = [PollFd::new(&self.stdout, PollFlags::IN)];
-            let ready = match poll(&mut fds, Some(&timespec)) {
-                Ok(n) => n,
+            match poll(&mut fds, Some(&timespec)) {
+                Ok(0) => {
+                    return Err(PettingZooError::Timeout {
+                        op,
+                        seconds: self.timeout.as_secs_f64(),
+                        stderr: String::new(),
+                    })
+                }
+                Ok(_) => {}
                 Err(rustix::io::Errno::INTR) => continue,
                 Err(e) => {
                     return Err(PettingZooError::Io {
@@ -195,39 +229,29 @@ impl Worker {
                         source: e.into(),
                     })
                 }
-            };
-            if ready == 0 {
-                return Err(PettingZooError::Timeout {
-                    op,
-                    seconds: self.timeout.as_secs_f64(),
-                    stderr: String::new(),
-                });
             }
-            match self.stdout.read(&mut buf[got..]) {
-                Ok(0) => {
-                    if at_frame_start && got == 0 {
-                        return Err(self.exited(op));
-                    }
-                    let mut e = self.exited(op);
-                    if let PettingZooError::Exited { status, .. } = &mut e {
-                        status.push_str(", in the middle of a reply");
-                    }
-                    return Err(e);
+            let end = if want > 4 { want } else { self.inbuf.len() };
+            match self.stdout.read(&mut self.inbuf[self.in_hi..end]) {
+                Ok(0) => return Err(self.exited(op, self.in_hi > 0)),
+                Ok(n) => {
+                    self.in_hi += n;
+                    return Ok(());
                 }
-                Ok(n) => got += n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                 Err(source) => return Err(PettingZooError::Io { op, source }),
             }
         }
-        Ok(())
     }
 
     /// The worker closed its end: wait (briefly) for its status.
-    fn exited(&mut self, op: &'static str) -> PettingZooError {
-        let status = self.wait_for(Duration::from_secs(2));
+    fn exited(&mut self, op: &'static str, mid_reply: bool) -> PettingZooError {
+        let mut status = describe(self.wait_for(Duration::from_secs(2)));
+        if mid_reply {
+            status.push_str(", in the middle of a reply");
+        }
         PettingZooError::Exited {
             op,
-            status: describe(status),
+            status,
             stderr: String::new(),
         }
     }
