@@ -43,6 +43,9 @@ pub struct SceneDescription {
     #[serde(default)]
     pub reset: ResetDescription,
     pub reward: RewardDescription,
+    /// How `render_svg` draws the scene.
+    #[serde(default)]
+    pub render: crate::render::RenderDescription,
     /// Bounds of an episode's return (for return-to-go prompts).
     pub return_bounds: [f32; 2],
 }

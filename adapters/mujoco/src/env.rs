@@ -249,12 +249,16 @@ impl ResettableMultiAgentEnv for MujocoEnv {
             // solver is not warm-started, so a restored state continues bit for bit.
             reset_to: ResetToSupport::Exact { tolerance: 0.0 },
             deterministic_transitions: true,
-            render: false,
+            render: true,
         }
     }
 
     fn encoder(&self) -> Option<&dyn StateResetEncoder> {
         Some(&self.encoder)
+    }
+
+    fn render_svg(&self) -> Option<String> {
+        self.started.then(|| self.scene.renderer.svg(&self.data))
     }
 
     fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {

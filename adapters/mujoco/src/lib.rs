@@ -17,6 +17,7 @@ pub mod encoder;
 pub mod env;
 pub mod error;
 pub mod observe;
+pub mod render;
 pub mod reward;
 pub mod scene;
 pub mod state_map;

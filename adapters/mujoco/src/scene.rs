@@ -13,6 +13,7 @@ use crate::actions::ActionPlan;
 use crate::description::SceneDescription;
 use crate::error::MujocoError;
 use crate::observe::ObsItem;
+use crate::render::Renderer;
 use crate::reward::RewardPlan;
 use crate::state_map::StateMap;
 
@@ -88,6 +89,7 @@ pub struct Scene {
     pub state_map: StateMap,
     pub agents: Vec<AgentPlan>,
     pub reward: RewardPlan,
+    pub renderer: Renderer,
     /// Uniform noise half-width per qpos index.
     pub qpos_noise: Vec<f64>,
     /// Seconds per env step.
@@ -229,6 +231,7 @@ impl Scene {
         }
         let reward = RewardPlan::new(&model, &d.reward)
             .map_err(|(field, reason)| bad(&format!("reward.{field}"), reason))?;
+        let renderer = Renderer::new(&model, &d.render).map_err(|reason| bad("render", reason))?;
         let dt = model.opt().timestep * d.frame_skip as f64;
         Ok(Self {
             file,
@@ -237,6 +240,7 @@ impl Scene {
             state_map,
             agents,
             reward,
+            renderer,
             qpos_noise,
             dt,
         })

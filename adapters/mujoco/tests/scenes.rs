@@ -364,3 +364,28 @@ fn bench_rows_cover_both_scenes() {
         .iter()
         .all(|r| r.bench == "mujoco" && r.value.is_finite() && r.value > 0.0));
 }
+
+#[test]
+fn render_draws_every_robot_and_follows_the_cheetah() {
+    let mut b = env("box_push");
+    assert!(b.render_svg().is_none(), "nothing to draw before reset");
+    b.reset(0).unwrap();
+    let svg = b.render_svg().unwrap();
+    assert!(svg.starts_with("<svg") && svg.ends_with("</svg>"));
+    assert_eq!(
+        svg.matches("<circle").count(),
+        4,
+        "three robots and the goal: {svg}"
+    );
+    assert!(svg.contains("<polygon"), "box and walls");
+    let mut c = env("halfcheetah_2x3");
+    c.reset(0).unwrap();
+    let first = c.render_svg().unwrap();
+    assert!(
+        first.matches("<line").count() >= 8,
+        "floor and capsules: {first}"
+    );
+    let edited = state_with(&c, &[("qpos.rootx", 30.0)]);
+    reset_to(&mut c, &edited, 0);
+    assert_eq!(c.render_svg().unwrap(), first, "the view follows the torso");
+}
