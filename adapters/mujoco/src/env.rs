@@ -224,6 +224,9 @@ impl ResettableMultiAgentEnv for MujocoEnv {
         if outcome.distance.is_finite() {
             result.metrics.set("goal_distance", outcome.distance);
         }
+        if outcome.velocity.is_finite() {
+            result.metrics.set("forward_velocity", outcome.velocity);
+        }
         Ok(result)
     }
 

@@ -53,6 +53,8 @@ pub struct Outcome {
     pub success: bool,
     /// The success distance after the step (NaN without a success term).
     pub distance: f64,
+    /// The forward term's velocity (NaN without one).
+    pub velocity: f64,
 }
 
 impl RewardPlan {
@@ -119,8 +121,10 @@ impl RewardPlan {
     /// The outcome of a step from `before` to `data`'s current state.
     pub fn after(&self, data: &Data, before: Before, dt: f64) -> Outcome {
         let mut reward = self.per_step;
+        let mut velocity = f64::NAN;
         if let Some((adr, w)) = self.forward {
-            reward += w * (data.qpos()[adr] - before.x) / dt;
+            velocity = (data.qpos()[adr] - before.x) / dt;
+            reward += w * velocity;
         }
         if let Some((d, w)) = self.progress {
             reward += w * (before.distance - d.measure(data));
@@ -134,6 +138,7 @@ impl RewardPlan {
             reward,
             success,
             distance,
+            velocity,
         }
     }
 
