@@ -19,3 +19,10 @@ iie_framework::conformance_tests!(
     halfcheetah_2x3,
     || -> Result<Box<dyn ResettableMultiAgentEnv>> { make("halfcheetah_2x3", 40) }
 );
+
+iie_framework::conformance_tests!(
+    box_push_as_shipped,
+    || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+        Ok(Box::new(MujocoConfig::new("box_push").make()?))
+    }
+);
