@@ -1,9 +1,15 @@
-//! The built-in enemy AI: attack-move toward the allied start. A unit keeps its target until the
-//! target dies or leaves its scan range; a new target is whoever last hit it (if in scan range),
-//! else the nearest hostile it can hit, damage dealers before healers. Healers heal the most
+//! The built-in enemy AI: attack-move toward the allied start, firing at the nearest hostile in
+//! weapon range; with none in range it turns on whoever just hit it, else keeps chasing its
+//! target while the target is in scan range, else picks up the nearest hostile in acquisition
+//! range. Damage dealers before healers. Healers heal the most
 //! hurt friend in scan range, else follow the nearest fighting friend.
 
 use crate::sim::{Intent, World};
+
+/// A unit with nothing in weapon range turns on whoever hit it within this many seconds.
+pub const ANSWER_WITHIN: f32 = 1.0;
+/// How far beyond weapon range a moving unit picks up a new target.
+pub const ACQUIRE_MARGIN: f32 = 1.0;
 
 pub(crate) fn decide(world: &mut World, i: usize) -> Intent {
     let u = world.units[i];
@@ -11,22 +17,27 @@ pub(crate) fn decide(world: &mut World, i: usize) -> Intent {
     if u.kind.is_healer() {
         return decide_healer(world, i);
     }
-    let valid = |world: &World, t: i32| {
+    let in_scan = |world: &World, t: i32| {
         if t < 0 {
             return false;
         }
         let v = &world.units[t as usize];
         v.alive && v.enemy != u.enemy && s.can_hit(v.stats()) && u.dist2(v) <= s.scan * s.scan
     };
-    let mut target = u.target;
-    if !valid(world, target) {
-        target = if valid(world, u.attacker) {
+    // Like SC2's attack-move: the nearest hostile in weapon range is fired at; with none in
+    // range the unit keeps chasing its target while it is in scan range, else answers whoever
+    // hit it, else picks up the nearest hostile in acquisition range.
+    let mut target = nearest_target(world, i, true);
+    if target < 0 {
+        target = if u.since_damage < ANSWER_WITHIN && in_scan(world, u.attacker) {
             u.attacker
+        } else if in_scan(world, u.target) {
+            u.target
         } else {
-            nearest_target(world, i)
+            nearest_target(world, i, false)
         };
-        world.units[i].target = target;
     }
+    world.units[i].target = target;
     if target >= 0 {
         return world.engage(i, target as usize);
     }
@@ -40,8 +51,9 @@ pub(crate) fn decide(world: &mut World, i: usize) -> Intent {
     }
 }
 
-/// Nearest hostile within scan range that `i` can hit, healers only if nothing else is there.
-fn nearest_target(world: &World, i: usize) -> i32 {
+/// Nearest hostile within scan range (or weapon range, if `in_reach`) that `i` can hit,
+/// healers only if nothing else is there.
+fn nearest_target(world: &World, i: usize, in_reach: bool) -> i32 {
     let u = &world.units[i];
     let s = u.stats();
     let scan2 = s.scan * s.scan;
@@ -51,7 +63,16 @@ fn nearest_target(world: &World, i: usize) -> i32 {
             continue;
         }
         let d2 = u.dist2(v);
-        if d2 > scan2 {
+        let reach = u.reach(v, s.range);
+        // A moving unit acquires new targets a little beyond weapon range (SC2's acquisition
+        // range); the scan range is for keeping a chase and answering attackers.
+        let acquire = if s.speed > 0.0 {
+            (reach + ACQUIRE_MARGIN).min(s.scan)
+        } else {
+            s.scan
+        };
+        let limit = if in_reach { reach } else { acquire };
+        if d2 > scan2 || d2 > limit * limit {
             continue;
         }
         let healer = v.kind.is_healer();

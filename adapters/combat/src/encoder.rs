@@ -237,7 +237,7 @@ pub fn apply_hidden(
             (u.x, u.y) = map.terrain.nearest_walkable(s, x, y);
             u.hp = hv[2].clamp(f32::MIN_POSITIVE, s.hp);
             u.shield = hv[3].clamp(0.0, s.shield);
-            u.cooldown = hv[4].clamp(0.0, s.cooldown);
+            u.cooldown = hv[4].clamp(0.0, s.cooldown.max(crate::sim::MOVE_SETUP));
             u.energy = hv[5].clamp(0.0, s.max_energy);
             u.since_damage = hv[6].clamp(0.0, crate::sim::SHIELD_DELAY);
             u.target = index(hv[7]);

@@ -10,6 +10,13 @@ use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, N_MOVES, NOOP, SIGHT_RANGE, ST
 use crate::units::UnitKind;
 use crate::CombatEnv;
 
+/// Units below this hp fraction step back when a healthier ally can take over.
+pub const RETREAT_BELOW: f32 = 0.0;
+/// Hold position while an approaching enemy is farther than this.
+pub const HOLD_BEYOND: f32 = 6.0;
+/// A kiting unit spreads from its allies up to this distance.
+pub const SPREAD: f32 = 5.0;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Tactic {
     /// Uniform over available actions.
@@ -31,6 +38,8 @@ pub struct ScriptedPolicy {
     allies: Option<Vec<UnitKind>>,
     enemies: Option<Vec<UnitKind>>,
     rng: ChaCha8Rng,
+    /// Each agent's distance to its nearest visible enemy at the last step.
+    last_nearest: Vec<f32>,
 }
 
 impl ScriptedPolicy {
@@ -45,6 +54,7 @@ impl ScriptedPolicy {
             allies,
             enemies,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            last_nearest: vec![f32::INFINITY; env.layout().n_allies],
         }
     }
 
@@ -57,7 +67,7 @@ impl ScriptedPolicy {
     }
 
     pub fn kiting(env: &CombatEnv) -> Self {
-        Self::new(env, Tactic::Kite { danger: 3.0 }, 0)
+        Self::new(env, Tactic::Kite { danger: 2.0 }, 0)
     }
 
     pub fn stand(env: &CombatEnv) -> Self {
@@ -134,9 +144,27 @@ impl ScriptedPolicy {
                 threat = (d, f[2], f[3]);
             }
         }
+        // Close in on the nearest enemy, unless it is already coming: then hold together and
+        // let it walk into range rather than arriving one by one.
+        let coming = nearest.0 < self.last_nearest[agent] - 0.25 && nearest.0 > HOLD_BEYOND;
+        self.last_nearest[agent] = nearest.0;
+        // A hurt unit steps back out of the enemy's reach while healthier allies keep firing:
+        // the AI then has to walk or switch targets, and its damage spreads.
+        let own = &o[l.obs_own()..];
+        let own_health = own[0];
+        let healthier = (0..l.n_allies - 1).any(|k| {
+            let f = &o[l.obs_ally(k)..];
+            f[0] > 0.0 && f[4] > own_health + 0.25
+        });
+        if own_health < RETREAT_BELOW && healthier && nearest.0 < SIGHT_RANGE * 0.8 {
+            if let Some(a) = flee(mask, nearest.1 * sight, nearest.2 * sight, None) {
+                return a;
+            }
+        }
         if let Some(danger) = danger {
             if threat.0 < danger {
-                if let Some(a) = flee(mask, threat.1 * sight, threat.2 * sight) {
+                let allies = self.allies_centre(o).map(|(x, y)| (x * sight, y * sight));
+                if let Some(a) = flee(mask, threat.1 * sight, threat.2 * sight, allies) {
                     return a;
                 }
             }
@@ -144,12 +172,27 @@ impl ScriptedPolicy {
         if weakest.1 != usize::MAX {
             return FIRST_TARGET + weakest.1;
         }
-        if nearest.0.is_finite() {
+        if nearest.0.is_finite() && !coming {
             if let Some(a) = approach(mask, nearest.1, nearest.2) {
                 return a;
             }
         }
         STOP
+    }
+
+    /// Mean relative position (in sight units) of the visible allies.
+    fn allies_centre(&self, o: &[f32]) -> Option<(f32, f32)> {
+        let l = &self.layout;
+        let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+        for k in 0..l.n_allies - 1 {
+            let f = &o[l.obs_ally(k)..];
+            if f[0] > 0.0 {
+                sx += f[2];
+                sy += f[3];
+                n += 1.0;
+            }
+        }
+        (n > 0.0).then(|| (sx / n, sy / n))
     }
 
     /// Heal the most hurt ally in reach; else stay near the allies' centre.
@@ -192,20 +235,25 @@ fn approach(mask: &[bool], dx: f32, dy: f32) -> Option<usize> {
         .map(|(_, m)| 2 + m)
 }
 
-/// The available move that leaves the threat at (dx, dy) farthest away.
-fn flee(mask: &[bool], dx: f32, dy: f32) -> Option<usize> {
+/// The available move that leaves the threat at (dx, dy) farthest away and splits from the
+/// allies at `allies` (relative centre), so the chaser can only follow one of them.
+fn flee(mask: &[bool], dx: f32, dy: f32, allies: Option<(f32, f32)>) -> Option<usize> {
     (0..N_MOVES)
         .filter(|&m| mask[2 + m])
         .map(|m| {
             let (mx, my) = MOVE_DIRS[m];
-            ((dx - mx * 2.0).hypot(dy - my * 2.0), m)
+            let away = (dx - mx * 2.0).hypot(dy - my * 2.0);
+            let apart = allies.map_or(0.0, |(ax, ay)| (ax - mx * 2.0).hypot(ay - my * 2.0));
+            (away + 0.3 * apart.min(SPREAD), m)
         })
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, m)| 2 + m)
 }
 
 impl Policy for ScriptedPolicy {
-    fn begin_episode(&mut self, _n_agents: usize) {}
+    fn begin_episode(&mut self, _n_agents: usize) {
+        self.last_nearest.fill(f32::INFINITY);
+    }
 
     fn act(&mut self, obs: &[f32], avail: &[bool], _explore: bool, actions: &mut [usize]) {
         let (d, n) = (self.layout.obs_dim, self.layout.n_actions);

@@ -18,6 +18,9 @@ pub const MOVE_AMOUNT: f32 = 2.0;
 /// Shields regenerate after this long without damage.
 pub const SHIELD_DELAY: f32 = 10.0;
 pub const SHIELD_REGEN: f32 = 2.0;
+/// A unit that walked must stand this long before it can fire (turning and weapon setup): the
+/// defender's edge, and what makes stutter-step kiting pay.
+pub const MOVE_SETUP: f32 = 2.0 * DT;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Unit {
@@ -429,6 +432,8 @@ impl World {
             (u.x + dx / d * step, u.y + dy / d * step)
         };
         self.place(i, nx, ny);
+        let u = &mut self.units[i];
+        u.cooldown = u.cooldown.max(MOVE_SETUP);
     }
 
     /// Moves unit `i` to (x, y) clamped to the map, or as far along one axis as terrain allows.
