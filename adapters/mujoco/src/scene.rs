@@ -5,7 +5,6 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use iie_framework::spec::{FeatureKind, StateLayout};
 use mujoco_rs::mujoco_c::mjtDisableBit;
 use mujoco_rs::prelude::{MjData, MjModel, MjtJoint, MjtObjBase};
 
@@ -15,7 +14,7 @@ use crate::error::MujocoError;
 use crate::observe::ObsItem;
 use crate::render::Renderer;
 use crate::reward::RewardPlan;
-use crate::state_map::StateMap;
+use crate::state_map::{build_state_map, joint_name, positional, StateMap};
 
 /// Scenes shipped with the crate, embedded so a binary needs no source tree.
 pub const BUILTIN_SCENES: &[(&str, &str, &str)] = &[
@@ -254,185 +253,6 @@ impl Scene {
             .unwrap_or(1)
     }
 }
-
-pub(crate) fn joint_name(model: &MjModel, j: usize) -> String {
-    model
-        .id_to_name(MjtObjBase::mjOBJ_JOINT, j)
-        .filter(|n| !n.is_empty())
-        .map_or_else(|| format!("joint{j}"), str::to_string)
-}
-
-fn continuous(low: f64, high: f64) -> FeatureKind {
-    FeatureKind::Continuous {
-        low: low as f32,
-        high: high as f32,
-    }
-}
-
-/// Positional coordinates that take bounds: slide/hinge 1, free 3 (xyz), ball 0.
-fn positional(kind: MjtJoint) -> usize {
-    match kind {
-        MjtJoint::mjJNT_FREE => 3,
-        MjtJoint::mjJNT_BALL => 0,
-        _ => 1,
-    }
-}
-
-fn build_state_map(
-    file: &str,
-    d: &SceneDescription,
-    model: &MjModel,
-) -> Result<StateMap, MujocoError> {
-    for name in d.joints.keys() {
-        if model.name_to_id(MjtObjBase::mjOBJ_JOINT, name).is_none() {
-            return Err(MujocoError::scene(
-                file,
-                format!("joints.{name}"),
-                "the model has no joint of that name",
-            ));
-        }
-    }
-    let mut layout = StateLayout::new();
-    let mut wrapped = Vec::new();
-    let mut quats = Vec::new();
-    let njnt = model.ffi().njnt as usize;
-    let (types, ranges, limited, stiffness) = (
-        model.jnt_type(),
-        model.jnt_range(),
-        model.jnt_limited(),
-        model.jnt_stiffness(),
-    );
-    let axes = ["x", "y", "z"];
-    for j in 0..njnt {
-        let name = joint_name(model, j);
-        let bounds = d.joints.get(&name);
-        let field = format!("joints.{name}");
-        let n_pos = positional(types[j]);
-        let explicit = match bounds.map(|b| (&b.low, &b.high)) {
-            Some((Some(low), Some(high))) => {
-                if low.len() != n_pos || high.len() != n_pos {
-                    return Err(MujocoError::scene(
-                        file,
-                        &field,
-                        format!(
-                            "low and high need {n_pos} value(s) for this joint ({} given)",
-                            low.len().max(high.len())
-                        ),
-                    ));
-                }
-                let ordered = |(l, h): (&f64, &f64)| l.is_finite() && h.is_finite() && l < h;
-                if !low.iter().zip(high).all(ordered) {
-                    return Err(MujocoError::scene(
-                        file,
-                        &field,
-                        "low must be below high (finite numbers)",
-                    ));
-                }
-                Some((low.clone(), high.clone()))
-            }
-            Some((None, None)) | None => None,
-            _ => return Err(MujocoError::scene(file, &field, "give both low and high")),
-        };
-        match types[j] {
-            MjtJoint::mjJNT_FREE | MjtJoint::mjJNT_BALL => {
-                if types[j] == MjtJoint::mjJNT_FREE {
-                    let (low, high) = explicit.ok_or_else(|| {
-                        MujocoError::scene(
-                            file,
-                            &field,
-                            "a free joint needs position bounds: low = [x, y, z], high = [x, y, z]",
-                        )
-                    })?;
-                    for k in 0..3 {
-                        layout.push(
-                            format!("qpos.{name}.{}", axes[k]),
-                            1,
-                            continuous(low[k], high[k]),
-                        );
-                    }
-                }
-                quats.push(layout.len());
-                layout.push(format!("qpos.{name}.quat"), 4, continuous(-1.0, 1.0));
-            }
-            kind => {
-                let (low, high) = match explicit {
-                    Some((l, h)) => (l[0], h[0]),
-                    None if limited[j] => (
-                        ranges[j][0] - d.limit_margin,
-                        ranges[j][1] + d.limit_margin,
-                    ),
-                    None if kind == MjtJoint::mjJNT_HINGE && stiffness[j] == 0.0 => {
-                        wrapped.push(layout.len());
-                        (-std::f64::consts::PI, std::f64::consts::PI)
-                    }
-                    None => {
-                        return Err(MujocoError::scene(
-                            file,
-                            &field,
-                            "the joint is unlimited: give its bounds as low = [..], high = [..] (they become the state layout's bounds and the simulator is kept inside them)",
-                        ))
-                    }
-                };
-                layout.push(format!("qpos.{name}"), 1, continuous(low, high));
-            }
-        }
-    }
-    for j in 0..njnt {
-        let name = joint_name(model, j);
-        let dofs = match types[j] {
-            MjtJoint::mjJNT_FREE => 6,
-            MjtJoint::mjJNT_BALL => 3,
-            _ => 1,
-        };
-        let limit = d
-            .joints
-            .get(&name)
-            .and_then(|b| b.qvel)
-            .unwrap_or(d.qvel_limit);
-        if !(limit.is_finite() && limit > 0.0) {
-            return Err(MujocoError::scene(
-                file,
-                format!("joints.{name}.qvel"),
-                "must be a positive number",
-            ));
-        }
-        layout.push(format!("qvel.{name}"), dofs, continuous(-limit, limit));
-    }
-    let (actnum, actlimited, actrange) = (
-        model.actuator_actnum(),
-        model.actuator_actlimited(),
-        model.actuator_actrange(),
-    );
-    for u in 0..model.ffi().nu as usize {
-        let n = actnum[u].max(0) as usize;
-        if n == 0 {
-            continue;
-        }
-        let name = model
-            .id_to_name(MjtObjBase::mjOBJ_ACTUATOR, u)
-            .map_or_else(|| format!("actuator{u}"), str::to_string);
-        let (low, high) = if actlimited[u] {
-            (actrange[u][0], actrange[u][1])
-        } else {
-            (-d.act_limit, d.act_limit)
-        };
-        layout.push(format!("act.{name}"), n, continuous(low, high));
-    }
-    let expected = model.state_size(STATE_SPEC_U32);
-    if layout.len() != expected {
-        return Err(MujocoError::scene(
-            file,
-            "mjcf",
-            format!(
-                "internal: layout covers {} values but mj_stateSize is {expected}",
-                layout.len()
-            ),
-        ));
-    }
-    Ok(StateMap::new(layout, wrapped, quats))
-}
-
-const STATE_SPEC_U32: u32 = crate::state_map::STATE_SPEC;
 
 fn build_qpos_noise(
     file: &str,
