@@ -53,6 +53,6 @@
   </actuator>
   <keyframe>
     <!-- robots r0 r1 r2 (x y each), then the box (x y z, quaternion w x y z) -->
-    <key name="home" qpos="-1.5 -0.22  -1.5 0  -1.5 0.22  -0.8 0 0.15 1 0 0 0"/>
+    <key name="home" qpos="-1.5 -0.26  -1.5 0  -1.5 0.26  -0.8 0 0.15 1 0 0 0"/>
   </keyframe>
 </mujoco>
