@@ -24,7 +24,11 @@ fn main() -> anyhow::Result<()> {
             wins += usize::from(ep.won);
             ret += ep.episode_return();
         }
-        println!("{map} {name}: win {:.2} return {:.2}", wins as f64 / n as f64, ret / n as f32);
+        println!(
+            "{map} {name}: win {:.2} return {:.2}",
+            wins as f64 / n as f64,
+            ret / n as f32
+        );
     }
     Ok(())
 }

@@ -38,7 +38,13 @@ fn main() -> anyhow::Result<()> {
                 )
             })
             .collect();
-        println!("t{:3} a{:?} r{:.2} {}", env.timestep(), actions, r.reward, units.join(" "));
+        println!(
+            "t{:3} a{:?} r{:.2} {}",
+            env.timestep(),
+            actions,
+            r.reward,
+            units.join(" ")
+        );
         if r.done() {
             println!("won {}", r.won);
             break;

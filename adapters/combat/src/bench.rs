@@ -46,7 +46,13 @@ pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, CombatError> {
             // Warm caches (and the terrain's navigation grid) before timing.
             steps_per_second(map, steps / 10)?;
             let value = steps_per_second(map, steps)?;
-            Ok(BenchRow::new("combat", *map, "steps_per_s", value, "steps/s"))
+            Ok(BenchRow::new(
+                "combat",
+                *map,
+                "steps_per_s",
+                value,
+                "steps/s",
+            ))
         })
         .collect()
 }

@@ -94,7 +94,14 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("sparse"), "{err}");
-        let err = CombatConfig::new("nope").build(0).err().unwrap().to_string();
-        assert!(err.contains("unknown map `nope`") && err.contains("2c_vs_64zg"), "{err}");
+        let err = CombatConfig::new("nope")
+            .build(0)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            err.contains("unknown map `nope`") && err.contains("2c_vs_64zg"),
+            "{err}"
+        );
     }
 }

@@ -76,13 +76,16 @@ impl CombatEncoder {
                 let best = type_features
                     .iter()
                     .enumerate()
-                    .fold((0, f32::NEG_INFINITY), |acc, (k, &v)| {
-                        if v > acc.1 {
-                            (k, v)
-                        } else {
-                            acc
-                        }
-                    })
+                    .fold(
+                        (0, f32::NEG_INFINITY),
+                        |acc, (k, &v)| {
+                            if v > acc.1 {
+                                (k, v)
+                            } else {
+                                acc
+                            }
+                        },
+                    )
                     .0;
                 sc.layout.types[best]
             }
@@ -117,7 +120,11 @@ impl CombatEncoder {
             let (x, y) = sc.map.terrain.nearest_walkable(s, x, y);
             let mut u = Unit::new(kind, !ally, x, y);
             u.hp = (hp_frac * s.hp).max(f32::MIN_POSITIVE);
-            u.shield = if shield_slot { v[pos + 2] * s.shield } else { 0.0 };
+            u.shield = if shield_slot {
+                v[pos + 2] * s.shield
+            } else {
+                0.0
+            };
             u.since_damage = 0.0;
             if ally {
                 let cd = v[off + 1];

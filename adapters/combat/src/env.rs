@@ -283,7 +283,10 @@ impl ResettableMultiAgentEnv for CombatEnv {
         self.world.ai_goal = self.scenario.map.ally_start;
         if self.world.ai_goal_follows_allies {
             // Recomputed from the allies at the next step.
-            self.world.ai_goal = (self.scenario.map.width / 2.0, self.scenario.map.height / 2.0);
+            self.world.ai_goal = (
+                self.scenario.map.width / 2.0,
+                self.scenario.map.height / 2.0,
+            );
         }
         self.reward.restart(&self.world, low_water.as_deref());
         self.last_actions.copy_from_slice(&last);

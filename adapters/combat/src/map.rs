@@ -202,8 +202,9 @@ impl MapSpec {
             )));
         }
         let terrain = match &file.terrain {
-            Some(text) => Terrain::parse(width, height, text)
-                .map_err(|e| err(format!("`terrain`: {e}")))?,
+            Some(text) => {
+                Terrain::parse(width, height, text).map_err(|e| err(format!("`terrain`: {e}")))?
+            }
             None => Terrain::open(width, height),
         };
         let point = |p: Option<[f32; 2]>, default: (f32, f32), field: &str| {
@@ -217,7 +218,11 @@ impl MapSpec {
             }
         };
         let ally_start = point(file.ally_start, (width * 0.28, height * 0.5), "ally_start")?;
-        let enemy_start = point(file.enemy_start, (width * 0.72, height * 0.5), "enemy_start")?;
+        let enemy_start = point(
+            file.enemy_start,
+            (width * 0.72, height * 0.5),
+            "enemy_start",
+        )?;
         let (roster, types) = match file.procedural {
             Some(p) => {
                 if !file.allies.is_empty() || !file.enemies.is_empty() {
@@ -231,7 +236,10 @@ impl MapSpec {
                     ));
                 }
                 let total: f64 = p.weights.values().sum();
-                if p.weights.values().any(|w| !(*w >= 0.0)) || !(total > 0.0) {
+                if p.weights.values().any(|w| w.is_nan() || *w < 0.0)
+                    || total.is_nan()
+                    || total <= 0.0
+                {
                     return Err(err(
                         "`procedural.weights` must be non-negative with a positive sum".into(),
                     ));
@@ -244,7 +252,9 @@ impl MapSpec {
                     )));
                 }
                 if !(0.0..=1.0).contains(&p.surround_probability) {
-                    return Err(err("`procedural.surround_probability` must be in [0, 1]".into()));
+                    return Err(err(
+                        "`procedural.surround_probability` must be in [0, 1]".into()
+                    ));
                 }
                 let types: Vec<UnitKind> = p.weights.keys().copied().collect();
                 (Roster::Procedural(p), types)
@@ -259,7 +269,7 @@ impl MapSpec {
                 let (allies, enemies) = (expand(&file.allies), expand(&file.enemies));
                 if allies.is_empty() || enemies.is_empty() {
                     return Err(err(
-                        "both `allies` and `enemies` need at least one unit".into(),
+                        "both `allies` and `enemies` need at least one unit".into()
                     ));
                 }
                 // SMAC gives type features only to maps where a team mixes unit types.
@@ -334,13 +344,25 @@ mod tests {
     #[test]
     fn unknown_map_lists_the_available_ones() {
         let err = MapSpec::load("4m", None).unwrap_err().to_string();
-        assert!(err.contains("unknown map `4m`") && err.contains("3m, 8m"), "{err}");
+        assert!(
+            err.contains("unknown map `4m`") && err.contains("3m, 8m"),
+            "{err}"
+        );
     }
 
     #[test]
     fn bad_files_name_the_file_and_field() {
-        let err = MapSpec::parse("x", "maps/x.toml", "episode_limit = 5\nallies = [{ unit = \"marin\", count = 1 }]\nenemies = []").unwrap_err().to_string();
-        assert!(err.contains("maps/x.toml") && err.contains("marine"), "{err}");
+        let err = MapSpec::parse(
+            "x",
+            "maps/x.toml",
+            "episode_limit = 5\nallies = [{ unit = \"marin\", count = 1 }]\nenemies = []",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("maps/x.toml") && err.contains("marine"),
+            "{err}"
+        );
         let err = MapSpec::parse("x", "x.toml", "episode_limit = 5\nspeed = 3").unwrap_err();
         assert!(err.to_string().contains("speed"), "{err}");
     }

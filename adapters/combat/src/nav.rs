@@ -31,11 +31,10 @@ impl Mobility {
     }
 
     fn enters(self, cell: Cell) -> bool {
-        match (self, cell) {
-            (_, Cell::Ground) | (Self::Air, _) => true,
-            (Self::CliffWalker, Cell::Cliff) => true,
-            _ => false,
-        }
+        matches!(
+            (self, cell),
+            (_, Cell::Ground) | (Self::Air, _) | (Self::CliffWalker, Cell::Cliff)
+        )
     }
 }
 
@@ -69,7 +68,12 @@ impl NavGrid {
     /// The shared grid for `terrain` (built on first use).
     pub fn shared(terrain: &Terrain) -> Arc<NavGrid> {
         static CACHE: OnceLock<Mutex<HashMap<String, Arc<NavGrid>>>> = OnceLock::new();
-        let key = format!("{}x{}\n{}", terrain.width, terrain.height, terrain.to_text());
+        let key = format!(
+            "{}x{}\n{}",
+            terrain.width,
+            terrain.height,
+            terrain.to_text()
+        );
         let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
         let mut guard = match cache.lock() {
             Ok(g) => g,
@@ -126,7 +130,10 @@ impl NavGrid {
             return to;
         }
         let (cols, rows) = (self.terrain.cols as i32, self.terrain.rows as i32);
-        let (col, row) = ((cs % self.terrain.cols) as i32, (cs / self.terrain.cols) as i32);
+        let (col, row) = (
+            (cs % self.terrain.cols) as i32,
+            (cs / self.terrain.cols) as i32,
+        );
         let mut best = (dist[cs], cs);
         for (nx, ny) in NEIGHBOURS {
             let (c, r) = (col + nx, row + ny);

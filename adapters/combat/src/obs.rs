@@ -239,11 +239,16 @@ impl Layout {
                 let attackable = !healer && mask[FIRST_TARGET + e];
                 self.write_seen(u, v, sight, attackable, self.enemy_shield, &mut o[off..]);
             }
-            let mut k = 0;
-            for j in (0..na).filter(|&j| j != i) {
+            for (k, j) in (0..na).filter(|&j| j != i).enumerate() {
                 let off = self.obs_ally(k);
-                self.write_seen(u, &world.units[j], sight, true, self.ally_shield, &mut o[off..]);
-                k += 1;
+                self.write_seen(
+                    u,
+                    &world.units[j],
+                    sight,
+                    true,
+                    self.ally_shield,
+                    &mut o[off..],
+                );
             }
             let mut off = self.obs_own();
             off += self.write_health(u, self.ally_shield, &mut o[off..]);
@@ -278,7 +283,11 @@ impl Layout {
         o[0] = v.hp / s.hp;
         let mut n = 1;
         if shield {
-            o[1] = if s.shield > 0.0 { v.shield / s.shield } else { 0.0 };
+            o[1] = if s.shield > 0.0 {
+                v.shield / s.shield
+            } else {
+                0.0
+            };
             n += 1;
         }
         if let Some(t) = self.type_index(v.kind) {
@@ -318,7 +327,11 @@ impl Layout {
             state[off + 1] = (u.y - cy) / self.height;
             off += 2;
             if (ally && self.ally_shield) || (!ally && self.enemy_shield) {
-                state[off] = if s.shield > 0.0 { u.shield / s.shield } else { 0.0 };
+                state[off] = if s.shield > 0.0 {
+                    u.shield / s.shield
+                } else {
+                    0.0
+                };
                 off += 1;
             }
             if let Some(t) = self.type_index(u.kind) {

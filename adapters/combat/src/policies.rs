@@ -6,7 +6,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::map::Roster;
-use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, N_MOVES, NOOP, SIGHT_RANGE, STOP};
+use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, NOOP, N_MOVES, SIGHT_RANGE, STOP};
 use crate::units::UnitKind;
 use crate::CombatEnv;
 

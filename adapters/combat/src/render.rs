@@ -44,7 +44,11 @@ pub fn svg(env: &CombatEnv) -> String {
     );
     let (cw, ch) = w.terrain.cell_size();
     for (col, row, cell) in w.terrain.features() {
-        let fill = if cell == Cell::Cliff { "#b9a27a" } else { "#5a5a5a" };
+        let fill = if cell == Cell::Cliff {
+            "#b9a27a"
+        } else {
+            "#5a5a5a"
+        };
         let _ = write!(
             s,
             "<rect x='{}' y='{}' width='{}' height='{}' fill='{fill}'/>",

@@ -49,7 +49,7 @@ impl RewardTracker {
             max_total += s.hp + s.shield;
             self.was_alive[e] = u.alive;
             let now = u.hp + u.shield;
-            self.low_water[e] = low_water.map_or(now, |l| l[e].max(now));
+            self.low_water[e] = low_water.map_or(now, |l| l[e].clamp(0.0, now));
         }
         self.scale = MAX_RETURN / max_total;
     }

@@ -224,7 +224,9 @@ impl World {
         match self.orders[i] {
             Order::Move { x, y } => Intent::goal(x, y),
             Order::Attack(t) if self.units[t].alive => self.engage(i, t),
-            Order::Heal(t) if self.units[t].alive && self.units[t].hp < self.units[t].stats().hp => {
+            Order::Heal(t)
+                if self.units[t].alive && self.units[t].hp < self.units[t].stats().hp =>
+            {
                 self.engage_heal(i, t)
             }
             _ => self.auto(i),
@@ -404,7 +406,9 @@ impl World {
             return;
         };
         let missing = self.units[t].stats().hp - self.units[t].hp;
-        let amount = (rate * DT).min(missing).min(self.units[i].energy * hp_per_energy);
+        let amount = (rate * DT)
+            .min(missing)
+            .min(self.units[i].energy * hp_per_energy);
         if amount <= 0.0 {
             return;
         }

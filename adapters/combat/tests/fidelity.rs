@@ -2,6 +2,8 @@
 //! almost never wins; on 2m_vs_1z kiting wins and standing still loses; a medivac keeps MMM's
 //! units alive longer.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
 use iie_combat::policies::{ScriptedPolicy, Tactic};
 use iie_combat::{CombatConfig, CombatEnv};
 use iie_framework::prelude::*;
@@ -88,5 +90,8 @@ fn a_medivac_prolongs_survival_on_mmm() {
     let without = mmm_survival(false);
     eprintln!("MMM (first death step, unit-steps alive, win rate): with medivac {with:?}, without {without:?}");
     assert!(with.0 > without.0, "first death {with:?} vs {without:?}");
-    assert!(with.1 > 1.1 * without.1, "unit-steps alive {with:?} vs {without:?}");
+    assert!(
+        with.1 > 1.1 * without.1,
+        "unit-steps alive {with:?} vs {without:?}"
+    );
 }

@@ -1,5 +1,7 @@
 //! Observation, state and action sizes match SMAC (and SMACv2 for the procedural maps).
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
 use iie_combat::prelude::*;
 use iie_framework::prelude::*;
 
@@ -37,12 +39,22 @@ const SIZES: &[(&str, usize, usize, usize, usize, usize)] = &[
 
 #[test]
 fn every_map_has_smac_sizes() {
-    assert_eq!(SIZES.len(), map_names().len(), "every built-in map is listed here");
+    assert_eq!(
+        SIZES.len(),
+        map_names().len(),
+        "every built-in map is listed here"
+    );
     for &(map, obs, state, actions, agents, limit) in SIZES {
         let env = CombatConfig::new(map).build_env().unwrap();
         let spec = env.spec();
         assert_eq!(
-            (spec.obs_dim, spec.state_dim, spec.n_actions, spec.n_agents, spec.episode_limit),
+            (
+                spec.obs_dim,
+                spec.state_dim,
+                spec.n_actions,
+                spec.n_agents,
+                spec.episode_limit
+            ),
             (obs, state, actions, agents, limit),
             "{map}"
         );
@@ -56,7 +68,10 @@ fn every_map_plays_to_the_end_with_random_actions() {
         let mut policy = RandomPolicy::new(env.spec().n_actions, 1);
         let episode = rollout(&mut env, &mut policy, 3, true).unwrap();
         let steps = episode.len();
-        assert!(steps >= 1 && steps <= env.spec().episode_limit, "{map}: {steps} steps");
+        assert!(
+            steps >= 1 && steps <= env.spec().episode_limit,
+            "{map}: {steps} steps"
+        );
         let ret = episode.episode_return();
         assert!((0.0..=20.0 + 1e-3).contains(&ret), "{map}: return {ret}");
     }

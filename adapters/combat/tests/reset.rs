@@ -1,0 +1,198 @@
+//! Exact reset: snapshots continue bit for bit, decode projects imagined states onto valid
+//! ones (types from the state on procedural maps), rewards stay within the documented bound.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use iie_combat::{CombatConfig, CombatEnv};
+use iie_framework::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn env(map: &str) -> CombatEnv {
+    CombatConfig::new(map).build_env().unwrap()
+}
+
+fn random_steps(env: &mut CombatEnv, rng: &mut ChaCha8Rng, n: usize) -> bool {
+    let mut actions = vec![0; env.spec().n_agents];
+    for _ in 0..n {
+        for (a, slot) in actions.iter_mut().enumerate() {
+            *slot = sample_available(env.agent_avail(a), rng);
+        }
+        if env.step(&actions).unwrap().done() {
+            return true;
+        }
+    }
+    false
+}
+
+#[test]
+fn snapshots_continue_exactly_on_every_mechanic() {
+    for map in [
+        "3m",
+        "MMM",
+        "2s3z",
+        "bane_vs_bane",
+        "corridor",
+        "2c_vs_64zg",
+        "zerg_5v5",
+        "protoss_10v11",
+    ] {
+        for seed in 0..3 {
+            let (mut a, mut b) = (env(map), env(map));
+            a.reset(seed).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            if random_steps(&mut a, &mut rng, 6) {
+                continue;
+            }
+            b.reset(seed + 100).unwrap();
+            b.reset_to(&a.snapshot()).unwrap();
+            assert_eq!(a.state(), b.state(), "{map}");
+            assert_eq!(a.obs(), b.obs(), "{map}");
+            let mut actions = vec![0; a.spec().n_agents];
+            for step in 0..a.spec().episode_limit {
+                for (i, slot) in actions.iter_mut().enumerate() {
+                    *slot = sample_available(a.agent_avail(i), &mut rng);
+                }
+                let (ra, rb) = (a.step(&actions).unwrap(), b.step(&actions).unwrap());
+                assert_eq!(a.state(), b.state(), "{map} seed {seed} step {step}");
+                assert_eq!(ra, rb, "{map} seed {seed} step {step}");
+                if ra.done() {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn decode_fixes_types_dead_units_and_terrain() {
+    // Fixed map: the type comes from the map, whatever the state says.
+    let mut e = env("MMM");
+    e.reset(0).unwrap();
+    let layout = e.spec().state_layout.clone();
+    let enc = e.encoder().unwrap();
+    let mut s = e.state().to_vec();
+    let ty = layout.group("ally[0].type").unwrap().range();
+    s[ty.clone()].copy_from_slice(&[0.0, 0.0, 1.0]); // ally 0 is the medivac, not a marine
+    let d = enc.decode(&s).unwrap();
+    assert_eq!(&d.target.values[ty.clone()], &e.state()[ty]);
+    assert!(d.report.snapped >= 2);
+    // A dead unit's other features are zeroed.
+    let mut s = e.state().to_vec();
+    let hp = layout.group("enemy[3].health").unwrap().start;
+    s[hp] = 0.0;
+    let d = enc.decode(&s).unwrap();
+    assert!(d.target.values[hp..hp + 6].iter().all(|&v| v == 0.0));
+    assert!(d.report.distance > 0.0);
+    // NaN is an error naming the feature; infinities clamp.
+    let mut s = e.state().to_vec();
+    s[hp] = f32::NAN;
+    let err = enc.decode(&s).unwrap_err().to_string();
+    assert!(err.contains("enemy[3].health"), "{err}");
+    s[hp] = f32::INFINITY;
+    let d = enc.decode(&s).unwrap();
+    assert_eq!(d.target.values[hp], 1.0);
+    assert_eq!(d.report.infinite, 1);
+
+    // Terrain: a zealot placed inside a blocked cell of the corridor is moved out of it.
+    let mut c = env("corridor");
+    c.reset(0).unwrap();
+    let mut s = c.state().to_vec();
+    let x = c.spec().state_layout.group("ally[0].x").unwrap().start;
+    s[x] = -0.45; // x = 1.6
+    s[x + 1] = 0.45; // y = 30.4: top-left corner, blocked
+    let d = c.encoder().unwrap().decode(&s).unwrap();
+    c.reset_to(&d.target).unwrap();
+    let u = c.world().units[0];
+    let t = &c.world().terrain;
+    assert!(t.walkable(u.stats(), u.x, u.y), "({}, {})", u.x, u.y);
+    assert!((c.state()[x] - d.target.values[x]).abs() < 1e-5);
+}
+
+#[test]
+fn procedural_types_come_from_the_state() {
+    let mut e = env("terran_5v5");
+    e.reset(3).unwrap();
+    let layout = e.spec().state_layout.clone();
+    let mut s = e.state().to_vec();
+    // Make ally 2 a medivac (types: marine, marauder, medivac) and enemy 4 a marauder.
+    let a2 = layout.group("ally[2].type").unwrap().range();
+    s[a2.clone()].copy_from_slice(&[0.1, 0.2, 0.9]);
+    let e4 = layout.group("enemy[4].type").unwrap().range();
+    s[e4.clone()].copy_from_slice(&[0.0, 0.7, 0.3]);
+    let hp = layout.group("enemy[4].health").unwrap().start;
+    s[hp] = 0.5;
+    let d = e.encoder().unwrap().decode(&s).unwrap();
+    e.reset_to(&d.target).unwrap();
+    use iie_combat::units::UnitKind;
+    assert_eq!(e.world().units[2].kind, UnitKind::Medivac);
+    let enemy = e.world().units[5 + 4];
+    assert_eq!(enemy.kind, UnitKind::Marauder);
+    assert!((enemy.hp - 62.5).abs() < 1e-3);
+    assert_eq!(&e.state()[a2], &[0.0, 0.0, 1.0]);
+}
+
+#[test]
+fn same_seed_same_battle_and_returns_are_bounded() {
+    for map in ["3m", "MMM2", "so_many_baneling", "protoss_5v5"] {
+        let mut returns = Vec::new();
+        for _ in 0..2 {
+            let mut e = env(map);
+            let mut p = RandomPolicy::new(e.spec().n_actions, 9);
+            let ep = rollout(&mut e, &mut p, 42, true).unwrap();
+            returns.push(ep.episode_return());
+        }
+        assert_eq!(returns[0], returns[1], "{map}");
+        assert!((0.0..=20.0).contains(&returns[0]), "{map}: {}", returns[0]);
+    }
+}
+
+#[test]
+fn winning_a_whole_battle_returns_twenty() {
+    // Every enemy but one dead and the last one at 1% hp right beside three marines.
+    let mut e = env("3m");
+    e.reset(0).unwrap();
+    let layout = e.spec().state_layout.clone();
+    let mut s = e.state().to_vec();
+    for k in 1..3 {
+        s[layout.group(&format!("enemy[{k}].health")).unwrap().start] = 0.0;
+    }
+    let g = layout.group("enemy[0].health").unwrap().start;
+    s[g] = 0.01;
+    s[g + 1] = layout_x(&e, 0); // next to ally 0
+    s[g + 2] = layout_y(&e, 0);
+    let mut target = e.encoder().unwrap().decode(&s).unwrap().target;
+    target.timestep = 10;
+    e.reset_to(&target).unwrap();
+    let attack = 6;
+    let r = e.step(&[attack, attack, attack]).unwrap();
+    assert!(r.terminated && r.won, "{r:?}");
+    // The episode so far counts as having dealt the damage already: kill + win remain.
+    let max = 3.0 * 45.0 + 30.0 + 200.0;
+    let expected = (0.45 + 10.0 + 200.0) / max * 20.0;
+    assert!(
+        (r.reward - expected).abs() < 1e-4,
+        "{} vs {expected}",
+        r.reward
+    );
+    assert_eq!(r.metrics.get("dead_enemies"), Some(3.0));
+}
+
+fn layout_x(e: &CombatEnv, ally: usize) -> f32 {
+    e.state()[e
+        .spec()
+        .state_layout
+        .group(&format!("ally[{ally}].x"))
+        .unwrap()
+        .start]
+        + 0.02
+}
+
+fn layout_y(e: &CombatEnv, ally: usize) -> f32 {
+    e.state()[e
+        .spec()
+        .state_layout
+        .group(&format!("ally[{ally}].y"))
+        .unwrap()
+        .start]
+}
