@@ -7,6 +7,8 @@ kwargs, sys_path, episode_limit); the reply is `J` (JSON spec). Then:
   R <u64 seed>                        reset            -> O frame
   S <u32 action> * n_agents           step             -> O frame
   T <u32 timestep><u64 seed><f32>*k   reset_to         -> O frame
+  P                                   ping             -> O frame (unchanged views)
+  C                                   worker CPU time  -> J {"cpu": seconds}
   A <u32 cycles>                      parallel_api_test -> J
   B <u32 steps><u64 seed>             plain-loop bench -> J
   Q                                   quit
@@ -144,6 +146,10 @@ class Session:
             values = self.np.frombuffer(body, "<f4", offset=12)
             self.bridge.reset_to(values, timestep, seed)
             self.send_obs()
+        elif tag == ord("P"):
+            self.send_obs()  # the current views again: a pure protocol round trip
+        elif tag == ord("C"):
+            send_json({"cpu": time.process_time()})
         elif tag == ord("A"):
             (cycles,) = struct.unpack("<I", body)
             send_json(self.api_test(cycles))
@@ -190,6 +196,7 @@ class Session:
         table = [rng.integers(0, n, steps) for n in sizes]
         env.reset(seed=seed)
         episodes = 1
+        cpu = time.process_time()
         start = time.perf_counter()
         for t in range(steps):
             env.step({a: int(table[i][t]) for i, a in enumerate(agents) if a in env.agents})
@@ -197,7 +204,8 @@ class Session:
                 env.reset(seed=seed + episodes)
                 episodes += 1
         elapsed = time.perf_counter() - start
-        return {"steps": steps, "seconds": elapsed, "episodes": episodes}
+        cpu = time.process_time() - cpu
+        return {"steps": steps, "seconds": elapsed, "cpu_seconds": cpu, "episodes": episodes}
 
 
 def main():

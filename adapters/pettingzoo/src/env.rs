@@ -68,6 +68,8 @@ pub struct ApiTestRun {
 pub struct PlainLoop {
     pub steps: u64,
     pub seconds: f64,
+    /// The worker's CPU time (user + system) over the loop.
+    pub cpu_seconds: f64,
     pub episodes: u64,
 }
 
@@ -220,6 +222,22 @@ impl PettingZooEnv {
         protocol::begin(&mut self.worker.tx, tag::API_TEST);
         self.worker.tx.extend_from_slice(&cycles.to_le_bytes());
         self.json("parallel_api_test")
+    }
+
+    /// One protocol round trip that changes nothing: the worker resends the current views.
+    pub fn ping(&mut self) -> Result<(), PettingZooError> {
+        protocol::begin(&mut self.worker.tx, tag::PING);
+        self.exchange("ping").map(|_| ())
+    }
+
+    /// CPU seconds (user + system) the worker process has used so far.
+    pub fn worker_cpu_seconds(&mut self) -> Result<f64, PettingZooError> {
+        #[derive(Deserialize)]
+        struct Cpu {
+            cpu: f64,
+        }
+        protocol::begin(&mut self.worker.tx, tag::CPU);
+        self.json::<Cpu>("worker_cpu_seconds").map(|c| c.cpu)
     }
 
     /// Steps a fresh instance of the env `steps` times in a plain Python loop (the baseline).

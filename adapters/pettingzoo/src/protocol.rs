@@ -11,6 +11,8 @@ pub mod tag {
     pub const RESET: u8 = b'R';
     pub const STEP: u8 = b'S';
     pub const RESET_TO: u8 = b'T';
+    pub const PING: u8 = b'P';
+    pub const CPU: u8 = b'C';
     pub const API_TEST: u8 = b'A';
     pub const BENCH: u8 = b'B';
     pub const QUIT: u8 = b'Q';
