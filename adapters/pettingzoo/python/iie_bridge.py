@@ -158,31 +158,32 @@ class Bridge(ParallelEnv):
                 continue
             self.alive[i] = 1
             o = obs[a]
-            if self.plain[i]:
-                # the common case: a full-width Box observation and no mask
-                row[:] = o
-                mask[:] = self.full_masks[i]
-                continue
-            size, onehot, has_mask = self.obs_kinds[i]
             m = None
-            if has_mask:
-                m = o["action_mask"]
-            if isinstance(o, dict):
-                o = o["observation"]
-            if m is None and isinstance(infos.get(a), dict):
-                m = infos[a].get("action_mask")
-            if onehot is None:
-                flat = np.asarray(o, dtype=np.float32).ravel()
-                row[: flat.size] = flat
-                row[flat.size :] = 0.0
+            if self.plain[i]:
+                # the common case: a full-width Box observation, no mask in it
+                row[:] = o
             else:
-                row[:] = 0.0
-                row[int(o) - onehot] = 1.0
-            n_i = self.act_kinds[i][0]
+                size, onehot, has_mask = self.obs_kinds[i]
+                if has_mask:
+                    m = o["action_mask"]
+                if isinstance(o, dict):
+                    o = o["observation"]
+                if onehot is None:
+                    flat = np.asarray(o, dtype=np.float32).ravel()
+                    row[: flat.size] = flat
+                    row[flat.size :] = 0.0
+                else:
+                    row[:] = 0.0
+                    row[int(o) - onehot] = 1.0
+            if m is None:
+                info = infos.get(a)
+                if info and isinstance(info, dict):
+                    m = info.get("action_mask")
             if m is None:
                 mask[:] = self.full_masks[i]
             else:
-                mask[:n_i] = np.asarray(m, dtype=np.uint8).ravel()[:n_i] != 0
+                n_i = self.act_kinds[i][0]
+                mask[:n_i] = np.asarray(m).ravel()[:n_i] != 0
                 mask[n_i:] = 0
         if self.state_source == "hook":
             self.hook.get_state(self.state_buf)

@@ -237,6 +237,21 @@ fn masks_are_honoured_and_departed_agents_are_padded() {
 }
 
 #[test]
+fn masks_in_infos_are_honoured_too() {
+    let mut config = common::fault_env("none", 0);
+    config.kwargs.insert("info_mask".into(), true.into());
+    let mut env = PettingZooEnv::new(&config).unwrap();
+    env.reset(0).unwrap();
+    assert_eq!(env.agent_avail(0), &[true, false, true, false]);
+    assert!(matches!(
+        env.step(&[1, 0]),
+        Err(Error::IllegalAction { agent: 0, .. })
+    ));
+    env.step(&[2, 0]).unwrap();
+    assert_eq!(env.agent_avail(0), &[true, false, true, false]);
+}
+
+#[test]
 fn dropping_the_env_reaps_the_worker() {
     let env = PettingZooEnv::new(&common::fault_env("none", 0)).unwrap();
     let pid = env.worker_pid();

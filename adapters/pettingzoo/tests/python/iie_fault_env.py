@@ -17,10 +17,11 @@ from pettingzoo.utils.env import ParallelEnv
 class FaultEnv(ParallelEnv):
     metadata = {"name": "iie_fault_env"}
 
-    def __init__(self, fault="none", at_step=2, leave_at=0, max_cycles=6):
+    def __init__(self, fault="none", at_step=2, leave_at=0, max_cycles=6, info_mask=False):
         if fault == "init":
             raise RuntimeError("constructor refused: fault=init")
         self.fault, self.at_step, self.leave_at = fault, at_step, leave_at
+        self.info_mask = info_mask
         self.max_cycles = max_cycles
         self.possible_agents = ["agent_0", "agent_1"]
         self._obs = {
@@ -50,7 +51,7 @@ class FaultEnv(ParallelEnv):
     def reset(self, seed=None, options=None):
         self.t = 0
         self.agents = list(self.possible_agents)
-        return {a: self._observe(a) for a in self.agents}, {a: {} for a in self.agents}
+        return {a: self._observe(a) for a in self.agents}, self._infos()
 
     def step(self, actions):
         self.t += 1
@@ -67,9 +68,16 @@ class FaultEnv(ParallelEnv):
         if self.leave_at and self.t == self.leave_at and "agent_0" in self.agents:
             terms["agent_0"] = True
         obs = {a: self._observe(a) for a in self.agents}
-        infos = {a: {} for a in self.agents}
+        infos = self._infos()
         self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
         return obs, rewards, terms, truncs, infos
+
+    def _infos(self):
+        # PettingZoo's other mask convention: infos[agent]["action_mask"] (agent_0: no action 1)
+        infos = {a: {} for a in self.agents}
+        if self.info_mask and "agent_0" in infos:
+            infos["agent_0"]["action_mask"] = np.array([1, 0, 1], np.int8)
+        return infos
 
     def _observe_mask_before(self, act):
         mask = [1, 0, 1, (self.t - 1) % 2]
