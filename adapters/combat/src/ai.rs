@@ -27,14 +27,15 @@ pub(crate) fn decide(world: &mut World, i: usize) -> Intent {
     // Like SC2's attack-move: the nearest hostile in weapon range is fired at; with none in
     // range the unit keeps chasing its target while it is in scan range, else answers whoever
     // hit it, else picks up the nearest hostile in acquisition range.
-    let mut target = nearest_target(world, i, true);
+    let (near, acquire) = nearest_targets(world, i);
+    let mut target = near;
     if target < 0 {
         target = if u.since_damage < ANSWER_WITHIN && in_scan(world, u.attacker) {
             u.attacker
         } else if in_scan(world, u.target) {
             u.target
         } else {
-            nearest_target(world, i, false)
+            acquire
         };
     }
     world.units[i].target = target;
@@ -51,36 +52,35 @@ pub(crate) fn decide(world: &mut World, i: usize) -> Intent {
     }
 }
 
-/// Nearest hostile within scan range (or weapon range, if `in_reach`) that `i` can hit,
-/// healers only if nothing else is there.
-fn nearest_target(world: &World, i: usize, in_reach: bool) -> i32 {
+/// (nearest hostile in weapon range, nearest in acquisition range) that `i` can hit, healers
+/// only if nothing else is there; -1 for none. One pass over the packed bodies.
+fn nearest_targets(world: &World, i: usize) -> (i32, i32) {
     let u = &world.units[i];
     let s = u.stats();
-    let scan2 = s.scan * s.scan;
-    let mut best = (false, f32::INFINITY, -1i32);
-    for (j, v) in world.units.iter().enumerate() {
-        if !v.alive || v.enemy == u.enemy || !s.can_hit(v.stats()) {
+    let me = world.bodies[i];
+    let margin = if s.speed > 0.0 { ACQUIRE_MARGIN } else { f32::INFINITY };
+    let mut in_reach = (true, f32::INFINITY, -1i32);
+    let mut acquire = (true, f32::INFINITY, -1i32);
+    for (j, v) in world.bodies.iter().enumerate() {
+        if !v.alive || v.enemy == me.enemy || !(if v.air { s.hits_air } else { s.hits_ground }) {
             continue;
         }
-        let d2 = u.dist2(v);
-        let reach = u.reach(v, s.range);
-        // A moving unit acquires new targets a little beyond weapon range (SC2's acquisition
-        // range); the scan range is for keeping a chase and answering attackers.
-        let acquire = if s.speed > 0.0 {
-            (reach + ACQUIRE_MARGIN).min(s.scan)
-        } else {
-            s.scan
-        };
-        let limit = if in_reach { reach } else { acquire };
-        if d2 > scan2 || d2 > limit * limit {
+        let (dx, dy) = (v.x - me.x, v.y - me.y);
+        let d2 = dx * dx + dy * dy;
+        let reach = s.range + me.radius + v.radius;
+        let limit = (reach + margin).min(s.scan);
+        if d2 > limit * limit {
             continue;
         }
-        let healer = v.kind.is_healer();
-        if (healer, d2) < (best.0, best.1) || best.2 < 0 {
-            best = (healer, d2, j as i32);
+        let key = (v.healer, d2);
+        if key < (acquire.0, acquire.1) {
+            acquire = (v.healer, d2, j as i32);
+        }
+        if d2 <= reach * reach && key < (in_reach.0, in_reach.1) {
+            in_reach = (v.healer, d2, j as i32);
         }
     }
-    best.2
+    (in_reach.2, acquire.2)
 }
 
 fn decide_healer(world: &mut World, i: usize) -> Intent {

@@ -122,6 +122,20 @@ impl Intent {
     }
 }
 
+/// What target searches and separation read of a unit, packed small and refreshed each tick
+/// (the hot loops stay in cache instead of walking whole `Unit`s and the stats table).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(crate) struct Body {
+    pub x: f32,
+    pub y: f32,
+    pub radius: f32,
+    pub alive: bool,
+    pub enemy: bool,
+    pub air: bool,
+    pub healer: bool,
+    pub mobile: bool,
+}
+
 /// An attack or heal this step, for rendering: (from, to, is_heal).
 pub type Strike = (u16, u16, bool);
 
@@ -139,6 +153,7 @@ pub struct World {
     /// Recompute `ai_goal` as the allies' centroid every step (procedural scenarios).
     pub ai_goal_follows_allies: bool,
     pub strikes: Vec<Strike>,
+    pub(crate) bodies: Vec<Body>,
 }
 
 impl World {
@@ -154,6 +169,7 @@ impl World {
             ai_goal,
             ai_goal_follows_allies: false,
             strikes: Vec::with_capacity(n_units * (TICKS_PER_STEP + 1)),
+            bodies: Vec::with_capacity(n_units),
         }
     }
 
@@ -193,7 +209,25 @@ impl World {
         }
     }
 
+    fn refresh_bodies(&mut self) {
+        self.bodies.clear();
+        self.bodies.extend(self.units.iter().map(|u| {
+            let s = u.stats();
+            Body {
+                x: u.x,
+                y: u.y,
+                radius: s.radius,
+                alive: u.alive,
+                enemy: u.enemy,
+                air: s.air,
+                healer: u.kind.is_healer(),
+                mobile: s.speed > 0.0,
+            }
+        }));
+    }
+
     pub fn tick(&mut self) {
+        self.refresh_bodies();
         for i in 0..self.units.len() {
             self.intents[i] = if !self.units[i].alive {
                 Intent::NONE
@@ -463,22 +497,25 @@ impl World {
 
     /// Pushes overlapping units of the same layer (ground or air) apart; static units stay.
     fn separate(&mut self) {
-        let n = self.units.len();
+        // Positions changed by this tick's movement.
+        for (b, u) in self.bodies.iter_mut().zip(&self.units) {
+            b.x = u.x;
+            b.y = u.y;
+            b.alive = u.alive;
+        }
+        let n = self.bodies.len();
         for i in 0..n {
-            if !self.units[i].alive {
+            if !self.bodies[i].alive {
                 continue;
             }
             for j in i + 1..n {
-                let (a, b) = (self.units[i], self.units[j]);
-                if !b.alive {
+                let (a, b) = (self.bodies[i], self.bodies[j]);
+                let min = a.radius + b.radius;
+                let dx = b.x - a.x;
+                if dx.abs() >= min || !b.alive || a.air != b.air {
                     continue;
                 }
-                let (sa, sb) = (a.stats(), b.stats());
-                if sa.air != sb.air {
-                    continue;
-                }
-                let min = sa.radius + sb.radius;
-                let (dx, dy) = (b.x - a.x, b.y - a.y);
+                let dy = b.y - a.y;
                 let d2 = dx * dx + dy * dy;
                 if d2 >= min * min {
                     continue;
@@ -490,14 +527,22 @@ impl World {
                     (1.0, 0.0)
                 };
                 let overlap = min - d;
-                let (wa, wb) = match (sa.speed > 0.0, sb.speed > 0.0) {
+                let (wa, wb) = match (a.mobile, b.mobile) {
                     (true, true) => (0.5, 0.5),
                     (true, false) => (1.0, 0.0),
                     (false, true) => (0.0, 1.0),
                     (false, false) => continue,
                 };
-                self.place(i, a.x - nx * overlap * wa, a.y - ny * overlap * wa);
-                self.place(j, b.x + nx * overlap * wb, b.y + ny * overlap * wb);
+                if wa > 0.0 {
+                    self.place(i, a.x - nx * overlap * wa, a.y - ny * overlap * wa);
+                    self.bodies[i].x = self.units[i].x;
+                    self.bodies[i].y = self.units[i].y;
+                }
+                if wb > 0.0 {
+                    self.place(j, b.x + nx * overlap * wb, b.y + ny * overlap * wb);
+                    self.bodies[j].x = self.units[j].x;
+                    self.bodies[j].y = self.units[j].y;
+                }
             }
         }
     }
