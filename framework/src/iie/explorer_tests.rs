@@ -68,6 +68,8 @@ struct Replaying {
     steps: usize,
     /// Added to the imagined `active` flags (to provoke projection fallbacks).
     corrupt: f32,
+    /// Marks every prey caught in the last imagined state (a terminal state).
+    end_caught: bool,
 }
 
 impl Imagine for Replaying {
@@ -115,6 +117,14 @@ impl Imagine for Replaying {
                 break;
             }
         }
+        if self.end_caught {
+            let s = e.shape.state_dim;
+            let n = e.state.len();
+            let last = &mut e.state[n - s..];
+            for prey in 0..2 {
+                last[3 * (4 + prey) + 2] = 0.0;
+            }
+        }
         Ok(e)
     }
 }
@@ -156,6 +166,7 @@ fn imaginer(steps: usize, corrupt: f32) -> Replaying {
         sim: PredatorPrey::new(PredatorPreyConfig::default()).unwrap(),
         steps,
         corrupt,
+        end_caught: false,
     }
 }
 
@@ -282,4 +293,22 @@ fn no_imaginer_plays_from_s0() {
     assert_eq!(env.reset_to_calls, 0);
     assert_eq!(pol.begun, 1);
     assert_eq!(explorer.diagnostics.imagination_requested, 0);
+}
+
+#[test]
+fn a_terminal_imagined_state_falls_back_to_s0() {
+    let mut env = env();
+    let mut pol = policy();
+    let mut explorer = IieExplorer::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut im = imaginer(3, 0.0);
+    im.end_caught = true;
+    let out = explorer
+        .run_episode(&mut env, &mut pol, Some(&mut im), 4, true, &mut rng)
+        .unwrap();
+    assert_eq!(env.reset_to_calls, 1);
+    assert_eq!(out.fallback, Some(FallbackReason::Terminal));
+    assert!(out.episode.imagined.iter().all(|&i| !i) && !out.episode.is_empty());
+    assert_eq!(explorer.diagnostics.fallback_terminal, 1);
+    assert_eq!(explorer.diagnostics.started_from_imagination, 0);
 }

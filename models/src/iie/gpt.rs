@@ -1,0 +1,179 @@
+//! A GPT-2 style causal transformer (pre-LayerNorm blocks) with an optional key/value cache,
+//! so imagination feeds one token at a time in O(context) instead of re-running the prefix.
+
+use tch::nn::{self, Module};
+use tch::{Kind, Tensor};
+
+use crate::iie::layers::{layer_norm, Linear};
+
+#[derive(Debug)]
+struct Block {
+    ln1: nn::LayerNorm,
+    qkv: Linear,
+    proj: Linear,
+    ln2: nn::LayerNorm,
+    fc: Linear,
+    out: Linear,
+    heads: i64,
+    dropout: f64,
+}
+
+/// Keys and values of every layer for the tokens seen so far (`[B, H, L, head_dim]` each).
+#[derive(Debug, Default)]
+pub struct KvCache {
+    layers: Vec<Option<(Tensor, Tensor)>>,
+}
+
+impl KvCache {
+    /// Tokens cached so far.
+    pub fn len(&self) -> i64 {
+        self.layers
+            .first()
+            .and_then(|l| l.as_ref())
+            .map_or(0, |(k, _)| k.size()[2])
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl Block {
+    fn new(p: &nn::Path, embed: usize, heads: usize, dropout: f64) -> Self {
+        Self {
+            ln1: layer_norm(&(p / "ln1"), embed),
+            qkv: Linear::new(&(p / "qkv"), embed, 3 * embed),
+            proj: Linear::new(&(p / "proj"), embed, embed),
+            ln2: layer_norm(&(p / "ln2"), embed),
+            fc: Linear::new(&(p / "fc"), embed, 4 * embed),
+            out: Linear::new(&(p / "out"), 4 * embed, embed),
+            heads: heads as i64,
+            dropout,
+        }
+    }
+
+    fn forward(
+        &self,
+        x: &Tensor,
+        cache: Option<&mut Option<(Tensor, Tensor)>>,
+        train: bool,
+    ) -> Tensor {
+        let size = x.size();
+        let (b, l, d) = (size[0], size[1], size[2]);
+        let hd = d / self.heads;
+        let qkv = self.qkv.forward(&self.ln1.forward(x));
+        let parts = qkv.split(d, -1);
+        let heads = |t: &Tensor| t.view([b, l, self.heads, hd]).transpose(1, 2);
+        let q = heads(&parts[0]);
+        let (mut k, mut v) = (heads(&parts[1]), heads(&parts[2]));
+        let mut past = 0;
+        if let Some(slot) = cache {
+            if let Some((pk, pv)) = slot.as_ref() {
+                past = pk.size()[2];
+                k = Tensor::cat(&[pk, &k], 2);
+                v = Tensor::cat(&[pv, &v], 2);
+            }
+            *slot = Some((k.shallow_clone(), v.shallow_clone()));
+        }
+        let p = if train { self.dropout } else { 0.0 };
+        let att = if l == 1 {
+            Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, p, false, None, false)
+        } else if past == 0 {
+            Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, p, true, None, false)
+        } else {
+            // new token i (absolute past + i) sees keys 0..=past + i
+            let rows = Tensor::arange(l, (Kind::Int64, x.device())).view([l, 1]) + past;
+            let cols = Tensor::arange(past + l, (Kind::Int64, x.device())).view([1, past + l]);
+            let mask = cols.le_tensor(&rows);
+            Tensor::scaled_dot_product_attention(&q, &k, &v, Some(mask), p, false, None, false)
+        };
+        let att = att.transpose(1, 2).contiguous().view([b, l, d]);
+        let x = x + self.proj.forward(&att).dropout(p, train);
+        let h = self
+            .out
+            .forward(&self.fc.forward(&self.ln2.forward(&x)).gelu("none"));
+        &x + h.dropout(p, train)
+    }
+}
+
+/// The transformer trunk: blocks, then a final LayerNorm.
+#[derive(Debug)]
+pub struct Gpt {
+    blocks: Vec<Block>,
+    ln_f: nn::LayerNorm,
+}
+
+impl Gpt {
+    pub fn new(p: &nn::Path, layers: usize, embed: usize, heads: usize, dropout: f64) -> Self {
+        Self {
+            blocks: (0..layers)
+                .map(|i| Block::new(&(p / format!("block{i}")), embed, heads, dropout))
+                .collect(),
+            ln_f: layer_norm(&(p / "ln_f"), embed),
+        }
+    }
+
+    /// Whole-sequence causal pass: `[B, L, D] -> [B, L, D]`.
+    pub fn forward(&self, x: &Tensor, train: bool) -> Tensor {
+        let mut h = x.shallow_clone();
+        for b in &self.blocks {
+            h = b.forward(&h, None, train);
+        }
+        self.ln_f.forward(&h)
+    }
+
+    /// Appends `x` (`[B, l, D]`) to the cached context and returns its outputs (eval mode).
+    pub fn forward_cached(&self, x: &Tensor, cache: &mut KvCache) -> Tensor {
+        if cache.layers.len() != self.blocks.len() {
+            cache.layers = (0..self.blocks.len()).map(|_| None).collect();
+        }
+        let mut h = x.shallow_clone();
+        for (b, slot) in self.blocks.iter().zip(cache.layers.iter_mut()) {
+            h = b.forward(&h, Some(slot), false);
+        }
+        self.ln_f.forward(&h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::Device;
+
+    #[test]
+    fn cached_token_by_token_matches_the_whole_sequence_pass() {
+        tch::manual_seed(0);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let gpt = Gpt::new(&vs.root(), 2, 16, 4, 0.1);
+        let x = Tensor::randn([1, 7, 16], (Kind::Float, Device::Cpu));
+        let full = tch::no_grad(|| gpt.forward(&x, false));
+        let mut cache = KvCache::default();
+        let head = tch::no_grad(|| gpt.forward_cached(&x.narrow(1, 0, 3), &mut cache));
+        let mid = tch::no_grad(|| gpt.forward_cached(&x.narrow(1, 3, 2), &mut cache));
+        let mut outs = vec![head, mid];
+        for i in 5..7 {
+            outs.push(tch::no_grad(|| {
+                gpt.forward_cached(&x.narrow(1, i, 1), &mut cache)
+            }));
+        }
+        assert_eq!(cache.len(), 7);
+        let stepped = Tensor::cat(&outs, 1);
+        let diff = f64::try_from((full - stepped).abs().max()).unwrap();
+        assert!(diff < 1e-5, "{diff}");
+    }
+
+    #[test]
+    fn outputs_do_not_depend_on_future_tokens() {
+        tch::manual_seed(0);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let gpt = Gpt::new(&vs.root(), 2, 16, 4, 0.0);
+        let x = Tensor::randn([2, 6, 16], (Kind::Float, Device::Cpu));
+        let y = x.copy();
+        let _ = y.narrow(1, 4, 2).fill_(3.0);
+        let (a, b) = tch::no_grad(|| (gpt.forward(&x, false), gpt.forward(&y, false)));
+        let diff = f64::try_from((a.narrow(1, 0, 4) - b.narrow(1, 0, 4)).abs().max()).unwrap();
+        assert!(diff < 1e-6, "{diff}");
+        let later = f64::try_from((a.narrow(1, 4, 2) - b.narrow(1, 4, 2)).abs().max()).unwrap();
+        assert!(later > 1e-3);
+    }
+}

@@ -1,0 +1,275 @@
+use iie_framework::episode::{EpisodeBatch, EpisodeShape};
+use iie_framework::iie::{
+    build_segments, IieExplorer, InfluenceScale, InitializeConfig, Prompt, SegmentConfig,
+};
+use iie_framework::prelude::*;
+use iie_framework::reference::{PredatorPrey, PredatorPreyConfig, N_ACTIONS};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+use crate::iie::config::{ActionChoice, PromptGeneratorConfig};
+use crate::iie::imaginer::Imaginer;
+use crate::iie::prompt_generator::PromptGenerator;
+
+fn small() -> ImaginationConfig {
+    ImaginationConfig {
+        layers: 2,
+        heads: 4,
+        embed: 32,
+        dropout: 0.0,
+        lr: 1e-3,
+        ..Default::default()
+    }
+}
+
+fn env() -> PredatorPrey {
+    PredatorPrey::new(PredatorPreyConfig {
+        episode_limit: 12,
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+/// Random-policy segments from the reference env, influence = timestep (so later states win).
+fn segments(count: usize, seed: u64) -> (EpisodeShape, PromptSpace, Vec<Segment>) {
+    let mut e = env();
+    let shape = EpisodeShape::of(e.spec());
+    let space = PromptSpace::of(e.spec());
+    let mut policy = RandomPolicy::new(N_ACTIONS, seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::new();
+    let mut scale = InfluenceScale::default();
+    scale.observe(&[12.0]);
+    for k in 0..count {
+        let ep = rollout(&mut e, &mut policy, seed * 1000 + k as u64, true).unwrap();
+        let infl: Vec<f32> = (0..ep.len()).map(|t| t as f32).collect();
+        out.extend(build_segments(
+            &[&ep],
+            &[&infl],
+            &scale,
+            &space,
+            &SegmentConfig { k: 2, lambda: 0.5 },
+            &mut rng,
+        ));
+    }
+    (shape, space, out)
+}
+
+fn model(shape: EpisodeShape, space: PromptSpace, config: ImaginationConfig) -> ImaginationModel {
+    ImaginationModel::new(
+        shape,
+        space,
+        PromptAblation::default(),
+        config,
+        tch::Device::Cpu,
+    )
+    .unwrap()
+}
+
+#[test]
+fn config_rejects_heads_that_do_not_divide_embed() {
+    let bad = ImaginationConfig {
+        heads: 5,
+        ..Default::default()
+    };
+    assert!(bad.validate().unwrap_err().contains("divisible"));
+    let paper = ImaginationConfig::default();
+    assert_eq!((paper.layers, paper.heads, paper.embed), (6, 8, 64));
+    assert_eq!(
+        (
+            paper.lr,
+            paper.beta1,
+            paper.beta2,
+            paper.weight_decay,
+            paper.grad_clip
+        ),
+        (6e-4, 0.9, 0.95, 0.1, 1.0)
+    );
+}
+
+#[test]
+fn training_reduces_every_loss_term() {
+    tch::set_num_threads(1);
+    tch::manual_seed(0);
+    let (shape, space, segs) = segments(8, 1);
+    let refs: Vec<&Segment> = segs.iter().collect();
+    let mut m = model(shape, space, small());
+    let before = m.evaluate(&refs);
+    assert!(before.total.is_finite());
+    for _ in 0..60 {
+        m.train_step(&refs);
+    }
+    let after = m.evaluate(&refs);
+    assert!(after.total < 0.6 * before.total, "{before:?} -> {after:?}");
+    assert!(
+        after.state < before.state && after.action < before.action,
+        "{before:?} -> {after:?}"
+    );
+    assert!(
+        after.obs < before.obs && after.avail < before.avail,
+        "{before:?} -> {after:?}"
+    );
+}
+
+#[test]
+fn rollout_decrements_t_by_one_and_r_by_predicted_reward() {
+    tch::manual_seed(1);
+    let (shape, space, segs) = segments(2, 2);
+    let m = model(shape, space, small());
+    let mut e = env();
+    e.reset(5).unwrap();
+    let prompt = Prompt {
+        timestep_to_go: 6,
+        return_to_go: 15,
+        influence: 8,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    for demo in [None, Some(&segs[0])] {
+        let r = m.imagine(
+            e.state(),
+            e.obs(),
+            e.avail_actions(),
+            &prompt,
+            demo,
+            &mut rng,
+        );
+        let ep = &r.episode;
+        assert_eq!(ep.len(), 6);
+        assert!(ep.imagined.iter().all(|&i| i));
+        assert_eq!(ep.state_at(0), e.state());
+        assert_eq!(r.prompts.len(), 6);
+        for t in 0..6 {
+            let f = r.prompts[t];
+            assert!(
+                (f[0] - (6 - t) as f32 / 12.0).abs() < 1e-6,
+                "T at {t}: {f:?}"
+            );
+            assert!((f[2] - 0.8).abs() < 1e-6, "I stays constant");
+            if t + 1 < 6 {
+                let drop = space.to_level_units(ep.rewards[t]) / 20.0;
+                assert!(
+                    (r.prompts[t + 1][1] - (f[1] - drop)).abs() < 1e-4,
+                    "R at {t}"
+                );
+            }
+            // every imagined action is available in the recorded mask
+            for (a, &u) in ep.actions_at(t).iter().enumerate() {
+                let w = shape.n_agents * shape.n_actions;
+                assert_eq!(ep.avail[t * w + a * shape.n_actions + u as usize], 1.0);
+            }
+        }
+        assert!((r.prompts[0][1] - 0.75).abs() < 1e-6);
+    }
+    // a prompt beyond the episode limit is cut so reset_to can continue (limit 12 -> 11 steps)
+    let long = Prompt {
+        timestep_to_go: 40,
+        ..prompt
+    };
+    let greedy = model(
+        shape,
+        space,
+        ImaginationConfig {
+            action_choice: ActionChoice::Greedy,
+            ..small()
+        },
+    );
+    let r = greedy.imagine(e.state(), e.obs(), e.avail_actions(), &long, None, &mut rng);
+    assert_eq!(r.episode.len(), 11);
+}
+
+#[test]
+fn prompt_generator_learns_its_targets_and_the_tilt_prefers_high_values() {
+    tch::manual_seed(2);
+    let (_, space, mut segs) = segments(4, 3);
+    for s in segs.iter_mut() {
+        s.prompt = Prompt {
+            timestep_to_go: 3,
+            return_to_go: 2,
+            influence: 1,
+        };
+    }
+    let refs: Vec<&Segment> = segs.iter().collect();
+    let state_dim = segs[0].episode.shape.state_dim;
+    let mut g = PromptGenerator::new(
+        state_dim,
+        space,
+        PromptGeneratorConfig {
+            kappa: 0.0,
+            ..Default::default()
+        },
+        tch::Device::Cpu,
+    )
+    .unwrap();
+    let first = g.train_step(&refs);
+    let mut last = first;
+    for _ in 0..300 {
+        last = g.train_step(&refs);
+    }
+    assert!(last < 0.1 * first, "{first} -> {last}");
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let s0 = segs[0].episode.state_at(0).to_vec();
+    let p = g.sample(&s0, &mut rng);
+    assert_eq!(
+        p,
+        Prompt {
+            timestep_to_go: 3,
+            return_to_go: 2,
+            influence: 1
+        }
+    );
+    // kappa = 10 adds up to +10 to log-probs: high influence levels now compete
+    g.config.kappa = 10.0;
+    let tilted: Vec<Prompt> = (0..200).map(|_| g.sample(&s0, &mut rng)).collect();
+    let mean_i = tilted.iter().map(|p| p.influence as f64).sum::<f64>() / 200.0;
+    assert!(mean_i > 1.5, "{mean_i}");
+}
+
+#[test]
+fn explorer_with_the_imaginer_resets_the_reference_env_and_stitches() {
+    tch::set_num_threads(1);
+    tch::manual_seed(4);
+    let (shape, space, segs) = segments(16, 5);
+    let refs: Vec<&Segment> = segs.iter().collect();
+    let generator =
+        PromptGenerator::new(shape.state_dim, space, Default::default(), tch::Device::Cpu).unwrap();
+    let mut imaginer = Imaginer::new(generator, model(shape, space, small()), 64);
+    imaginer.ingest(&segs);
+    for _ in 0..150 {
+        imaginer.train(&refs);
+    }
+    let mut e = env();
+    let mut policy = RandomPolicy::new(N_ACTIONS, 9);
+    // untrained imagination is far from the grid; accept any projection, count fallbacks
+    let mut explorer = IieExplorer::new(InitializeConfig {
+        max_projection_rms: f32::MAX,
+    });
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut stitched = Vec::new();
+    for seed in 0..12 {
+        let out = explorer
+            .run_episode(
+                &mut e,
+                &mut policy,
+                Some(&mut imaginer),
+                seed,
+                true,
+                &mut rng,
+            )
+            .unwrap();
+        if out.from_imagination {
+            stitched.push(out.episode);
+        }
+    }
+    let d = explorer.diagnostics;
+    assert_eq!(d.imagination_requested, 12);
+    assert_eq!(d.started_from_imagination + d.fallbacks(), 12, "{d:?}");
+    assert!(
+        d.started_from_imagination > 0,
+        "reset_to was never reached: {d:?}"
+    );
+    let refs: Vec<&Episode> = stitched.iter().collect();
+    let batch = EpisodeBatch::from_episodes(&refs);
+    assert!(batch.imagined.iter().any(|&v| v > 0.5));
+    assert!(stitched.iter().all(|s| s.len() <= 12 && s.imagined[0]));
+}

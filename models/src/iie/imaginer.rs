@@ -1,0 +1,71 @@
+//! The `Imagine` implementation IieExplorer calls: Algorithm 1 prompt, nearest demonstration,
+//! GPT rollout. Also where segments are ingested (demonstration store) and both networks
+//! trained.
+
+use iie_framework::episode::Episode;
+use iie_framework::iie::{DemoStore, Imagine, Prompt, Segment};
+use iie_framework::Result;
+use rand::RngCore;
+
+use crate::iie::imagination::{ImaginationLosses, ImaginationModel};
+use crate::iie::prompt_generator::PromptGenerator;
+
+#[derive(Debug)]
+pub struct Imaginer {
+    pub generator: PromptGenerator,
+    pub model: ImaginationModel,
+    pub store: DemoStore,
+    /// The prompt of the latest imagination (for logging).
+    pub last_prompt: Option<Prompt>,
+}
+
+impl Imaginer {
+    pub fn new(generator: PromptGenerator, model: ImaginationModel, store_capacity: usize) -> Self {
+        Self {
+            generator,
+            model,
+            store: DemoStore::new(store_capacity),
+            last_prompt: None,
+        }
+    }
+
+    /// Stores segments as demonstrations.
+    pub fn ingest(&mut self, segments: &[Segment]) {
+        for s in segments {
+            self.store.insert(s.clone());
+        }
+    }
+
+    /// One step of each network on `segments`; returns (prompt loss, imagination losses).
+    pub fn train(&mut self, segments: &[&Segment]) -> (f64, ImaginationLosses) {
+        if segments.is_empty() {
+            return (0.0, ImaginationLosses::default());
+        }
+        let prompt_loss = self.generator.train_step(segments);
+        let losses = self.model.train_step(segments);
+        (prompt_loss, losses)
+    }
+}
+
+impl Imagine for Imaginer {
+    fn imagine(
+        &mut self,
+        s0: &[f32],
+        obs0: &[f32],
+        avail0: &[bool],
+        rng: &mut dyn RngCore,
+    ) -> Result<Episode> {
+        let prompt = self.generator.sample(s0, rng);
+        self.last_prompt = Some(prompt);
+        let ablation = self.model.ablation;
+        let demo = if ablation.demonstration {
+            self.store.nearest(&prompt, &self.model.space, &ablation)
+        } else {
+            None
+        };
+        Ok(self
+            .model
+            .imagine(s0, obs0, avail0, &prompt, demo, rng)
+            .episode)
+    }
+}

@@ -1,0 +1,22 @@
+//! The tch half of IIE: influence through the mixer, the prompt generator, the GPT imagination
+//! model (training and autoregressive imagination), and the `Imaginer` that plugs them into
+//! `iie_framework::iie::IieExplorer`.
+
+pub mod bench;
+pub mod config;
+pub mod gpt;
+pub mod imagination;
+pub mod imaginer;
+pub mod influence;
+pub mod layers;
+pub mod prompt_generator;
+pub mod qmix;
+pub mod rollout;
+pub mod tokens;
+
+pub use config::{ActionChoice, ImaginationConfig, PromptGeneratorConfig};
+pub use imagination::{ImaginationLosses, ImaginationModel};
+pub use imaginer::Imaginer;
+pub use influence::{influence, JointQ};
+pub use prompt_generator::PromptGenerator;
+pub use rollout::ImaginedRollout;

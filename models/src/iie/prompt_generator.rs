@@ -1,0 +1,196 @@
+//! The prompt generator P(s0): an MLP trunk on s0 (hidden {64, 32}) with categorical heads
+//! conditioned as Algorithm 1 samples them: I from s0, T from (s0, I), R from (s0, I, T), the
+//! conditions fed as one-hots. Trained by cross-entropy on segment prompts (teacher forcing).
+
+use iie_framework::iie::{
+    sample_prompt, Prompt, PromptSpace, Segment, INFLUENCE_LEVELS, RETURN_LEVELS,
+};
+use rand::RngCore;
+use tch::nn::{self, Module, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+use crate::iie::config::PromptGeneratorConfig;
+
+pub struct PromptGenerator {
+    pub config: PromptGeneratorConfig,
+    pub space: PromptSpace,
+    state_dim: usize,
+    vs: nn::VarStore,
+    opt: nn::Optimizer,
+    trunk: nn::Sequential,
+    influence_head: nn::Linear,
+    timestep_head: nn::Linear,
+    return_head: nn::Linear,
+}
+
+impl std::fmt::Debug for PromptGenerator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PromptGenerator")
+            .field("config", &self.config)
+            .field("space", &self.space)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The three heads' logits: `[B, 11]`, `[B, E_max + 1]`, `[B, 21]`.
+#[derive(Debug)]
+pub struct PromptLogits {
+    pub influence: Tensor,
+    pub timestep: Tensor,
+    pub ret: Tensor,
+}
+
+impl PromptGenerator {
+    pub fn new(
+        state_dim: usize,
+        space: PromptSpace,
+        config: PromptGeneratorConfig,
+        device: Device,
+    ) -> Result<Self, String> {
+        if config.hidden.is_empty() || config.hidden.contains(&0) {
+            return Err(format!(
+                "prompt generator hidden sizes must be non-empty and positive, got {:?}",
+                config.hidden
+            ));
+        }
+        let vs = nn::VarStore::new(device);
+        let root = vs.root();
+        let mut trunk = nn::seq();
+        let mut width = state_dim as i64;
+        for (i, &h) in config.hidden.iter().enumerate() {
+            trunk = trunk
+                .add(nn::linear(
+                    &root / format!("trunk{i}"),
+                    width,
+                    h as i64,
+                    Default::default(),
+                ))
+                .add_fn(|x| x.relu());
+            width = h as i64;
+        }
+        let (ni, nt, nr) = (
+            INFLUENCE_LEVELS as i64,
+            space.timestep_classes() as i64,
+            RETURN_LEVELS as i64,
+        );
+        let influence_head = nn::linear(&root / "influence", width, ni, Default::default());
+        let timestep_head = nn::linear(&root / "timestep", width + ni, nt, Default::default());
+        let return_head = nn::linear(&root / "return", width + ni + nt, nr, Default::default());
+        let opt = nn::Adam::default()
+            .build(&vs, config.lr)
+            .map_err(|e| e.to_string())?;
+        Ok(Self {
+            config,
+            space,
+            state_dim,
+            vs,
+            opt,
+            trunk,
+            influence_head,
+            timestep_head,
+            return_head,
+        })
+    }
+
+    pub fn device(&self) -> Device {
+        self.vs.device()
+    }
+
+    pub fn var_store(&self) -> &nn::VarStore {
+        &self.vs
+    }
+
+    /// Logits of all heads, conditioned on the given I and T (`[B]` int64 each).
+    pub fn forward(&self, s0: &Tensor, influence: &Tensor, timestep: &Tensor) -> PromptLogits {
+        let h = self.trunk.forward(s0);
+        let i1 = influence
+            .one_hot(INFLUENCE_LEVELS as i64)
+            .to_kind(Kind::Float);
+        let t1 = timestep
+            .one_hot(self.space.timestep_classes() as i64)
+            .to_kind(Kind::Float);
+        PromptLogits {
+            influence: self.influence_head.forward(&h),
+            timestep: self.timestep_head.forward(&Tensor::cat(&[&h, &i1], -1)),
+            ret: self.return_head.forward(&Tensor::cat(&[&h, &i1, &t1], -1)),
+        }
+    }
+
+    fn batch(&self, segments: &[&Segment]) -> (Tensor, Tensor, Tensor, Tensor) {
+        let dev = self.device();
+        let mut s0 = Vec::with_capacity(segments.len() * self.state_dim);
+        let (mut i, mut t, mut r) = (Vec::new(), Vec::new(), Vec::new());
+        for g in segments {
+            s0.extend_from_slice(g.episode.state_at(0));
+            i.push(g.prompt.influence.min(INFLUENCE_LEVELS - 1) as i64);
+            t.push(g.prompt.timestep_to_go.min(self.space.max_timestep) as i64);
+            r.push(g.prompt.return_to_go.min(RETURN_LEVELS - 1) as i64);
+        }
+        let long = |v: &[i64]| Tensor::from_slice(v).to_device(dev);
+        (
+            Tensor::from_slice(&s0)
+                .view([segments.len() as i64, self.state_dim as i64])
+                .to_device(dev),
+            long(&i),
+            long(&t),
+            long(&r),
+        )
+    }
+
+    /// Summed cross-entropy of the three heads (means over the batch).
+    pub fn loss(&self, segments: &[&Segment]) -> Tensor {
+        let (s0, i, t, r) = self.batch(segments);
+        let l = self.forward(&s0, &i, &t);
+        l.influence.cross_entropy_for_logits(&i)
+            + l.timestep.cross_entropy_for_logits(&t)
+            + l.ret.cross_entropy_for_logits(&r)
+    }
+
+    /// One Adam step; returns the loss before the step.
+    pub fn train_step(&mut self, segments: &[&Segment]) -> f64 {
+        if segments.is_empty() {
+            return 0.0;
+        }
+        let loss = self.loss(segments);
+        self.opt.backward_step(&loss);
+        f64::try_from(&loss).unwrap_or(f64::NAN)
+    }
+
+    fn row(t: &Tensor) -> Vec<f32> {
+        let t = t.to_kind(Kind::Float).contiguous().view([-1]);
+        let mut out = vec![0f32; t.numel()];
+        t.copy_data(&mut out, t.numel());
+        out
+    }
+
+    /// Algorithm 1 on one initial state: I, then T given I, then R given (I, T), each tilted by
+    /// kappa.
+    pub fn sample(&self, s0: &[f32], rng: &mut dyn RngCore) -> Prompt {
+        tch::no_grad(|| {
+            let dev = self.device();
+            let s = Tensor::from_slice(s0).to_device(dev).view([1, -1]);
+            let h = self.trunk.forward(&s);
+            let i_logits = Self::row(&self.influence_head.forward(&h));
+            let onehot = |v: usize, k: usize| {
+                Tensor::from_slice(&[v as i64])
+                    .to_device(dev)
+                    .one_hot(k as i64)
+                    .to_kind(Kind::Float)
+            };
+            let nt = self.space.timestep_classes();
+            sample_prompt(
+                &i_logits,
+                |i| {
+                    let x = Tensor::cat(&[&h, &onehot(i, INFLUENCE_LEVELS)], -1);
+                    Self::row(&self.timestep_head.forward(&x))
+                },
+                |i, t| {
+                    let x = Tensor::cat(&[&h, &onehot(i, INFLUENCE_LEVELS), &onehot(t, nt)], -1);
+                    Self::row(&self.return_head.forward(&x))
+                },
+                self.config.kappa,
+                rng,
+            )
+        })
+    }
+}
