@@ -141,3 +141,27 @@ pub fn bench_iie(case: IieBenchCase) -> Vec<BenchRow> {
         ),
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Prints the rows: `cargo test --release -p iie-models --lib print_iie_bench -- --ignored
+    /// --nocapture`. Ignored by default because it takes seconds, not because it may fail.
+    #[test]
+    #[ignore]
+    fn print_iie_bench() {
+        tch::set_num_threads(1);
+        let mut case = IieBenchCase::three_m();
+        if let Some(b) = std::env::var("IIE_BENCH_BATCH")
+            .ok()
+            .and_then(|s| s.parse().ok())
+        {
+            case.batch = b;
+        }
+        let rows = bench_iie(case);
+        assert_eq!(rows.len(), 2);
+        assert!(rows.iter().all(|r| r.value.is_finite() && r.value > 0.0));
+        print!("{}", iie_framework::bench::table(&rows));
+    }
+}
