@@ -169,6 +169,17 @@ fn constructor_and_import_failures_are_python_errors_at_build() {
 }
 
 #[test]
+fn a_constructor_that_hangs_times_out_at_build() {
+    let start = Instant::now();
+    let err = PettingZooEnv::new(&common::fault_env("init_hang", 0)).unwrap_err();
+    assert!(
+        matches!(&err, PettingZooError::Timeout { op: "init", .. }),
+        "{err}"
+    );
+    assert!(start.elapsed() < Duration::from_secs(10));
+}
+
+#[test]
 fn a_missing_interpreter_is_a_config_error() {
     let config = PettingZooConfig {
         python: Some("/no/such/python".into()),

@@ -20,6 +20,8 @@ class FaultEnv(ParallelEnv):
     def __init__(self, fault="none", at_step=2, leave_at=0, max_cycles=6, info_mask=False):
         if fault == "init":
             raise RuntimeError("constructor refused: fault=init")
+        if fault == "init_hang":
+            time.sleep(3600)
         self.fault, self.at_step, self.leave_at = fault, at_step, leave_at
         self.info_mask = info_mask
         self.max_cycles = max_cycles
