@@ -109,3 +109,51 @@ fn mpe_scenarios_with_setters_round_trip_in_python() {
         "{text}"
     );
 }
+
+#[test]
+fn the_bridge_shows_what_pettingzoo_itself_returns() {
+    // The same seed and actions straight through PettingZoo in a Python one-off.
+    let script = r#"
+import json, mpe2.simple_spread_v3 as m
+env = m.parallel_env(N=3)
+obs, _ = env.reset(seed=5)
+out = [[float(x) for a in env.possible_agents for x in obs[a]]]
+rewards = []
+for acts in ([1, 2, 3], [4, 0, 2], [3, 3, 1]):
+    obs, rew, *_ = env.step(dict(zip(env.possible_agents, acts)))
+    out.append([float(x) for a in env.possible_agents for x in obs[a]])
+    rewards.append(sum(rew.values()))
+print(json.dumps({"obs": out, "rewards": rewards}))
+"#;
+    let python = common::simple_spread().resolve_python().unwrap();
+    let out = std::process::Command::new(python)
+        .args(["-c", script])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let expected: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let close = |got: &[f32], want: &serde_json::Value| {
+        let want: Vec<f64> = serde_json::from_value(want.clone()).unwrap();
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(&want) {
+            assert!((f64::from(*g) - w).abs() < 1e-6, "{got:?} vs {want:?}");
+        }
+    };
+    let mut env = PettingZooEnv::new(&common::simple_spread()).unwrap();
+    env.reset(5).unwrap();
+    close(env.obs(), &expected["obs"][0]);
+    for (k, acts) in [[1, 2, 3], [4, 0, 2], [3, 3, 1]].iter().enumerate() {
+        let r = env.step(acts).unwrap();
+        close(env.obs(), &expected["obs"][k + 1]);
+        let want = expected["rewards"][k].as_f64().unwrap();
+        assert!(
+            (f64::from(r.reward) - want).abs() < 1e-4,
+            "{} vs {want}",
+            r.reward
+        );
+    }
+}
