@@ -58,7 +58,11 @@ fn nearest_targets(world: &World, i: usize) -> (i32, i32) {
     let u = &world.units[i];
     let s = u.stats();
     let me = world.bodies[i];
-    let margin = if s.speed > 0.0 { ACQUIRE_MARGIN } else { f32::INFINITY };
+    let margin = if s.speed > 0.0 {
+        ACQUIRE_MARGIN
+    } else {
+        f32::INFINITY
+    };
     let mut in_reach = (true, f32::INFINITY, -1i32);
     let mut acquire = (true, f32::INFINITY, -1i32);
     for (j, v) in world.bodies.iter().enumerate() {

@@ -37,7 +37,8 @@ pub fn steps_per_second(map: &str, steps: usize) -> Result<f64, CombatError> {
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
 
-/// One row per map in [`BENCH_MAPS`]; `quick` runs about a tenth as many steps.
+/// One row per map in [`BENCH_MAPS`], the best of three runs (the least disturbed by other
+/// processes); `quick` runs a tenth as many steps.
 pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, CombatError> {
     BENCH_MAPS
         .iter()
@@ -45,7 +46,10 @@ pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, CombatError> {
             let steps = if quick { 2_000 } else { 20_000 };
             // Warm caches (and the terrain's navigation grid) before timing.
             steps_per_second(map, steps / 10)?;
-            let value = steps_per_second(map, steps)?;
+            let mut value: f64 = 0.0;
+            for _ in 0..3 {
+                value = value.max(steps_per_second(map, steps)?);
+            }
             Ok(BenchRow::new(
                 "combat",
                 *map,

@@ -154,6 +154,9 @@ pub struct World {
     pub ai_goal_follows_allies: bool,
     pub strikes: Vec<Strike>,
     pub(crate) bodies: Vec<Body>,
+    /// Unit indices sorted by x, for the separation sweep (kept between ticks: nearly sorted).
+    sweep: Vec<u16>,
+    max_radius: f32,
 }
 
 impl World {
@@ -170,6 +173,8 @@ impl World {
             ai_goal_follows_allies: false,
             strikes: Vec::with_capacity(n_units * (TICKS_PER_STEP + 1)),
             bodies: Vec::with_capacity(n_units),
+            sweep: Vec::with_capacity(n_units),
+            max_radius: 0.0,
         }
     }
 
@@ -504,14 +509,35 @@ impl World {
             b.alive = u.alive;
         }
         let n = self.bodies.len();
-        for i in 0..n {
+        if self.sweep.len() != n {
+            self.sweep.clear();
+            self.sweep.extend(0..n as u16);
+            self.max_radius = self.bodies.iter().map(|b| b.radius).fold(0.0, f32::max);
+        }
+        // Insertion sort by (x, index): cheap on the nearly sorted order left by the last tick,
+        // and a unique order whatever came before (reset_to continues exactly).
+        let key = |b: &[Body], i: u16| (b[i as usize].x, i);
+        for k in 1..n {
+            let mut m = k;
+            while m > 0 && key(&self.bodies, self.sweep[m - 1]) > key(&self.bodies, self.sweep[m]) {
+                self.sweep.swap(m - 1, m);
+                m -= 1;
+            }
+        }
+        let reach = 2.0 * self.max_radius;
+        for p in 0..n {
+            let i = self.sweep[p] as usize;
             if !self.bodies[i].alive {
                 continue;
             }
-            for j in i + 1..n {
+            for q in p + 1..n {
+                let j = self.sweep[q] as usize;
                 let (a, b) = (self.bodies[i], self.bodies[j]);
-                let min = a.radius + b.radius;
                 let dx = b.x - a.x;
+                if dx >= reach {
+                    break;
+                }
+                let min = a.radius + b.radius;
                 if dx.abs() >= min || !b.alive || a.air != b.air {
                     continue;
                 }
