@@ -47,8 +47,11 @@ pub fn cases() -> Vec<(String, ParticlesConfig)> {
     ]
 }
 
-/// Steps per second of one config over `steps` steps.
-pub fn steps_per_second(config: &ParticlesConfig, steps: usize) -> Result<f64, ParticlesError> {
+/// Steps per second of one config over `steps` steps, and the share of steps rapier solved.
+pub fn steps_per_second(
+    config: &ParticlesConfig,
+    steps: usize,
+) -> Result<(f64, f64), ParticlesError> {
     let mut env = Particles::new(config.clone())?;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let n = env.spec().n_agents;
@@ -66,21 +69,31 @@ pub fn steps_per_second(config: &ParticlesConfig, steps: usize) -> Result<f64, P
         }
     }
     let secs = start.elapsed().as_secs_f64().max(1e-9);
-    Ok(steps as f64 / secs)
+    let stats = env.physics_stats();
+    let share = stats.rapier_steps as f64 / (stats.rapier_steps + stats.free_steps).max(1) as f64;
+    Ok((steps as f64 / secs, share))
 }
 
-/// One `steps_per_s` row per case; `quick` runs a tenth of the steps.
+/// Per case a `steps_per_s` row and a `rapier_step_share` row (the share of steps in which a
+/// contact was possible, so rapier solved them); `quick` runs a tenth of the steps.
 pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, ParticlesError> {
     let steps = if quick { 20_000 } else { 200_000 };
     let mut rows = Vec::new();
     for (case, config) in cases() {
-        let value = steps_per_second(&config, steps)?;
+        let (value, share) = steps_per_second(&config, steps)?;
         rows.push(BenchRow::new(
             "particles",
-            case,
+            case.clone(),
             "steps_per_s",
             value,
             "steps/s",
+        ));
+        rows.push(BenchRow::new(
+            "particles",
+            case,
+            "rapier_step_share",
+            share,
+            "fraction",
         ));
     }
     Ok(rows)

@@ -13,7 +13,7 @@ use crate::config::{ParticlesConfig, Scenario};
 use crate::encoder::ParticlesEncoder;
 use crate::error::ParticlesError;
 use crate::observe::write_obs;
-use crate::physics::{Physics, PhysicsMode};
+use crate::physics::{Physics, PhysicsMode, PhysicsStats};
 use crate::prey::flee;
 use crate::reward::{return_bounds, score};
 use crate::roster::Roster;
@@ -118,6 +118,11 @@ impl Particles {
     /// The canonical world state (positions, velocities, landmarks, goals, symbols).
     pub fn world(&self) -> &WorldState {
         &self.world
+    }
+
+    /// How many steps rapier solved and how many were contact-free.
+    pub fn physics_stats(&self) -> PhysicsStats {
+        self.physics.stats()
     }
 
     fn load_physics(&mut self) {

@@ -24,7 +24,7 @@ pub use config::{ParticlesConfig, Scenario, TeamReward};
 pub use encoder::ParticlesEncoder;
 pub use env::Particles;
 pub use error::ParticlesError;
-pub use physics::{Integrator, PhysicsMode};
+pub use physics::{Integrator, PhysicsMode, PhysicsStats};
 
 /// The names most users need.
 pub mod prelude {

@@ -4,9 +4,12 @@
 //! The env keeps the canonical state (positions and velocities as `f32` pairs); this module
 //! writes it into rapier before each step and reads it back after. Rapier's contact solver is
 //! history dependent (warm-start impulses, contact recycling, the order in which pairs were
-//! found), so by default the world is rebuilt from the canonical state before every step: the
+//! found), so by default the world is rebuilt from the canonical state before every step in
+//! which a contact is possible, and a step in which none is possible (every gap above
+//! `SAFE_GAP`) is integrated in closed form, exactly what rapier does without contacts: the
 //! next state is then a pure function of the current state and the actions, which is what
-//! makes `reset_to` exact. `PhysicsMode::Persistent` keeps one world (faster, not exact).
+//! makes `reset_to` exact (and skips rapier's fixed per-step cost in free flight). `PhysicsMode::Persistent` keeps one
+//! world (faster, not exact once contacts happen).
 
 use rapier2d::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -19,6 +22,12 @@ pub const MPE_DAMPING: f32 = 0.25;
 pub const RAPIER_DAMPING: f32 = (1.0 / (1.0 - MPE_DAMPING) - 1.0) / DT;
 /// Wall thickness beyond the arena edge; thick enough that nothing tunnels through.
 const WALL_HALF_THICKNESS: f32 = 1.0;
+/// Five times rapier's default prediction distance (0.02): gaps above it make no contact.
+const SAFE_GAP: f32 = 0.1;
+
+fn gap(a: [f32; 2], b: [f32; 2]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
 
 /// How actions become motion.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -39,7 +48,10 @@ pub enum Integrator {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PhysicsMode {
-    /// Rebuild every step: transitions depend only on the state (exact `reset_to`).
+    /// Rapier steps every step in which a contact is possible, in a world rebuilt from the
+    /// state; a contact-free step is pure integration, computed in closed form (with the `mpe`
+    /// integrator; the `rapier` integrator steps rapier's world). Transitions depend only on
+    /// the state (exact `reset_to`).
     #[default]
     Rebuild,
     /// One world for the whole episode: faster, but contact warm-starting and pair order
@@ -68,6 +80,16 @@ pub struct Physics {
     handles: Vec<RigidBodyHandle>,
     obstacle_handles: Vec<RigidBodyHandle>,
     params: IntegrationParameters,
+    stats: PhysicsStats,
+}
+
+/// How steps were computed since the env was built.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PhysicsStats {
+    /// Steps rapier solved (a contact was possible, or the mode always uses rapier).
+    pub rapier_steps: u64,
+    /// Contact-free steps integrated in closed form.
+    pub free_steps: u64,
 }
 
 impl std::fmt::Debug for Physics {
@@ -114,7 +136,12 @@ impl Physics {
             handles: Vec::new(),
             obstacle_handles: Vec::new(),
             params,
+            stats: PhysicsStats::default(),
         }
+    }
+
+    pub fn stats(&self) -> PhysicsStats {
+        self.stats
     }
 
     pub fn discs(&self) -> &[Disc] {
@@ -123,9 +150,16 @@ impl Physics {
 
     /// A fresh world holding the given state.
     fn rebuild(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]], obstacles: &[[f32; 2]]) {
-        let mut world = PhysicsWorld::new();
+        // Fresh collision and body state; the pipeline (workspaces only) is kept.
+        let world = &mut self.world;
         world.gravity = Vector::ZERO;
         world.integration_parameters = self.params;
+        world.islands = IslandManager::new();
+        world.broad_phase = DefaultBroadPhase::default();
+        world.narrow_phase = NarrowPhase::new();
+        world.bodies = RigidBodySet::new();
+        world.colliders = ColliderSet::new();
+        world.ccd_solver = CCDSolver::new();
         let a = self.arena;
         let t = WALL_HALF_THICKNESS;
         let walls = world.insert_body(RigidBodyBuilder::fixed());
@@ -193,7 +227,33 @@ impl Physics {
             );
             self.handles.push(h);
         }
-        self.world = world;
+    }
+
+    /// Whether no contact can arise this step: every gap between colliding shapes exceeds
+    /// `SAFE_GAP`. Rapier makes contacts only for gaps below its prediction distance at the
+    /// start of a step, so such a step is pure integration, whatever the world's history.
+    fn contact_free(&self, pos: &[[f32; 2]], obstacles: &[[f32; 2]]) -> bool {
+        let a = self.arena;
+        for (i, d) in self.discs.iter().enumerate() {
+            let p = pos[i];
+            if a - p[0].abs() - d.radius < SAFE_GAP || a - p[1].abs() - d.radius < SAFE_GAP {
+                return false;
+            }
+            for (o, &r) in obstacles.iter().zip(&self.obstacle_radii) {
+                if gap(p, *o) - d.radius - r < SAFE_GAP {
+                    return false;
+                }
+            }
+            if !d.collide {
+                continue;
+            }
+            for (j, e) in self.discs.iter().enumerate().skip(i + 1) {
+                if e.collide && gap(p, pos[j]) - d.radius - e.radius < SAFE_GAP {
+                    return false;
+                }
+            }
+        }
+        true
     }
 
     /// Puts the world into a state (the start of an episode or a `reset_to`).
@@ -209,14 +269,29 @@ impl Physics {
         accel: &[[f32; 2]],
         obstacles: &[[f32; 2]],
     ) {
-        match self.mode {
-            PhysicsMode::Rebuild => self.rebuild(pos, vel, obstacles),
-            PhysicsMode::Persistent => {
-                for (i, &h) in self.handles.iter().enumerate() {
-                    let rb = &mut self.world.bodies[h];
-                    rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
-                    rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
-                }
+        let free = self.mode == PhysicsMode::Rebuild && self.contact_free(pos, obstacles);
+        if free && self.integrator == Integrator::Mpe {
+            // What rapier computes without contacts: move with the current velocity, damp by
+            // 1 / (1 + dt c), then add the action's acceleration and cap the speed.
+            let damp = 1.0 / (1.0 + DT * RAPIER_DAMPING);
+            for i in 0..pos.len() {
+                let mut v = Vector::new(vel[i][0], vel[i][1]);
+                let p = Vector::new(pos[i][0], pos[i][1]) + v * DT;
+                v = v * damp + Vector::new(accel[i][0], accel[i][1]) * DT;
+                pos[i] = [p.x, p.y];
+                vel[i] = self.capped(i, v);
+            }
+            self.stats.free_steps += 1;
+            return;
+        }
+        self.stats.rapier_steps += 1;
+        if self.mode == PhysicsMode::Rebuild && !free {
+            self.rebuild(pos, vel, obstacles);
+        } else {
+            for (i, &h) in self.handles.iter().enumerate() {
+                let rb = &mut self.world.bodies[h];
+                rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
+                rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
             }
         }
         if self.integrator == Integrator::Rapier {
@@ -235,13 +310,17 @@ impl Physics {
             if self.integrator == Integrator::Mpe {
                 v += Vector::new(accel[i][0], accel[i][1]) * DT;
             }
-            let speed = v.length();
-            let cap = self.discs[i].max_speed;
-            if speed > cap {
-                v *= cap / speed;
-            }
             pos[i] = [t.x, t.y];
-            vel[i] = [v.x, v.y];
+            vel[i] = self.capped(i, v);
         }
+    }
+
+    fn capped(&self, disc: usize, mut v: Vector) -> [f32; 2] {
+        let speed = v.length();
+        let cap = self.discs[disc].max_speed;
+        if speed > cap {
+            v *= cap / speed;
+        }
+        [v.x, v.y]
     }
 }
