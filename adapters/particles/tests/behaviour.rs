@@ -1,5 +1,8 @@
 //! Dynamics, rewards, communication, scripted prey, the encoder and configs.
 
+// Test helpers unwrap like the tests themselves do.
+#![allow(clippy::unwrap_used)]
+
 use iie_framework::prelude::*;
 use iie_particles::prelude::*;
 use rand::SeedableRng;
