@@ -317,26 +317,30 @@ impl World {
         if !healer && u.cooldown > 0.0 {
             return Intent::NONE;
         }
+        let me = self.bodies[i];
         let mut best = (f32::INFINITY, -1i32);
-        for (j, v) in self.units.iter().enumerate() {
-            if !v.alive || j == i {
+        for (j, b) in self.bodies.iter().enumerate() {
+            // Healers look at friends, fighters at hostiles they can hit.
+            if !b.alive || j == i || (b.enemy == me.enemy) != healer {
                 continue;
             }
-            let reach = u.reach(v, s.range);
-            let d2 = u.dist2(v);
+            if !healer && !(if b.air { s.hits_air } else { s.hits_ground }) {
+                continue;
+            }
+            let reach = s.range + me.radius + b.radius;
+            let (dx, dy) = (b.x - me.x, b.y - me.y);
+            let d2 = dx * dx + dy * dy;
             if d2 > reach * reach {
                 continue;
             }
             let score = if healer {
+                let v = &self.units[j];
                 let vs = v.stats();
-                if v.enemy != u.enemy || !vs.biological || v.hp >= vs.hp || u.energy <= 0.0 {
+                if !vs.biological || v.hp >= vs.hp || u.energy <= 0.0 {
                     continue;
                 }
                 v.hp / vs.hp
             } else {
-                if v.enemy == u.enemy || !s.can_hit(v.stats()) {
-                    continue;
-                }
                 d2
             };
             if score < best.0 {
