@@ -22,8 +22,8 @@ pub const MPE_DAMPING: f32 = 0.25;
 pub const RAPIER_DAMPING: f32 = (1.0 / (1.0 - MPE_DAMPING) - 1.0) / DT;
 /// Wall thickness beyond the arena edge; thick enough that nothing tunnels through.
 const WALL_HALF_THICKNESS: f32 = 1.0;
-/// Five times rapier's default prediction distance (0.02): gaps above it make no contact.
-const SAFE_GAP: f32 = 0.1;
+/// Above rapier's default prediction distance (0.02): rapier makes no contact for such gaps.
+const SAFE_GAP: f32 = 0.03;
 
 fn gap(a: [f32; 2], b: [f32; 2]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
@@ -81,6 +81,8 @@ pub struct Physics {
     obstacle_handles: Vec<RigidBodyHandle>,
     params: IntegrationParameters,
     stats: PhysicsStats,
+    /// Bodies and colliders as inserted (never stepped), cloned by each rebuild.
+    template: Option<(RigidBodySet, ColliderSet)>,
 }
 
 /// How steps were computed since the env was built.
@@ -137,6 +139,7 @@ impl Physics {
             obstacle_handles: Vec::new(),
             params,
             stats: PhysicsStats::default(),
+            template: None,
         }
     }
 
@@ -148,8 +151,34 @@ impl Physics {
         &self.discs
     }
 
-    /// A fresh world holding the given state.
-    fn rebuild(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]], obstacles: &[[f32; 2]]) {
+    /// A fresh world holding the given state: the template's bodies and colliders, moved to
+    /// `pos` and `vel`, with empty collision and island state.
+    fn rebuild(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]]) {
+        let Some((bodies, colliders)) = &self.template else {
+            return;
+        };
+        let world = &mut self.world;
+        world.islands = IslandManager::new();
+        world.broad_phase = DefaultBroadPhase::default();
+        world.narrow_phase = NarrowPhase::new();
+        world.bodies = bodies.clone();
+        world.colliders = colliders.clone();
+        world.ccd_solver = CCDSolver::new();
+        for (i, &h) in self.handles.iter().enumerate() {
+            let rb = &mut world.bodies[h];
+            rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
+            rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
+        }
+    }
+
+    /// Builds the template (walls, obstacles at `obstacles`, discs at the origin).
+    fn build_template(&mut self, obstacles: &[[f32; 2]]) {
+        let zeros = vec![[0.0f32; 2]; self.discs.len()];
+        self.insert_all(&zeros, &zeros, obstacles);
+        self.template = Some((self.world.bodies.clone(), self.world.colliders.clone()));
+    }
+
+    fn insert_all(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]], obstacles: &[[f32; 2]]) {
         // Fresh collision and body state; the pipeline (workspaces only) is kept.
         let world = &mut self.world;
         world.gravity = Vector::ZERO;
@@ -258,7 +287,8 @@ impl Physics {
 
     /// Puts the world into a state (the start of an episode or a `reset_to`).
     pub fn load(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]], obstacles: &[[f32; 2]]) {
-        self.rebuild(pos, vel, obstacles);
+        self.build_template(obstacles);
+        self.rebuild(pos, vel);
     }
 
     /// One env step: `accel` per disc (MPE's `u * accel`, mass 1). Updates `pos` and `vel`.
@@ -286,7 +316,7 @@ impl Physics {
         }
         self.stats.rapier_steps += 1;
         if self.mode == PhysicsMode::Rebuild && !free {
-            self.rebuild(pos, vel, obstacles);
+            self.rebuild(pos, vel);
         } else {
             for (i, &h) in self.handles.iter().enumerate() {
                 let rb = &mut self.world.bodies[h];
