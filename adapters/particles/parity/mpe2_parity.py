@@ -78,19 +78,24 @@ def main():
         # agents 0 and 1 drive into each other for 10 steps, then rest
         "head-on collision": ([[-0.5, 0.0], [0.5, 0.0], [0.0, 0.9]], marks,
                               [[2, 1, 0] if t < 10 else [0, 0, 0] for t in range(STEPS)], 50.0),
+        # agent 0 nudges a resting agent 1 (two steps of +x, then coasting)
+        "gentle push": ([[-0.25, 0.0], [0.2, 0.0], [0.0, 0.9]], marks,
+                        [[2, 0, 0] if t < 2 else [0, 0, 0] for t in range(STEPS)], 50.0),
         # agent 0 drives into the default arena's wall (MPE2 has none)
         "wall at 1.5 (MPE2 unbounded)": ([[0.9, 0.0], [-0.5, -0.5], [-0.5, 0.5]], marks,
                                          [[2, 0, 0]] * STEPS, 1.5),
     }
-    print(f"| case | integrator | max pos diff | max vel diff | max reward diff | max obs diff |")
-    print("|---|---|---|---|---|---|")
+    print("| case | integrator | max pos diff | max vel diff | max reward diff | max obs diff "
+          "| final x of agents 0, 1: MPE2 / ours |")
+    print("|---|---|---|---|---|---|---|")
     failed = False
     for name, (pos, lm, actions, arena) in cases.items():
         ref = mpe_run(pos, lm, actions)
         for integrator in ["mpe", "rapier"]:
             got = ours(pos, lm, actions, integrator, arena)
             dp, dv, dr, do = compare(ref, got)
-            print(f"| {name} | {integrator} | {dp:.2e} | {dv:.2e} | {dr:.2e} | {do:.2e} |")
+            end = f"{ref[-1]['pos'][0][0]:.3f}, {ref[-1]['pos'][1][0]:.3f} / {got[-1]['pos'][0][0]:.3f}, {got[-1]['pos'][1][0]:.3f}"
+            print(f"| {name} | {integrator} | {dp:.2e} | {dv:.2e} | {dr:.2e} | {do:.2e} | {end} |")
             if name.startswith("contact-free") and integrator == "mpe" and max(dp, dv, do) > 1e-5:
                 failed = True
     sys.exit(1 if failed else 0)
