@@ -357,3 +357,36 @@ fn benchmark_rows_name_every_case() {
     assert_eq!(share("spread_n3_persistent"), Some(1.0));
     assert!(share("spread_n3").is_some_and(|s| s < 1.0));
 }
+
+#[test]
+fn clamped_garbage_states_step_to_finite_states() {
+    // every disc decoded onto the same arena corner (and onto obstacles): coincident centres
+    for scenario in [
+        Scenario::Spread,
+        Scenario::PredatorPrey,
+        Scenario::Reference,
+    ] {
+        let mut env = Particles::new(ParticlesConfig::scenario(scenario)).unwrap();
+        env.reset(0).unwrap();
+        let n = env.spec().state_dim;
+        for fill in [1e30f32, -1e30, 0.0] {
+            let decoded = env.encoder().unwrap().decode(&vec![fill; n]).unwrap();
+            env.reset_to(&decoded.target).unwrap();
+            let actions = vec![0; env.spec().n_agents];
+            for _ in 0..10 {
+                env.step(&actions).unwrap();
+                assert!(
+                    env.state().iter().chain(env.obs()).all(|v| v.is_finite()),
+                    "{scenario:?} from {fill}: {:?}",
+                    env.state()
+                );
+            }
+            let (low, high) = env.spec().state_layout.bounds();
+            assert!(env
+                .state()
+                .iter()
+                .zip(low.iter().zip(&high))
+                .all(|(v, (l, h))| v >= l && v <= h));
+        }
+    }
+}
