@@ -7,10 +7,12 @@
 pub mod ai;
 pub mod bench;
 pub mod config;
+mod damage;
 pub mod encoder;
 pub mod env;
 pub mod error;
 pub mod map;
+mod movement;
 pub mod nav;
 pub mod obs;
 pub mod policies;

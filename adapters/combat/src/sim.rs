@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use crate::nav::{Mobility, NavGrid};
 use crate::terrain::Terrain;
-use crate::units::{UnitKind, UnitStats, Weapon};
+use crate::units::{UnitKind, UnitStats};
 
 /// Game ticks per second.
 pub const TICKS_PER_SECOND: f32 = 16.0;
@@ -147,7 +147,7 @@ pub struct World {
     pub orders: Vec<Order>,
     pub(crate) intents: Vec<Intent>,
     pub terrain: Terrain,
-    nav: Option<Arc<NavGrid>>,
+    pub(crate) nav: Option<Arc<NavGrid>>,
     /// Where the built-in AI attack-moves to when it has no target.
     pub ai_goal: (f32, f32),
     /// Recompute `ai_goal` as the allies' centroid every step (procedural scenarios).
@@ -155,8 +155,8 @@ pub struct World {
     pub strikes: Vec<Strike>,
     pub(crate) bodies: Vec<Body>,
     /// Unit indices sorted by x, for the separation sweep (kept between ticks: nearly sorted).
-    sweep: Vec<u16>,
-    max_radius: f32,
+    pub(crate) sweep: Vec<u16>,
+    pub(crate) max_radius: f32,
 }
 
 impl World {
@@ -358,221 +358,6 @@ impl World {
             Intent {
                 strike: best.1,
                 ..Intent::NONE
-            }
-        }
-    }
-
-    /// Applies one hit; shields absorb first, armor reduces what reaches hp.
-    fn hit(&mut self, from: usize, to: usize, damage: f32) {
-        let v = &mut self.units[to];
-        if !v.alive || v.hp <= 0.0 {
-            return;
-        }
-        let armor = v.stats().armor;
-        let mut rest = damage;
-        if v.shield > 0.0 {
-            let absorbed = v.shield.min(rest);
-            v.shield -= absorbed;
-            rest -= absorbed;
-        }
-        if rest > 0.0 {
-            v.hp = (v.hp - (rest - armor).max(0.5)).max(0.0);
-        }
-        v.since_damage = 0.0;
-        v.attacker = from as i32;
-    }
-
-    fn strike(&mut self, i: usize, t: usize) {
-        let u = self.units[i];
-        let s = u.stats();
-        self.strikes.push((i as u16, t as u16, false));
-        match s.weapon {
-            Weapon::Direct { attacks, .. } => {
-                let damage = s.hit_damage(self.units[t].stats());
-                for _ in 0..attacks {
-                    self.hit(i, t, damage);
-                }
-                self.units[i].cooldown = s.cooldown;
-            }
-            Weapon::Line {
-                attacks,
-                length,
-                width,
-                ..
-            } => {
-                let v = self.units[t];
-                let (dx, dy) = (v.x - u.x, v.y - u.y);
-                let len = (dx * dx + dy * dy).sqrt().max(1e-6);
-                // The beam sweeps across the line of fire, centred on the target.
-                let (px, py) = (-dy / len, dx / len);
-                for _ in 0..attacks {
-                    self.hit(i, t, s.hit_damage(v.stats()));
-                    for k in 0..self.units.len() {
-                        let w = self.units[k];
-                        if k == t || !w.alive || w.enemy == u.enemy || !s.can_hit(w.stats()) {
-                            continue;
-                        }
-                        let (wx, wy) = (w.x - v.x, w.y - v.y);
-                        let along = (wx * px + wy * py).clamp(-length / 2.0, length / 2.0);
-                        let (cx, cy) = (wx - along * px, wy - along * py);
-                        let near = width / 2.0 + w.stats().radius;
-                        if cx * cx + cy * cy <= near * near {
-                            self.hit(i, k, s.hit_damage(w.stats()));
-                        }
-                    }
-                }
-                self.units[i].cooldown = s.cooldown;
-            }
-            Weapon::Kamikaze { damage, radius } => {
-                for k in 0..self.units.len() {
-                    let w = self.units[k];
-                    if !w.alive || w.enemy == u.enemy || !s.can_hit(w.stats()) {
-                        continue;
-                    }
-                    let near = radius + w.stats().radius;
-                    if u.dist2(&w) <= near * near {
-                        self.hit(i, k, damage);
-                    }
-                }
-                self.units[i].hp = 0.0;
-            }
-            Weapon::Heal { .. } => {}
-        }
-    }
-
-    fn heal(&mut self, i: usize, t: usize) {
-        let Weapon::Heal {
-            rate,
-            hp_per_energy,
-        } = self.units[i].stats().weapon
-        else {
-            return;
-        };
-        let missing = self.units[t].stats().hp - self.units[t].hp;
-        let amount = (rate * DT)
-            .min(missing)
-            .min(self.units[i].energy * hp_per_energy);
-        if amount <= 0.0 {
-            return;
-        }
-        self.units[t].hp += amount;
-        self.units[i].energy = (self.units[i].energy - amount / hp_per_energy).max(0.0);
-        self.strikes.push((i as u16, t as u16, true));
-    }
-
-    /// Walks toward `goal` at the unit's speed, sliding along terrain it may not enter.
-    fn move_toward(&mut self, i: usize, goal: (f32, f32)) {
-        let u = self.units[i];
-        let s = u.stats();
-        if s.speed <= 0.0 {
-            return;
-        }
-        let (dx, dy) = (goal.0 - u.x, goal.1 - u.y);
-        let d = (dx * dx + dy * dy).sqrt();
-        if d < 1e-6 {
-            return;
-        }
-        let step = s.speed * DT;
-        let (nx, ny) = if d <= step {
-            goal
-        } else {
-            (u.x + dx / d * step, u.y + dy / d * step)
-        };
-        self.place(i, nx, ny);
-        let u = &mut self.units[i];
-        u.cooldown = u.cooldown.max(MOVE_SETUP);
-    }
-
-    /// Moves unit `i` to (x, y) clamped to the map, or as far along one axis as terrain allows.
-    fn place(&mut self, i: usize, x: f32, y: f32) {
-        let u = self.units[i];
-        let s = u.stats();
-        let r = s.radius;
-        let x = x.clamp(r, self.terrain.width - r);
-        let y = y.clamp(r, self.terrain.height - r);
-        let t = &self.terrain;
-        let (x, y) = if t.walkable(s, x, y) {
-            (x, y)
-        } else if t.walkable(s, x, u.y) {
-            (x, u.y)
-        } else if t.walkable(s, u.x, y) {
-            (u.x, y)
-        } else {
-            (u.x, u.y)
-        };
-        self.units[i].x = x;
-        self.units[i].y = y;
-    }
-
-    /// Pushes overlapping units of the same layer (ground or air) apart; static units stay.
-    fn separate(&mut self) {
-        // Positions changed by this tick's movement.
-        for (b, u) in self.bodies.iter_mut().zip(&self.units) {
-            b.x = u.x;
-            b.y = u.y;
-            b.alive = u.alive;
-        }
-        let n = self.bodies.len();
-        if self.sweep.len() != n {
-            self.sweep.clear();
-            self.sweep.extend(0..n as u16);
-            self.max_radius = self.bodies.iter().map(|b| b.radius).fold(0.0, f32::max);
-        }
-        // Insertion sort by (x, index): cheap on the nearly sorted order left by the last tick,
-        // and a unique order whatever came before (reset_to continues exactly).
-        let key = |b: &[Body], i: u16| (b[i as usize].x, i);
-        for k in 1..n {
-            let mut m = k;
-            while m > 0 && key(&self.bodies, self.sweep[m - 1]) > key(&self.bodies, self.sweep[m]) {
-                self.sweep.swap(m - 1, m);
-                m -= 1;
-            }
-        }
-        let reach = 2.0 * self.max_radius;
-        for p in 0..n {
-            let i = self.sweep[p] as usize;
-            if !self.bodies[i].alive {
-                continue;
-            }
-            for q in p + 1..n {
-                let j = self.sweep[q] as usize;
-                let (a, b) = (self.bodies[i], self.bodies[j]);
-                let dx = b.x - a.x;
-                if dx >= reach {
-                    break;
-                }
-                let min = a.radius + b.radius;
-                if dx.abs() >= min || !b.alive || a.air != b.air {
-                    continue;
-                }
-                let dy = b.y - a.y;
-                let d2 = dx * dx + dy * dy;
-                if d2 >= min * min {
-                    continue;
-                }
-                let d = d2.sqrt();
-                let (nx, ny) = if d > 1e-6 {
-                    (dx / d, dy / d)
-                } else {
-                    (1.0, 0.0)
-                };
-                let overlap = min - d;
-                let (wa, wb) = match (a.mobile, b.mobile) {
-                    (true, true) => (0.5, 0.5),
-                    (true, false) => (1.0, 0.0),
-                    (false, true) => (0.0, 1.0),
-                    (false, false) => continue,
-                };
-                if wa > 0.0 {
-                    self.place(i, a.x - nx * overlap * wa, a.y - ny * overlap * wa);
-                    self.bodies[i].x = self.units[i].x;
-                    self.bodies[i].y = self.units[i].y;
-                }
-                if wb > 0.0 {
-                    self.place(j, b.x + nx * overlap * wb, b.y + ny * overlap * wb);
-                    self.bodies[j].x = self.units[j].x;
-                    self.bodies[j].y = self.units[j].y;
-                }
             }
         }
     }
