@@ -1,6 +1,31 @@
-//! tch networks and learners.
+//! tch networks and learners: the shared RNN agent, QMIX / VDN mixers, the learner with its
+//! TD targets and checkpointable optimizer, the acting policy, and the `iie bench qmix` rows.
+
+pub mod agent;
+pub mod bench;
+pub mod config;
+pub mod error;
+pub mod learner;
+pub mod mixer;
+pub mod optim;
+pub mod policy;
+pub mod targets;
+
+pub use error::{ModelError, Result};
 
 /// Pins libtorch to one intra-op thread: on two cores the default makes small ops 5-10x slower.
 pub fn init_torch_threads() {
     tch::set_num_threads(1);
+}
+
+/// The names most users of this crate need.
+pub mod prelude {
+    pub use crate::agent::RnnAgent;
+    pub use crate::config::{
+        AlgorithmKind, DeviceSetting, EpsilonSchedule, LearnerConfig, OptimizerKind, TargetKind,
+    };
+    pub use crate::error::{ModelError, Result};
+    pub use crate::learner::{Learner, LearnerCounters, TrainStats};
+    pub use crate::mixer::{Mixer, QmixMixer};
+    pub use crate::policy::QPolicy;
 }

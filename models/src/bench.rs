@@ -1,0 +1,141 @@
+//! `iie bench qmix`: update time for batch 32 on SMAC 3m and 8m shapes (fused whole-sequence GRU
+//! and pymarl's per-step formulation) and per-step action-selection latency.
+
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use tch::Device;
+
+use iie_framework::bench::BenchRow;
+use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
+use iie_framework::runner::Policy;
+
+use crate::config::{AlgorithmKind, LearnerConfig};
+use crate::error::Result;
+use crate::learner::Learner;
+
+/// SMAC's sizes: (map, agents, obs_dim, state_dim, actions, episode_limit).
+const CASES: [(&str, usize, usize, usize, usize, usize); 2] =
+    [("3m", 3, 30, 48, 9, 60), ("8m", 8, 80, 168, 14, 120)];
+
+fn shape_of(case: (&str, usize, usize, usize, usize, usize)) -> EpisodeShape {
+    let (_, n_agents, obs_dim, state_dim, n_actions, limit) = case;
+    EpisodeShape {
+        n_agents,
+        obs_dim,
+        state_dim,
+        n_actions,
+        max_len: limit + 1,
+    }
+}
+
+/// A full-length episode of random data (the slowest case for an update).
+fn random_episode(shape: EpisodeShape, rng: &mut ChaCha8Rng) -> Episode {
+    let mut v = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random::<f32>()).collect() };
+    let avail = vec![true; shape.n_agents * shape.n_actions];
+    let mut e = Episode::new(
+        shape,
+        &v(shape.n_agents * shape.obs_dim),
+        &v(shape.state_dim),
+        &avail,
+    );
+    let mut rng2 = ChaCha8Rng::seed_from_u64(e.obs.len() as u64);
+    for t in 0..shape.max_len - 1 {
+        let acts: Vec<usize> = (0..shape.n_agents)
+            .map(|_| rng2.random_range(0..shape.n_actions))
+            .collect();
+        let obs = (0..shape.n_agents * shape.obs_dim)
+            .map(|_| rng2.random::<f32>())
+            .collect::<Vec<_>>();
+        let state = (0..shape.state_dim)
+            .map(|_| rng2.random::<f32>())
+            .collect::<Vec<_>>();
+        e.push(
+            &acts,
+            rng2.random(),
+            t + 2 == shape.max_len,
+            false,
+            &obs,
+            &state,
+            &avail,
+        );
+    }
+    e
+}
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(|a, b| a.total_cmp(b));
+    xs[xs.len() / 2]
+}
+
+/// Times `iters` updates after two warm-ups; median milliseconds.
+fn time_updates(learner: &mut Learner, batch: &EpisodeBatch, iters: usize) -> Result<f64> {
+    for _ in 0..2 {
+        learner.train(batch)?;
+    }
+    let mut ms = Vec::with_capacity(iters);
+    for _ in 0..iters {
+        let start = Instant::now();
+        learner.train(batch)?;
+        ms.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(median(ms))
+}
+
+/// The rows; `quick` uses fewer repetitions.
+pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
+    crate::init_torch_threads();
+    let iters = if quick { 3 } else { 15 };
+    let mut rows = Vec::new();
+    for case in CASES {
+        let shape = shape_of(case);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let episodes: Vec<Episode> = (0..32).map(|_| random_episode(shape, &mut rng)).collect();
+        let refs: Vec<&Episode> = episodes.iter().collect();
+        let batch = EpisodeBatch::from_episodes(&refs);
+        for fused in [true, false] {
+            let mut config = LearnerConfig::new(AlgorithmKind::Qmix);
+            config.fused_gru = fused;
+            let mut learner = Learner::new(config, shape, device, 0)?;
+            let ms = time_updates(&mut learner, &batch, iters)?;
+            let metric = if fused {
+                "update_ms"
+            } else {
+                "update_ms_per_step_gru"
+            };
+            rows.push(BenchRow::new("qmix", case.0, metric, ms, "ms"));
+            if fused {
+                rows.push(BenchRow::new(
+                    "qmix",
+                    case.0,
+                    "act_us",
+                    act_us(&mut learner, &episodes[0], quick),
+                    "us",
+                ));
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// Median microseconds per `act` call (all agents of one step), greedy and exploring mixed.
+fn act_us(learner: &mut Learner, episode: &Episode, quick: bool) -> f64 {
+    let shape = episode.shape;
+    let avail = vec![true; shape.n_agents * shape.n_actions];
+    let mut actions = vec![0usize; shape.n_agents];
+    let policy = &mut learner.policy;
+    let rounds = if quick { 2 } else { 10 };
+    let mut per_round = Vec::with_capacity(rounds);
+    for round in 0..=rounds {
+        policy.begin_episode(shape.n_agents);
+        let start = Instant::now();
+        for t in 0..episode.len() {
+            policy.act(episode.obs_at(t), &avail, t % 2 == 0, &mut actions);
+        }
+        if round > 0 {
+            per_round.push(start.elapsed().as_secs_f64() * 1e6 / episode.len() as f64);
+        }
+    }
+    median(per_round)
+}

@@ -1,0 +1,365 @@
+//! The QMIX / VDN learner: online and target networks, double-Q TD targets, masked TD loss.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use tch::{nn, Device, Kind, Tensor};
+
+use iie_framework::episode::{EpisodeBatch, EpisodeShape};
+
+use crate::agent::RnnAgent;
+use crate::config::{LearnerConfig, TargetKind};
+use crate::error::{ModelError, Result};
+use crate::mixer::Mixer;
+use crate::optim::Optimizer;
+use crate::policy::QPolicy;
+use crate::targets;
+
+/// What one update measured.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainStats {
+    pub loss: f64,
+    pub grad_norm: f64,
+    pub td_error_abs: f64,
+    pub q_taken_mean: f64,
+    pub target_mean: f64,
+}
+
+/// Counters that a checkpoint must restore.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct LearnerCounters {
+    pub updates: u64,
+    /// Episode count at the last target copy.
+    pub last_target_update_episode: u64,
+}
+
+#[derive(Debug)]
+pub struct Learner {
+    pub config: LearnerConfig,
+    pub shape: EpisodeShape,
+    /// Online networks under `agent/` and `mixer/`.
+    pub vs: nn::VarStore,
+    target_vs: nn::VarStore,
+    /// Acting policy; owns the online agent network.
+    pub policy: QPolicy,
+    pub mixer: Mixer,
+    target_agent: RnnAgent,
+    target_mixer: Mixer,
+    optim: Optimizer,
+    pub counters: LearnerCounters,
+}
+
+impl Learner {
+    /// Builds fresh networks; `seed` fixes their initial weights and the exploration rng.
+    pub fn new(
+        config: LearnerConfig,
+        shape: EpisodeShape,
+        device: Device,
+        seed: u64,
+    ) -> Result<Self> {
+        config.validate()?;
+        tch::manual_seed(seed as i64);
+        let vs = nn::VarStore::new(device);
+        let mut target_vs = nn::VarStore::new(device);
+        let build = |vs: &nn::VarStore| {
+            let agent = RnnAgent::new(vs.root() / "agent", shape, config.rnn_hidden);
+            let mixer = Mixer::new(
+                config.kind,
+                vs.root() / "mixer",
+                shape.n_agents as i64,
+                shape.state_dim as i64,
+                config.mixing_embed,
+                config.hypernet_embed,
+            );
+            (agent, mixer)
+        };
+        let (agent, mixer) = build(&vs);
+        let (target_agent, target_mixer) = build(&target_vs);
+        target_vs.copy(&vs)?;
+        let optim = Optimizer::new(&vs, &config);
+        let policy = QPolicy::new(agent, config.epsilon, seed ^ 0x9E37_79B9_7F4A_7C15);
+        Ok(Self {
+            config,
+            shape,
+            vs,
+            target_vs,
+            policy,
+            mixer,
+            target_agent,
+            target_mixer,
+            optim,
+            counters: LearnerCounters::default(),
+        })
+    }
+
+    pub fn device(&self) -> Device {
+        self.vs.device()
+    }
+
+    fn tensor(&self, data: &[f32], shape: &[i64]) -> Tensor {
+        Tensor::from_slice(data)
+            .view(shape)
+            .to_device(self.device())
+    }
+
+    /// Online per-agent Qs for all actions at every slot: `[B, T, N, A]` (with grad).
+    pub fn agent_qs(&self, batch: &EpisodeBatch) -> Tensor {
+        let inputs = self.policy.agent.batch_inputs(batch);
+        self.policy
+            .agent
+            .forward_seq(&inputs, self.config.fused_gru)
+    }
+
+    /// Target-network per-agent Qs `[B, T, N, A]` (no grad).
+    pub fn target_agent_qs(&self, batch: &EpisodeBatch) -> Tensor {
+        tch::no_grad(|| {
+            let inputs = self.target_agent.batch_inputs(batch);
+            self.target_agent
+                .forward_seq(&inputs, self.config.fused_gru)
+        })
+    }
+
+    /// Online mixer on arbitrary chosen-action Qs `[B, T, N]` and states `[B, T, S]` -> `[B, T]`.
+    /// For influence measures: replace one agent's column and call again.
+    pub fn mix(&self, qs: &Tensor, states: &Tensor) -> Tensor {
+        self.mixer.forward(qs, states)
+    }
+
+    /// Target mixer, as [`mix`](Self::mix).
+    pub fn target_mix(&self, qs: &Tensor, states: &Tensor) -> Tensor {
+        tch::no_grad(|| self.target_mixer.forward(qs, states))
+    }
+
+    /// States of a batch as `[B, T, S]` on the learner's device.
+    pub fn batch_states(&self, batch: &EpisodeBatch) -> Tensor {
+        self.tensor(
+            &batch.state,
+            &[
+                batch.batch_size as i64,
+                batch.max_t as i64,
+                self.shape.state_dim as i64,
+            ],
+        )
+    }
+
+    /// Copies online weights into the targets if `target_update_episodes` have passed.
+    pub fn maybe_update_targets(&mut self, episode: u64) -> Result<bool> {
+        if episode - self.counters.last_target_update_episode >= self.config.target_update_episodes
+        {
+            self.target_vs.copy(&self.vs)?;
+            self.counters.last_target_update_episode = episode;
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
+    /// TD targets `[B, T-1]` (no grad) and the loss mask `[B, T-1]`.
+    fn targets(
+        &self,
+        batch: &EpisodeBatch,
+        states: &Tensor,
+        online_qs: &Tensor,
+    ) -> (Tensor, Tensor) {
+        let (b, t) = (batch.batch_size, batch.max_t);
+        let na = self.shape.n_actions as i64;
+        let target_tot = tch::no_grad(|| {
+            let target_qs = self.target_agent_qs(batch);
+            let avail = self.tensor(
+                &batch.avail,
+                &[b as i64, t as i64, self.shape.n_agents as i64, na],
+            );
+            let unavailable = avail.eq(0.0);
+            let best = if self.config.double_q {
+                let masked = online_qs.detach().masked_fill(&unavailable, -1e9);
+                let argmax = masked.argmax(3, true);
+                target_qs.gather(3, &argmax, false).squeeze_dim(3)
+            } else {
+                target_qs.masked_fill(&unavailable, -1e9).amax(3, false)
+            };
+            self.target_mixer.forward(&best, states)
+        });
+        let q: Vec<f32> = to_vec(&target_tot);
+        let gamma = self.config.gamma as f32;
+        let y = match self.config.targets {
+            TargetKind::OneStep => {
+                targets::one_step(&batch.rewards, &batch.terminated, &q, b, t, gamma)
+            }
+            TargetKind::TdLambda => targets::td_lambda(
+                &batch.rewards,
+                &batch.terminated,
+                &batch.filled,
+                &q,
+                b,
+                t,
+                gamma,
+                self.config.td_lambda as f32,
+            ),
+        };
+        let mask: Vec<f32> = (0..b)
+            .flat_map(|i| batch.filled[i * t..i * t + t - 1].iter().copied())
+            .collect();
+        let shape = [b as i64, t as i64 - 1];
+        (self.tensor(&y, &shape), self.tensor(&mask, &shape))
+    }
+
+    /// One gradient step on `batch`.
+    pub fn train(&mut self, batch: &EpisodeBatch) -> Result<TrainStats> {
+        if batch.shape != self.shape {
+            return Err(ModelError::Shape(format!(
+                "batch shape {:?} != learner shape {:?}",
+                batch.shape, self.shape
+            )));
+        }
+        if batch.max_t < 2 {
+            return Err(ModelError::Shape("batch has no transitions".into()));
+        }
+        let (b, t, n) = (
+            batch.batch_size as i64,
+            batch.max_t as i64,
+            self.shape.n_agents as i64,
+        );
+        let states = self.batch_states(batch);
+        let qs = self.agent_qs(batch);
+        let actions = Tensor::from_slice(&batch.actions)
+            .view([b, t, n, 1])
+            .to_device(self.device());
+        let chosen = qs
+            .narrow(1, 0, t - 1)
+            .gather(3, &actions.narrow(1, 0, t - 1), false)
+            .squeeze_dim(3);
+        let chosen_tot = self.mixer.forward(&chosen, &states.narrow(1, 0, t - 1));
+        let (y, mask) = self.targets(batch, &states, &qs);
+        let td = (&chosen_tot - &y) * &mask;
+        let count = mask.sum(Kind::Float).clamp_min(1.0);
+        let loss = td.square().sum(Kind::Float) / &count;
+        self.optim.zero_grad();
+        loss.backward();
+        let grad_norm = self.optim.clip_grad_norm(self.config.grad_clip);
+        self.optim.step();
+        self.counters.updates += 1;
+        let count = count.double_value(&[]);
+        Ok(TrainStats {
+            loss: loss.double_value(&[]),
+            grad_norm,
+            td_error_abs: td.abs().sum(Kind::Float).double_value(&[]) / count,
+            q_taken_mean: (chosen_tot.detach() * &mask)
+                .sum(Kind::Float)
+                .double_value(&[])
+                / count,
+            target_mean: (y * &mask).sum(Kind::Float).double_value(&[]) / count,
+        })
+    }
+
+    /// Writes networks, targets and optimizer state into `dir` (which must exist).
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        self.vs.save(dir.join("online.ot"))?;
+        self.target_vs.save(dir.join("target.ot"))?;
+        self.optim.save(&dir.join("optimizer.ot"))
+    }
+
+    /// Restores what [`save`](Self::save) wrote; counters and rng are restored by the caller.
+    pub fn load(&mut self, dir: &Path) -> Result<()> {
+        for (name, vs) in [
+            ("online.ot", &mut self.vs),
+            ("target.ot", &mut self.target_vs),
+        ] {
+            let path = dir.join(name);
+            vs.load(&path).map_err(|e| ModelError::Checkpoint {
+                path: path.display().to_string(),
+                reason: e.to_string(),
+            })?;
+        }
+        self.optim.load(&dir.join("optimizer.ot"))
+    }
+}
+
+/// A float tensor's values, flattened, on the CPU.
+pub fn to_vec(t: &Tensor) -> Vec<f32> {
+    let t = t
+        .to_device(Device::Cpu)
+        .to_kind(Kind::Float)
+        .contiguous()
+        .view([-1]);
+    let n = t.numel();
+    let mut out = vec![0.0f32; n];
+    t.copy_data(&mut out, n);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::tests::{episode, shape};
+    use crate::config::AlgorithmKind;
+
+    fn learner(kind: AlgorithmKind) -> Learner {
+        let mut c = LearnerConfig::new(kind);
+        c.rnn_hidden = 8;
+        c.mixing_embed = 4;
+        c.hypernet_embed = 8;
+        Learner::new(c, shape(), Device::Cpu, 7).unwrap()
+    }
+
+    #[test]
+    fn padding_does_not_change_the_loss() {
+        // The same episode alone, and padded next to a longer one: the padded slots of the
+        // short episode must not contribute, so its per-step loss terms are unchanged.
+        let l = learner(AlgorithmKind::Qmix);
+        let short = episode(2, 0.0);
+        let long = episode(5, 1.0);
+        let alone = EpisodeBatch::from_episodes(&[&short]);
+        let padded = EpisodeBatch::from_episodes(&[&short, &long]);
+        let terms = |batch: &EpisodeBatch| {
+            let states = l.batch_states(batch);
+            let qs = l.agent_qs(batch);
+            let (y, mask) = l.targets(batch, &states, &qs);
+            to_vec(&(y * mask).get(0))
+        };
+        let a = terms(&alone);
+        let p = terms(&padded);
+        assert_eq!(a.len(), 2);
+        assert!(p[2..].iter().all(|&v| v == 0.0), "padding leaked: {p:?}");
+        for (x, y) in a.iter().zip(&p) {
+            assert!((x - y).abs() < 1e-5, "{a:?} vs {p:?}");
+        }
+    }
+
+    #[test]
+    fn training_reduces_loss_on_a_fixed_batch_and_targets_update_on_schedule() {
+        for kind in [AlgorithmKind::Qmix, AlgorithmKind::Vdn] {
+            let mut l = learner(kind);
+            let eps: Vec<_> = (0..4).map(|i| episode(3 + i, i as f32)).collect();
+            let refs: Vec<_> = eps.iter().collect();
+            let batch = EpisodeBatch::from_episodes(&refs);
+            let first = l.train(&batch).unwrap();
+            let mut last = first;
+            for _ in 0..60 {
+                last = l.train(&batch).unwrap();
+            }
+            assert!(last.loss < first.loss, "{kind:?}: {first:?} -> {last:?}");
+            assert!(first.grad_norm > 0.0);
+            assert!(!l.maybe_update_targets(199).unwrap());
+            assert!(l.maybe_update_targets(200).unwrap());
+            assert!(!l.maybe_update_targets(300).unwrap());
+        }
+    }
+
+    #[test]
+    fn checkpoint_round_trip_restores_identical_updates() {
+        let dir = std::env::temp_dir().join(format!("iie-models-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let eps: Vec<_> = (0..3).map(|i| episode(4, i as f32)).collect();
+        let refs: Vec<_> = eps.iter().collect();
+        let batch = EpisodeBatch::from_episodes(&refs);
+        let mut a = learner(AlgorithmKind::Qmix);
+        a.train(&batch).unwrap();
+        a.save(&dir).unwrap();
+        let mut b = learner(AlgorithmKind::Qmix);
+        // Move b away from a first so the load must do the work.
+        b.train(&EpisodeBatch::from_episodes(&[&eps[0]])).unwrap();
+        b.load(&dir).unwrap();
+        let (sa, sb) = (a.train(&batch).unwrap(), b.train(&batch).unwrap());
+        assert_eq!(sa, sb);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
