@@ -5,6 +5,7 @@ pub mod agent;
 pub mod bench;
 pub mod config;
 pub mod error;
+pub mod iie;
 pub mod learner;
 pub mod mixer;
 pub mod optim;
