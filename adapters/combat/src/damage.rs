@@ -103,3 +103,94 @@ impl World {
         self.strikes.push((i as u16, t as u16, true));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::sim::{Order, Unit, World};
+    use crate::terrain::Terrain;
+    use crate::units::UnitKind;
+
+    fn world(units: &[(UnitKind, bool, f32, f32)], n_allies: usize) -> World {
+        let mut w = World::new(
+            Terrain::open(32.0, 32.0),
+            units.len(),
+            n_allies,
+            (9.0, 16.0),
+        );
+        for &(k, enemy, x, y) in units {
+            w.units.push(Unit::new(k, enemy, x, y));
+        }
+        w
+    }
+
+    #[test]
+    fn shields_absorb_first_and_armor_only_reduces_hp_damage() {
+        let mut w = world(
+            &[
+                (UnitKind::Marine, false, 10.0, 10.0),
+                (UnitKind::Zealot, true, 14.0, 10.0),
+            ],
+            1,
+        );
+        w.units[1].shield = 4.0;
+        w.hit(0, 1, 6.0); // 4 to shields, 2 - 1 armor = 1 to hp
+        assert_eq!((w.units[1].shield, w.units[1].hp), (0.0, 99.0));
+        assert_eq!(w.units[1].attacker, 0);
+        w.hit(0, 1, 6.0);
+        assert_eq!(w.units[1].hp, 94.0);
+    }
+
+    #[test]
+    fn colossus_beam_hits_a_line_across_the_line_of_fire() {
+        let mut w = world(
+            &[
+                (UnitKind::Colossus, false, 10.0, 10.0),
+                (UnitKind::Zergling, true, 16.0, 10.0),
+                (UnitKind::Zergling, true, 16.0, 11.2), // on the beam, across the line of fire
+                (UnitKind::Zergling, true, 17.5, 10.0), // behind the target: not on the beam
+            ],
+            1,
+        );
+        w.strike(0, 1);
+        let hp: Vec<f32> = w.units[1..].iter().map(|u| u.hp).collect();
+        assert_eq!(hp, vec![5.0, 5.0, 35.0], "two hits of 15 vs light");
+    }
+
+    #[test]
+    fn baneling_explodes_on_everyone_near_and_dies() {
+        let mut w = world(
+            &[
+                (UnitKind::Baneling, false, 10.0, 10.0),
+                (UnitKind::Zealot, true, 10.9, 10.0),
+                (UnitKind::Zealot, true, 12.5, 10.0),
+                (UnitKind::Zealot, true, 14.0, 10.0),
+            ],
+            1,
+        );
+        w.strike(0, 1);
+        let health: Vec<f32> = w.units[1..].iter().map(|u| u.hp + u.shield).collect();
+        assert_eq!(health, vec![71.0, 71.0, 150.0]);
+        assert_eq!(w.units[0].hp, 0.0);
+        w.tick();
+        assert!(!w.units[0].alive);
+    }
+
+    #[test]
+    fn medivac_heals_with_energy_and_stops_when_full() {
+        let mut w = world(
+            &[
+                (UnitKind::Medivac, false, 10.0, 10.0),
+                (UnitKind::Marine, false, 11.0, 10.0),
+            ],
+            2,
+        );
+        w.units[1].hp = 40.0;
+        w.orders[0] = Order::Heal(1);
+        w.step(); // 0.5 s at 9 hp/s
+        assert!((w.units[1].hp - 44.5).abs() < 1e-4, "{}", w.units[1].hp);
+        w.step(); // only 0.5 hp was missing
+        assert_eq!(w.units[1].hp, 45.0);
+        let spent = 50.0 + 1.0 * 0.5625 - w.units[0].energy;
+        assert!((spent - 5.0 / 3.0).abs() < 1e-3, "{spent}");
+    }
+}
