@@ -121,3 +121,54 @@ impl World {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::map::MapSpec;
+    use crate::sim::{Order, Unit, World};
+    use crate::terrain::Cell;
+    use crate::units::UnitKind;
+
+    #[test]
+    fn zerglings_walk_around_the_cliff_that_colossi_cross() {
+        let map = MapSpec::load("2c_vs_64zg", None).unwrap();
+        let mut w = World::new(map.terrain.clone(), 2, 1, (6.0, 16.0));
+        w.units
+            .push(Unit::new(UnitKind::Colossus, false, 18.0, 16.0));
+        w.units
+            .push(Unit::new(UnitKind::Zergling, true, 20.0, 16.0));
+        w.units[1].target = -1;
+        // The colossus walks west across the ridge (x 14..17) and waits on the far side.
+        w.orders[0] = Order::Move { x: 6.0, y: 16.0 };
+        let mut crossed_cliff = false;
+        for _ in 0..40 {
+            w.step();
+            let c = w.units[0];
+            crossed_cliff |= w.terrain.cell(c.x, c.y) == Cell::Cliff;
+            let z = w.units[1];
+            assert_ne!(w.terrain.cell(z.x, z.y), Cell::Cliff, "zergling on a cliff");
+            if z.x < 13.0 {
+                break;
+            }
+        }
+        assert!(crossed_cliff, "the colossus walked over the cliff");
+        let z = w.units[1];
+        assert!(
+            z.x < 13.0,
+            "the zergling found the way around: ({}, {})",
+            z.x,
+            z.y
+        );
+    }
+
+    #[test]
+    fn overlapping_units_are_pushed_apart() {
+        let map = MapSpec::load("3m", None).unwrap();
+        let mut w = World::new(map.terrain.clone(), 2, 2, (9.0, 16.0));
+        w.units.push(Unit::new(UnitKind::Marine, false, 10.0, 10.0));
+        w.units.push(Unit::new(UnitKind::Marine, false, 10.1, 10.0));
+        w.tick();
+        let (a, b) = (w.units[0], w.units[1]);
+        assert!(a.dist2(&b).sqrt() >= 0.75 - 1e-4, "{a:?} {b:?}");
+    }
+}
