@@ -6,7 +6,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::map::Roster;
-use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, NOOP, N_MOVES, SIGHT_RANGE, STOP};
+use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, NOOP, N_MOVES, SHOOT_RANGE, SIGHT_RANGE, STOP};
 use crate::units::UnitKind;
 use crate::CombatEnv;
 
@@ -172,12 +172,26 @@ impl ScriptedPolicy {
         if weakest.1 != usize::MAX {
             return FIRST_TARGET + weakest.1;
         }
-        if nearest.0.is_finite() && !coming {
+        if nearest.0.is_finite() && (!coming || self.fight_started(o, sight)) {
             if let Some(a) = approach(mask, nearest.1, nearest.2) {
                 return a;
             }
         }
         STOP
+    }
+
+    /// Whether a visible ally already has a visible enemy within shoot range: then everyone
+    /// joins instead of holding.
+    fn fight_started(&self, o: &[f32], sight: f32) -> bool {
+        let l = &self.layout;
+        (0..l.n_allies - 1).any(|k| {
+            let a = &o[l.obs_ally(k)..];
+            a[0] > 0.0
+                && (0..l.n_enemies).any(|e| {
+                    let f = &o[l.obs_enemy(e)..];
+                    f[4] > 0.0 && (f[2] - a[2]).hypot(f[3] - a[3]) * sight < SHOOT_RANGE
+                })
+        })
     }
 
     /// Mean relative position (in sight units) of the visible allies.
