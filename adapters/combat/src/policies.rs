@@ -10,8 +10,6 @@ use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, NOOP, N_MOVES, SHOOT_RANGE, SI
 use crate::units::UnitKind;
 use crate::CombatEnv;
 
-/// Units below this hp fraction step back when a healthier ally can take over.
-pub const RETREAT_BELOW: f32 = 0.0;
 /// Hold position while an approaching enemy is farther than this.
 pub const HOLD_BEYOND: f32 = 6.0;
 /// A kiting unit spreads from its allies up to this distance.
@@ -148,19 +146,6 @@ impl ScriptedPolicy {
         // let it walk into range rather than arriving one by one.
         let coming = nearest.0 < self.last_nearest[agent] - 0.25 && nearest.0 > HOLD_BEYOND;
         self.last_nearest[agent] = nearest.0;
-        // A hurt unit steps back out of the enemy's reach while healthier allies keep firing:
-        // the AI then has to walk or switch targets, and its damage spreads.
-        let own = &o[l.obs_own()..];
-        let own_health = own[0];
-        let healthier = (0..l.n_allies - 1).any(|k| {
-            let f = &o[l.obs_ally(k)..];
-            f[0] > 0.0 && f[4] > own_health + 0.25
-        });
-        if own_health < RETREAT_BELOW && healthier && nearest.0 < SIGHT_RANGE * 0.8 {
-            if let Some(a) = flee(mask, nearest.1 * sight, nearest.2 * sight, None) {
-                return a;
-            }
-        }
         if let Some(danger) = danger {
             if threat.0 < danger {
                 let allies = self.allies_centre(o).map(|(x, y)| (x * sight, y * sight));
