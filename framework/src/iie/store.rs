@@ -33,6 +33,11 @@ impl DemoStore {
         self.segments.is_empty()
     }
 
+    /// The stored segments, in slot order.
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+
     /// Adds a segment; once full, replaces the oldest. Empty segments carry no demonstration
     /// and are skipped.
     pub fn insert(&mut self, segment: Segment) {

@@ -56,7 +56,7 @@ impl ImaginationConfig {
         if self.layers == 0 || self.heads == 0 || self.embed == 0 {
             return Err("layers, heads and embed must be positive".into());
         }
-        if !self.embed.is_multiple_of(self.heads) {
+        if self.embed % self.heads != 0 {
             return Err(format!(
                 "embed ({}) must be divisible by heads ({})",
                 self.embed, self.heads

@@ -238,6 +238,9 @@ fn explorer_with_the_imaginer_resets_the_reference_env_and_stitches() {
     for _ in 0..150 {
         imaginer.train(&refs);
     }
+    let mut pick = ChaCha8Rng::seed_from_u64(8);
+    let (prompt_loss, losses) = imaginer.train_from_store(2, 4, &mut pick);
+    assert!(prompt_loss > 0.0 && losses.total > 0.0 && losses.total.is_finite());
     let mut e = env();
     let mut policy = RandomPolicy::new(N_ACTIONS, 9);
     // untrained imagination is far from the grid; accept any projection, count fallbacks

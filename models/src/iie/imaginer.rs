@@ -5,7 +5,7 @@
 use iie_framework::episode::Episode;
 use iie_framework::iie::{DemoStore, Imagine, Prompt, Segment};
 use iie_framework::Result;
-use rand::RngCore;
+use rand::{Rng, RngCore};
 
 use crate::iie::imagination::{ImaginationLosses, ImaginationModel};
 use crate::iie::prompt_generator::PromptGenerator;
@@ -44,6 +44,32 @@ impl Imaginer {
         let prompt_loss = self.generator.train_step(segments);
         let losses = self.model.train_step(segments);
         (prompt_loss, losses)
+    }
+}
+
+impl Imaginer {
+    /// `batches` training steps, each on `batch_size` segments drawn uniformly (with
+    /// replacement) from the demonstration store: the "every N episodes, M batches" schedule.
+    /// Returns the last step's losses (zeros when the store is empty).
+    pub fn train_from_store<R: Rng + ?Sized>(
+        &mut self,
+        batches: usize,
+        batch_size: usize,
+        rng: &mut R,
+    ) -> (f64, ImaginationLosses) {
+        let mut last = (0.0, ImaginationLosses::default());
+        let stored = self.store.segments().len();
+        if stored == 0 || batch_size == 0 {
+            return last;
+        }
+        for _ in 0..batches {
+            let picks: Vec<Segment> = (0..batch_size)
+                .map(|_| self.store.segments()[rng.random_range(0..stored)].clone())
+                .collect();
+            let refs: Vec<&Segment> = picks.iter().collect();
+            last = self.train(&refs);
+        }
+        last
     }
 }
 
