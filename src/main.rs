@@ -1,1 +1,165 @@
-fn main() {}
+//! The `iie` command line.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+use iie::commands;
+use iie::recipe::Recipe;
+use iie::train::{TrainOptions, Trainer};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "iie",
+    version,
+    about = "Imagine, Initialize, and Explore: train and study cooperative MARL agents"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train from a recipe; results go to runs/<name>/<timestamp>/.
+    Train {
+        recipe: PathBuf,
+        /// Override a recipe value, e.g. --set run.t_max=20000 --set env.map=8m
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Continue a run from its latest checkpoint.
+    Resume {
+        run_dir: PathBuf,
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Play greedy episodes with a run's latest checkpoint.
+    Eval {
+        run_dir: PathBuf,
+        #[arg(long, default_value_t = 32)]
+        episodes: usize,
+        /// Write an HTML replay of the first episode.
+        #[arg(long)]
+        replay: Option<PathBuf>,
+    },
+    /// Plot a metric of several runs (runs sharing a parent directory are one series).
+    Plot {
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        #[arg(short, long, default_value = "curves.png")]
+        out: PathBuf,
+        #[arg(long, default_value = "test_win_rate")]
+        metric: String,
+    },
+    /// List env kinds, algorithms and recipes.
+    List {
+        #[arg(long, default_value = "recipes")]
+        recipes: PathBuf,
+    },
+    /// Validate a recipe without running it.
+    Check {
+        recipe: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run the adapter conformance suite on a recipe's env.
+    Conformance { recipe: PathBuf },
+    /// Benchmarks: `qmix` (learner update and action selection), `combat` (simulator).
+    Bench {
+        what: String,
+        /// One JSON object per line.
+        #[arg(long)]
+        json: bool,
+        /// Fewer repetitions.
+        #[arg(long)]
+        quick: bool,
+    },
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Train { recipe, set, quiet } => {
+            let (r, resolved) = Recipe::load(&recipe, &set)?;
+            let trainer = Trainer::create(r, &resolved)?;
+            eprintln!("run directory: {}", trainer.dir.display());
+            let dir = trainer.run(&TrainOptions {
+                quiet,
+                crash_at: None,
+            })?;
+            println!("{}", dir.display());
+        }
+        Command::Resume { run_dir, quiet } => {
+            let trainer = Trainer::resume(&run_dir)
+                .with_context(|| format!("resuming {}", run_dir.display()))?;
+            eprintln!(
+                "resuming {} at t_env {}",
+                run_dir.display(),
+                trainer.state.t_env
+            );
+            let dir = trainer.run(&TrainOptions {
+                quiet,
+                crash_at: None,
+            })?;
+            println!("{}", dir.display());
+        }
+        Command::Eval {
+            run_dir,
+            episodes,
+            replay,
+        } => {
+            let r = commands::eval(&run_dir, episodes, replay.as_deref())?;
+            println!(
+                "{} greedy episodes from {}: return {:.3}, win rate {:.1}%, length {:.1}",
+                r.episodes,
+                r.checkpoint,
+                r.return_mean,
+                r.win_rate * 100.0,
+                r.ep_length_mean
+            );
+            if let Some(p) = replay {
+                println!("replay: {}", p.display());
+            }
+        }
+        Command::Plot { runs, out, metric } => {
+            let series = iie::plot::load_series(&runs, &metric)?;
+            iie::plot::draw(&series, &metric, &out)?;
+            println!("{}", out.display());
+        }
+        Command::List { recipes } => print!("{}", commands::list(&recipes)),
+        Command::Check { recipe, set } => println!("{}", commands::check(&recipe, &set)?),
+        Command::Conformance { recipe } => {
+            let (passed, report) = commands::conformance(&recipe)?;
+            println!("{report}");
+            if !passed {
+                return Ok(ExitCode::FAILURE);
+            }
+        }
+        Command::Bench { what, json, quick } => {
+            let rows = commands::bench(&what, quick)?;
+            if json {
+                for r in &rows {
+                    println!("{}", r.to_json());
+                }
+            } else {
+                print!("{}", iie_framework::bench::table(&rows));
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,181 @@
+//! What the CLI subcommands do, as library functions (the binary only parses arguments).
+
+use std::path::Path;
+
+use iie_framework::bench::BenchRow;
+use iie_framework::conformance::{self, Options};
+use iie_framework::episode::EpisodeShape;
+use iie_framework::replay_html::html_player;
+use iie_framework::runner::Policy;
+use iie_models::config::AlgorithmKind;
+use iie_models::learner::Learner;
+
+use crate::checkpoint;
+use crate::error::{IieError, Result};
+use crate::recipe::{env_kinds, Recipe};
+use crate::train::{mix_seed, Trainer};
+
+/// Result of `iie eval`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalReport {
+    pub episodes: usize,
+    pub return_mean: f64,
+    pub win_rate: f64,
+    pub ep_length_mean: f64,
+    pub checkpoint: String,
+}
+
+/// Greedy episodes with the latest checkpoint of `run_dir`; optionally writes an HTML replay of
+/// the first episode.
+pub fn eval(run_dir: &Path, episodes: usize, replay: Option<&Path>) -> Result<EvalReport> {
+    iie_models::init_torch_threads();
+    let (recipe, _) = Recipe::load(&run_dir.join("recipe.toml"), &[])?;
+    let ckpt = checkpoint::latest(run_dir)?
+        .ok_or_else(|| IieError::Run(format!("{}: no checkpoint yet", run_dir.display())))?;
+    let seed = recipe.run.seed;
+    let mut env = recipe.env.build(mix_seed(seed, 0xE7A1))?;
+    let shape = EpisodeShape::of(env.spec());
+    let mut learner = Learner::new(
+        recipe.algorithm.clone(),
+        shape,
+        recipe.run.device.to_tch()?,
+        seed,
+    )?;
+    learner.load(&ckpt)?;
+    let (mut ret, mut wins, mut len) = (0.0, 0.0, 0.0);
+    let mut actions = vec![0usize; shape.n_agents];
+    for i in 0..episodes {
+        let want_frames = i == 0 && replay.is_some();
+        env.reset(mix_seed(seed ^ 0xE7A1, i as u64))?;
+        learner.policy.begin_episode(shape.n_agents);
+        let mut frames = Vec::new();
+        let mut captions = Vec::new();
+        let mut total = 0.0;
+        let mut steps = 0;
+        loop {
+            if want_frames {
+                frames.push(env.render_svg().ok_or_else(|| {
+                    IieError::Run(format!(
+                        "{} cannot render, so --replay is unavailable",
+                        env.spec().name
+                    ))
+                })?);
+                captions.push(format!("return {total:.2}"));
+            }
+            learner
+                .policy
+                .act(env.obs(), env.avail_actions(), false, &mut actions);
+            let r = env.step(&actions)?;
+            total += f64::from(r.reward);
+            steps += 1;
+            if r.done() {
+                wins += f64::from(u8::from(r.won));
+                if want_frames {
+                    frames.push(env.render_svg().unwrap_or_default());
+                    captions.push(format!(
+                        "return {total:.2}, {}",
+                        if r.won { "won" } else { "lost" }
+                    ));
+                }
+                break;
+            }
+        }
+        ret += total;
+        len += f64::from(steps);
+        if let (true, Some(out)) = (want_frames, replay) {
+            let page = html_player(
+                &format!("{} — {}", env.spec().name, run_dir.display()),
+                &frames,
+                &captions,
+            );
+            std::fs::write(out, page).map_err(|source| IieError::Io {
+                path: out.display().to_string(),
+                source,
+            })?;
+        }
+    }
+    let n = episodes.max(1) as f64;
+    Ok(EvalReport {
+        episodes,
+        return_mean: ret / n,
+        win_rate: wins / n,
+        ep_length_mean: len / n,
+        checkpoint: ckpt.display().to_string(),
+    })
+}
+
+/// `iie list`: env kinds, algorithms, and the recipes found under `recipes_dir`.
+pub fn list(recipes_dir: &Path) -> String {
+    let mut out = format!("env kinds:   {}\n", env_kinds().join(", "));
+    out.push_str(&format!("algorithms:  {}\n", AlgorithmKind::ALL.join(", ")));
+    out.push_str(&format!(
+        "combat maps: {}\n",
+        iie_combat::map_names().join(", ")
+    ));
+    let mut recipes: Vec<String> = std::fs::read_dir(recipes_dir)
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .map(|p| p.display().to_string())
+                .collect()
+        })
+        .unwrap_or_default();
+    recipes.sort();
+    out.push_str(&format!("recipes ({}):\n", recipes_dir.display()));
+    for r in recipes {
+        out.push_str(&format!("  {r}\n"));
+    }
+    out
+}
+
+/// `iie check`: parses the recipe and builds its env; a one-line summary.
+pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
+    let (recipe, _) = Recipe::load(path, overrides)?;
+    let env = recipe.env.build(recipe.run.seed)?;
+    let s = env.spec();
+    s.validate()
+        .map_err(|e| IieError::Run(format!("{}: env spec: {e}", path.display())))?;
+    recipe.run.device.to_tch()?;
+    Ok(format!(
+        "{}: ok — env {} ({} agents, obs {}, state {}, {} actions, limit {}), {:?}, t_max {}, seed {}",
+        path.display(),
+        s.name,
+        s.n_agents,
+        s.obs_dim,
+        s.state_dim,
+        s.n_actions,
+        s.episode_limit,
+        recipe.algorithm.kind,
+        recipe.run.t_max,
+        recipe.run.seed
+    ))
+}
+
+/// `iie conformance`: the adapter conformance report for a recipe's env.
+pub fn conformance(path: &Path) -> Result<(bool, String)> {
+    let (recipe, _) = Recipe::load(path, &[])?;
+    let config = recipe.env;
+    let seed = recipe.run.seed;
+    let factory = move || config.build(seed);
+    let report = conformance::run_all(&factory, &Options::default());
+    Ok((report.passed(), report.to_string()))
+}
+
+/// `iie bench <what>`.
+pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
+    match what {
+        "qmix" => Ok(iie_models::bench::qmix_rows(quick, tch::Device::Cpu)?),
+        "combat" => iie_combat::prelude::bench_rows(quick)
+            .map_err(|e| IieError::Run(format!("bench combat: {e}"))),
+        other => Err(IieError::Run(format!(
+            "unknown bench `{other}`; valid: qmix, combat"
+        ))),
+    }
+}
+
+/// A short training run's trainer, for callers that want to drive it themselves.
+pub fn trainer(path: &Path, overrides: &[String]) -> Result<Trainer> {
+    let (recipe, resolved) = Recipe::load(path, overrides)?;
+    Trainer::create(recipe, &resolved)
+}

@@ -1,0 +1,242 @@
+//! `iie plot`: learning curves of one metric from several runs; runs that share a parent
+//! directory (the recipe name, one run per seed) form one series drawn as mean and min-max band.
+//! Text uses a TTF font found at run time (`IIE_FONT`, or DejaVu/Liberation); without one the
+//! plot is drawn unlabelled rather than failing.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+
+use crate::error::{IieError, Result};
+use crate::metrics::read_csv;
+
+/// One series: a label and, per run, its (t_env, value) points.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub label: String,
+    pub runs: Vec<Vec<(f64, f64)>>,
+}
+
+/// Mean, min and max across runs on a common grid (up to the shortest run's end).
+pub fn summarize(runs: &[Vec<(f64, f64)>], points: usize) -> Vec<(f64, f64, f64, f64)> {
+    let end = runs
+        .iter()
+        .filter_map(|r| r.last().map(|p| p.0))
+        .fold(f64::INFINITY, f64::min);
+    if runs.is_empty() || !end.is_finite() || points < 2 {
+        return Vec::new();
+    }
+    (0..points)
+        .map(|i| {
+            let t = end * i as f64 / (points - 1) as f64;
+            let ys: Vec<f64> = runs.iter().filter_map(|r| interp(r, t)).collect();
+            let mean = ys.iter().sum::<f64>() / ys.len().max(1) as f64;
+            let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (t, mean, lo, hi)
+        })
+        .collect()
+}
+
+fn interp(run: &[(f64, f64)], t: f64) -> Option<f64> {
+    let first = run.first()?;
+    if t <= first.0 {
+        return Some(first.1);
+    }
+    run.windows(2)
+        .find(|w| w[0].0 <= t && t <= w[1].0)
+        .map(|w| {
+            let span = w[1].0 - w[0].0;
+            if span <= 0.0 {
+                w[1].1
+            } else {
+                w[0].1 + (w[1].1 - w[0].1) * (t - w[0].0) / span
+            }
+        })
+}
+
+/// Finds run directories (holding `metrics.csv`) at or one level below each argument and
+/// groups them by parent name.
+pub fn load_series(dirs: &[PathBuf], metric: &str) -> Result<Vec<Series>> {
+    let mut groups: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
+    for d in dirs {
+        let runs: Vec<PathBuf> = if d.join("metrics.csv").exists() {
+            vec![d.clone()]
+        } else {
+            let mut subs: Vec<PathBuf> = std::fs::read_dir(d)
+                .map_err(|source| IieError::Io {
+                    path: d.display().to_string(),
+                    source,
+                })?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.join("metrics.csv").exists())
+                .collect();
+            subs.sort();
+            subs
+        };
+        if runs.is_empty() {
+            return Err(IieError::Run(format!(
+                "{}: no metrics.csv here or one level down",
+                d.display()
+            )));
+        }
+        for run in runs {
+            let (header, rows) = read_csv(&run.join("metrics.csv"))?;
+            let col = header.iter().position(|h| h == metric).ok_or_else(|| {
+                IieError::Run(format!(
+                    "{}: no column `{metric}` (have: {})",
+                    run.display(),
+                    header.join(", ")
+                ))
+            })?;
+            let points = rows
+                .iter()
+                .filter(|r| r[col].is_finite())
+                .map(|r| (r[0], r[col]))
+                .collect();
+            let label = run.parent().and_then(Path::file_name).map_or_else(
+                || run.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            groups.entry(label).or_default().push(points);
+        }
+    }
+    Ok(groups
+        .into_iter()
+        .map(|(label, runs)| Series { label, runs })
+        .collect())
+}
+
+fn register_font() -> bool {
+    let candidates = std::env::var("IIE_FONT")
+        .into_iter()
+        .map(PathBuf::from)
+        .chain(
+            [
+                "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+                "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+                "/usr/share/fonts/TTF/DejaVuSans.ttf",
+            ]
+            .map(PathBuf::from),
+        );
+    for path in candidates {
+        if let Ok(bytes) = std::fs::read(&path) {
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+/// Draws `series` into `out` (`.png`, or `.svg` for a vector file).
+pub fn draw(series: &[Series], metric: &str, out: &Path) -> Result<()> {
+    let err = |e: String| IieError::Run(format!("{}: {e}", out.display()));
+    let text = register_font();
+    let summaries: Vec<_> = series.iter().map(|s| summarize(&s.runs, 100)).collect();
+    let x_max = summaries.iter().flatten().map(|p| p.0).fold(1.0, f64::max);
+    let (y_lo, y_hi) = summaries
+        .iter()
+        .flatten()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.2), hi.max(p.3))
+        });
+    let (y_lo, y_hi) = if y_lo.is_finite() && y_hi > y_lo {
+        (y_lo, y_hi)
+    } else {
+        (0.0, 1.0)
+    };
+    let pad = (y_hi - y_lo) * 0.05;
+    let is_svg = out.extension().is_some_and(|e| e == "svg");
+    macro_rules! render {
+        ($backend:expr) => {{
+            let root = $backend.into_drawing_area();
+            root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+            let mut builder = ChartBuilder::on(&root);
+            builder.margin(20);
+            if text {
+                builder
+                    .caption(metric, ("sans-serif", 24))
+                    .x_label_area_size(40)
+                    .y_label_area_size(60);
+            }
+            let mut chart = builder
+                .build_cartesian_2d(0.0..x_max, (y_lo - pad)..(y_hi + pad))
+                .map_err(|e| err(e.to_string()))?;
+            let mut mesh = chart.configure_mesh();
+            if text {
+                mesh.x_desc("t_env").y_desc(metric);
+            } else {
+                mesh.disable_x_mesh()
+                    .disable_y_mesh()
+                    .x_labels(0)
+                    .y_labels(0);
+            }
+            mesh.draw().map_err(|e| err(e.to_string()))?;
+            for (i, (s, sum)) in series.iter().zip(&summaries).enumerate() {
+                let color = COLORS[i % COLORS.len()];
+                let mut band: Vec<(f64, f64)> = sum.iter().map(|p| (p.0, p.3)).collect();
+                band.extend(sum.iter().rev().map(|p| (p.0, p.2)));
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))
+                    .map_err(|e| err(e.to_string()))?;
+                let line = chart
+                    .draw_series(LineSeries::new(
+                        sum.iter().map(|p| (p.0, p.1)),
+                        color.stroke_width(2),
+                    ))
+                    .map_err(|e| err(e.to_string()))?;
+                if text {
+                    let label = format!("{} (n={})", s.label, s.runs.len());
+                    line.label(label).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                    });
+                }
+            }
+            if text && !series.is_empty() {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .position(SeriesLabelPosition::LowerRight)
+                    .draw()
+                    .map_err(|e| err(e.to_string()))?;
+            }
+            root.present().map_err(|e| err(e.to_string()))?;
+        }};
+    }
+    if is_svg {
+        render!(SVGBackend::new(out, (900, 560)));
+    } else {
+        render!(BitMapBackend::new(out, (900, 560)));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summary_interpolates_and_spans_runs() {
+        let runs = vec![
+            vec![(0.0, 0.0), (10.0, 1.0)],
+            vec![(0.0, 0.0), (5.0, 0.0), (20.0, 0.0)],
+        ];
+        let s = summarize(&runs, 3);
+        assert_eq!(s.len(), 3);
+        assert_eq!(s[1], (5.0, 0.25, 0.0, 0.5));
+        assert_eq!(s[2], (10.0, 0.5, 0.0, 1.0));
+    }
+}

@@ -1,0 +1,365 @@
+//! The training loop: play an exploring episode, store it, train on a batch, test greedily every
+//! `test_interval` env steps, log a metrics row, checkpoint at intervals.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use iie_framework::env::ResettableMultiAgentEnv;
+use iie_framework::episode::{Episode, EpisodeShape};
+use iie_framework::replay::{ReplayBuffer, ReplayConfig};
+use iie_framework::runner::rollout;
+use iie_models::learner::{Learner, LearnerCounters, TrainStats};
+
+use crate::checkpoint;
+use crate::error::{IieError, Result};
+use crate::metrics::{column, MetricsLog, Row, COLUMNS};
+use crate::progress::{Progress, Snapshot};
+use crate::recipe::Recipe;
+
+/// Knobs that are not part of the experiment.
+#[derive(Debug, Clone, Default)]
+pub struct TrainOptions {
+    /// No progress output.
+    pub quiet: bool,
+    /// Stop (as if killed) once `t_env` reaches this, without a final checkpoint. For tests.
+    pub crash_at: Option<u64>,
+}
+
+/// Sums since the last metrics row.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Window {
+    episodes: u64,
+    returns: f64,
+    wins: f64,
+    lengths: f64,
+    updates: u64,
+    stats: [f64; 5],
+}
+
+impl Window {
+    fn add_episode(&mut self, e: &Episode) {
+        self.episodes += 1;
+        self.returns += e.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
+        self.wins += f64::from(u8::from(e.won));
+        self.lengths += e.len() as f64;
+    }
+
+    fn add_stats(&mut self, s: &TrainStats) {
+        self.updates += 1;
+        for (acc, v) in self.stats.iter_mut().zip([
+            s.loss,
+            s.grad_norm,
+            s.td_error_abs,
+            s.q_taken_mean,
+            s.target_mean,
+        ]) {
+            *acc += v;
+        }
+    }
+}
+
+/// Everything besides networks and replay that a checkpoint restores.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunState {
+    pub t_env: u64,
+    pub episodes: u64,
+    pub last_test_t: Option<u64>,
+    pub test_rounds: u64,
+    pub metric_rows: u64,
+    pub window: Window,
+    pub learner: LearnerCounters,
+    pub policy_rng: ChaCha8Rng,
+    pub sample_rng: ChaCha8Rng,
+    pub last_checkpoint_t: u64,
+    pub last_test_win_rate: f64,
+    pub last_return: f64,
+}
+
+/// A run in progress.
+pub struct Trainer {
+    pub recipe: Recipe,
+    pub dir: PathBuf,
+    env: Box<dyn ResettableMultiAgentEnv>,
+    test_env: Box<dyn ResettableMultiAgentEnv>,
+    pub learner: Learner,
+    pub buffer: ReplayBuffer,
+    pub state: RunState,
+    log: MetricsLog,
+    window_start: Instant,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("dir", &self.dir)
+            .field("env", &self.env.spec().name)
+            .field("state", &self.state)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A 64-bit mix (splitmix64) so per-episode seeds are spread out.
+pub fn mix_seed(a: u64, b: u64) -> u64 {
+    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+const TEST_STREAM: u64 = 0x7E57_7E57;
+
+impl Trainer {
+    /// Builds envs and networks for `recipe` in `dir`; `keep_rows` metrics rows are kept.
+    fn build(recipe: Recipe, dir: PathBuf, keep_rows: u64) -> Result<Self> {
+        iie_models::init_torch_threads();
+        let seed = recipe.run.seed;
+        let env = recipe.env.build(seed)?;
+        let test_env = recipe.env.build(mix_seed(seed, TEST_STREAM))?;
+        env.spec()
+            .validate()
+            .map_err(|e| IieError::Run(format!("env spec: {e}")))?;
+        let shape = EpisodeShape::of(env.spec());
+        let device = recipe.run.device.to_tch()?;
+        let learner = Learner::new(recipe.algorithm.clone(), shape, device, seed)?;
+        let buffer = ReplayBuffer::new(ReplayConfig {
+            capacity: recipe.algorithm.buffer_size,
+            batch_size: recipe.algorithm.batch_size,
+        });
+        let state = RunState {
+            t_env: 0,
+            episodes: 0,
+            last_test_t: None,
+            test_rounds: 0,
+            metric_rows: 0,
+            window: Window::default(),
+            learner: LearnerCounters::default(),
+            policy_rng: learner.policy.rng.clone(),
+            sample_rng: ChaCha8Rng::seed_from_u64(mix_seed(seed, 0x5A3F)),
+            last_checkpoint_t: 0,
+            last_test_win_rate: f64::NAN,
+            last_return: f64::NAN,
+        };
+        let log = MetricsLog::open(&dir, keep_rows)?;
+        Ok(Self {
+            recipe,
+            dir,
+            env,
+            test_env,
+            learner,
+            buffer,
+            state,
+            log,
+            window_start: Instant::now(),
+        })
+    }
+
+    /// Starts a new run under `runs_dir/<name>/<timestamp>/`, saving the resolved recipe.
+    pub fn create(recipe: Recipe, resolved: &str) -> Result<Self> {
+        let parent = recipe.run.runs_dir.join(&recipe.run.name);
+        let dir = unique_dir(&parent)?;
+        let path = dir.join("recipe.toml");
+        std::fs::write(&path, resolved).map_err(|source| IieError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::build(recipe, dir, 0)
+    }
+
+    /// Reopens `dir` at its latest checkpoint.
+    pub fn resume(dir: &Path) -> Result<Self> {
+        let (recipe, _) = Recipe::load(&dir.join("recipe.toml"), &[])?;
+        let ckpt = checkpoint::latest(dir)?.ok_or_else(|| {
+            IieError::Run(format!("{}: no checkpoint to resume from", dir.display()))
+        })?;
+        let state: RunState = checkpoint::read_state(&ckpt)?;
+        let mut t = Self::build(recipe, dir.to_path_buf(), state.metric_rows)?;
+        checkpoint::restore(&ckpt, &mut t.learner, &mut t.buffer)?;
+        t.learner.counters = state.learner;
+        t.learner.policy.rng = state.policy_rng.clone();
+        t.state = state;
+        Ok(t)
+    }
+
+    fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            t_env: self.state.t_env,
+            t_max: self.recipe.run.t_max,
+            test_win_rate: self.state.last_test_win_rate,
+            return_mean: self.state.last_return,
+            epsilon: self.learner.policy.schedule.at(self.state.t_env),
+        }
+    }
+
+    /// Runs to `t_max` (or `crash_at`); returns the run directory.
+    pub fn run(mut self, options: &TrainOptions) -> Result<PathBuf> {
+        let progress = Progress::new(self.recipe.run.t_max, self.state.t_env, options.quiet);
+        let seed = self.recipe.run.seed;
+        while self.state.t_env < self.recipe.run.t_max {
+            if self
+                .state
+                .last_test_t
+                .is_none_or(|t| self.state.t_env - t >= self.recipe.run.test_interval)
+            {
+                self.test_and_log()?;
+                progress.row(&self.snapshot());
+            }
+            if options.crash_at.is_some_and(|c| self.state.t_env >= c) {
+                return Ok(self.dir);
+            }
+            self.learner.policy.t_env = self.state.t_env;
+            let episode = rollout(
+                self.env.as_mut(),
+                &mut self.learner.policy,
+                mix_seed(seed, self.state.episodes),
+                true,
+            )?;
+            self.state.t_env += episode.len() as u64;
+            self.state.episodes += 1;
+            self.state.window.add_episode(&episode);
+            self.buffer.insert(episode);
+            if let Some(batch) = self.buffer.sample(&mut self.state.sample_rng) {
+                let stats = self.learner.train(&batch)?;
+                self.state.window.add_stats(&stats);
+            }
+            self.learner.maybe_update_targets(self.state.episodes)?;
+            let every = self.recipe.run.checkpoint_interval;
+            if every > 0 && self.state.t_env - self.state.last_checkpoint_t >= every {
+                self.checkpoint()?;
+            }
+            progress.tick(&self.snapshot());
+        }
+        self.test_and_log()?;
+        progress.row(&self.snapshot());
+        self.checkpoint()?;
+        progress.finish();
+        Ok(self.dir)
+    }
+
+    /// Plays `n` greedy episodes on the test env; (mean return, win rate, mean length).
+    pub fn test(&mut self, n: usize) -> Result<(f64, f64, f64)> {
+        let (mut ret, mut wins, mut len) = (0.0, 0.0, 0.0);
+        for i in 0..n {
+            let seed = mix_seed(
+                self.recipe.run.seed ^ TEST_STREAM,
+                self.state.test_rounds * 100_000 + i as u64,
+            );
+            let e = rollout(
+                self.test_env.as_mut(),
+                &mut self.learner.policy,
+                seed,
+                false,
+            )?;
+            ret += e.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
+            wins += f64::from(u8::from(e.won));
+            len += e.len() as f64;
+        }
+        let n = n.max(1) as f64;
+        Ok((ret / n, wins / n, len / n))
+    }
+
+    fn test_and_log(&mut self) -> Result<()> {
+        let (test_ret, test_win, test_len) = self.test(self.recipe.run.test_episodes)?;
+        self.state.test_rounds += 1;
+        self.state.last_test_t = Some(self.state.t_env);
+        let w = std::mem::take(&mut self.state.window);
+        let per = |v: f64, n: u64| if n == 0 { f64::NAN } else { v / n as f64 };
+        let secs = self.window_start.elapsed().as_secs_f64().max(1e-9);
+        self.window_start = Instant::now();
+        let mut row: Row = [f64::NAN; COLUMNS.len()];
+        let mut set = |name: &str, v: f64| {
+            if let Some(i) = column(name) {
+                row[i] = v;
+            }
+        };
+        set("t_env", self.state.t_env as f64);
+        set("episode", self.state.episodes as f64);
+        set("return_mean", per(w.returns, w.episodes));
+        set("win_rate", per(w.wins, w.episodes));
+        set("ep_length_mean", per(w.lengths, w.episodes));
+        set("epsilon", self.learner.policy.schedule.at(self.state.t_env));
+        for (name, v) in [
+            "loss",
+            "grad_norm",
+            "td_error_abs",
+            "q_taken_mean",
+            "target_mean",
+        ]
+        .iter()
+        .zip(w.stats)
+        {
+            set(name, per(v, w.updates));
+        }
+        set("test_return_mean", test_ret);
+        set("test_win_rate", test_win);
+        set("test_ep_length_mean", test_len);
+        set("updates", self.learner.counters.updates as f64);
+        set("env_steps_per_s", w.lengths / secs);
+        set("updates_per_s", w.updates as f64 / secs);
+        self.log.write(&row)?;
+        self.state.metric_rows = self.log.rows;
+        self.state.last_test_win_rate = test_win;
+        self.state.last_return = test_ret;
+        Ok(())
+    }
+
+    /// Writes a checkpoint atomically and records it as the latest.
+    pub fn checkpoint(&mut self) -> Result<()> {
+        self.state.learner = self.learner.counters;
+        self.state.policy_rng = self.learner.policy.rng.clone();
+        self.state.last_checkpoint_t = self.state.t_env;
+        let replay = self.recipe.run.save_replay.then_some(&self.buffer);
+        checkpoint::write(&self.dir, &self.state, &self.learner, replay)
+    }
+}
+
+/// `parent/<UTC timestamp>[-n]`, created.
+fn unique_dir(parent: &Path) -> Result<PathBuf> {
+    let stamp = timestamp();
+    for n in 0..1000 {
+        let name = if n == 0 {
+            stamp.clone()
+        } else {
+            format!("{stamp}-{n}")
+        };
+        let dir = parent.join(name);
+        if !dir.exists() {
+            std::fs::create_dir_all(&dir).map_err(|source| IieError::Io {
+                path: dir.display().to_string(),
+                source,
+            })?;
+            return Ok(dir);
+        }
+    }
+    Err(IieError::Run(format!(
+        "{}: too many runs this second",
+        parent.display()
+    )))
+}
+
+/// `YYYYmmdd-HHMMSS` in UTC.
+pub fn timestamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil-from-days (Howard Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}

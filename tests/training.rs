@@ -1,0 +1,132 @@
+//! End to end on the reference env: train, log, checkpoint, evaluate, and resume.
+
+use std::path::{Path, PathBuf};
+
+use iie::commands;
+use iie::metrics::{read_csv, TIMING_COLUMNS};
+use iie::recipe::Recipe;
+use iie::train::{TrainOptions, Trainer};
+
+const RECIPE: &str = r#"
+[env]
+kind = "predator_prey"
+grid = 5
+predators = 3
+prey = 1
+episode_limit = 25
+
+[algorithm]
+kind = "qmix"
+batch_size = 8
+buffer_size = 200
+target_update_episodes = 20
+epsilon = { start = 1.0, finish = 0.05, anneal_steps = 1000 }
+
+[run]
+name = "e2e"
+seed = 5
+t_max = 2400
+test_interval = 600
+test_episodes = 4
+checkpoint_interval = 700
+"#;
+
+fn trainer(runs: &Path, overrides: &[&str]) -> Trainer {
+    let mut set: Vec<String> = vec![format!("run.runs_dir={:?}", runs.display().to_string())];
+    set.extend(overrides.iter().map(|s| s.to_string()));
+    let (recipe, resolved) = Recipe::parse("test.toml", RECIPE, &set).expect("recipe parses");
+    Trainer::create(recipe, &resolved).expect("trainer builds")
+}
+
+fn quiet(crash_at: Option<u64>) -> TrainOptions {
+    TrainOptions {
+        quiet: true,
+        crash_at,
+    }
+}
+
+/// Metrics rows without wall-time columns.
+fn seeded_metrics(dir: &Path) -> Vec<Vec<String>> {
+    let (header, rows) = read_csv(&dir.join("metrics.csv")).expect("metrics.csv");
+    rows.iter()
+        .map(|r| {
+            header
+                .iter()
+                .zip(r)
+                .filter(|(h, _)| !TIMING_COLUMNS.contains(&h.as_str()))
+                .map(|(h, v)| format!("{h}={v}"))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn short_run_writes_logs_checkpoints_and_evaluates() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir: PathBuf = trainer(tmp.path(), &[]).run(&quiet(None)).expect("run");
+    assert!(dir.starts_with(tmp.path().join("e2e")));
+    for f in [
+        "recipe.toml",
+        "metrics.csv",
+        "metrics.jsonl",
+        "checkpoints/latest",
+    ] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let tb: Vec<_> = std::fs::read_dir(dir.join("tb")).expect("tb dir").collect();
+    assert_eq!(tb.len(), 1);
+    let (header, rows) = read_csv(&dir.join("metrics.csv")).expect("csv");
+    // Tests at t=0, then every 600 steps, then a final one at t_max.
+    assert!(rows.len() >= 5, "{} rows", rows.len());
+    let col = |n: &str| header.iter().position(|h| h == n).expect("column");
+    let last = rows.last().expect("a row");
+    assert!(last[col("t_env")] >= 2400.0);
+    assert!(last[col("loss")].is_finite() && last[col("grad_norm")].is_finite());
+    assert!((last[col("epsilon")] - 0.05).abs() < 1e-9);
+    assert!((0.0..=1.0).contains(&last[col("test_win_rate")]));
+    let jsonl = std::fs::read_to_string(dir.join("metrics.jsonl")).expect("jsonl");
+    assert_eq!(jsonl.lines().count(), rows.len());
+
+    let report = commands::eval(&dir, 3, None).expect("eval");
+    assert_eq!(report.episodes, 3);
+    assert!((0.0..=1.0).contains(&report.win_rate));
+    let replay = tmp.path().join("replay.html");
+    commands::eval(&dir, 1, Some(&replay)).expect("eval with replay");
+    let page = std::fs::read_to_string(&replay).expect("replay written");
+    assert!(page.contains("<svg"), "replay embeds frames");
+}
+
+#[test]
+fn resumed_run_matches_an_uninterrupted_one() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let full = trainer(&tmp.path().join("a"), &[])
+        .run(&quiet(None))
+        .expect("full run");
+    // Crash after the second checkpoint (~1400) and after rows past it were logged.
+    let crashed = trainer(&tmp.path().join("b"), &[])
+        .run(&quiet(Some(1900)))
+        .expect("crashed run");
+    let before = seeded_metrics(&crashed).len();
+    let resumed = Trainer::resume(&crashed).expect("resume");
+    assert!(
+        resumed.state.t_env < 1900,
+        "resumes from the last checkpoint, not the crash point"
+    );
+    resumed.run(&quiet(None)).expect("resumed run");
+    let (a, b) = (seeded_metrics(&full), seeded_metrics(&crashed));
+    assert!(before < b.len());
+    assert_eq!(a, b, "resumed metrics differ from the uninterrupted run");
+}
+
+#[test]
+fn vdn_trains_and_changing_the_seed_changes_the_run() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let short = ["run.t_max=900", "algorithm.kind=\"vdn\""];
+    let a = trainer(tmp.path(), &short)
+        .run(&quiet(None))
+        .expect("run a");
+    let b = trainer(tmp.path(), &[short[0], short[1], "run.seed=6"])
+        .run(&quiet(None))
+        .expect("run b");
+    assert_ne!(seeded_metrics(&a), seeded_metrics(&b));
+}
