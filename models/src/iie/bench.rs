@@ -21,6 +21,7 @@ pub struct IieBenchCase {
     pub steps: usize,
     pub batch: usize,
     pub repeats: usize,
+    pub config: ImaginationConfig,
 }
 
 impl IieBenchCase {
@@ -38,6 +39,7 @@ impl IieBenchCase {
             steps: 59,
             batch: 16,
             repeats: 3,
+            config: ImaginationConfig::default(),
         }
     }
 }
@@ -87,7 +89,7 @@ pub fn bench_iie(case: IieBenchCase) -> Vec<BenchRow> {
         case.shape,
         space,
         PromptAblation::default(),
-        ImaginationConfig::default(),
+        case.config,
         tch::Device::Cpu,
     ) else {
         return Vec::new();
