@@ -155,11 +155,12 @@ mod tests {
     fn print_iie_bench() {
         tch::set_num_threads(1);
         let mut case = IieBenchCase::three_m();
-        if let Some(b) = std::env::var("IIE_BENCH_BATCH")
-            .ok()
-            .and_then(|s| s.parse().ok())
-        {
-            case.batch = b;
+        let var = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
+        if let Some(b) = var("IIE_BENCH_BATCH") {
+            case.batch = b as usize;
+        }
+        if let Some(d) = var("IIE_BENCH_DROPOUT") {
+            case.config.dropout = d;
         }
         let rows = bench_iie(case);
         assert_eq!(rows.len(), 2);

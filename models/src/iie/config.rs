@@ -21,7 +21,12 @@ pub struct ImaginationConfig {
     pub layers: usize,
     pub heads: usize,
     pub embed: usize,
+    /// Dropout on embeddings-free residual and MLP outputs (Decision Transformer's 0.1).
     pub dropout: f64,
+    /// Dropout on attention weights. Default 0: on CPU any attention dropout makes libtorch's
+    /// scaled_dot_product_attention fall back to its unfused math kernel, 6x slower for a
+    /// 531-token batch of 4 (see `iie::bench`); the residual dropout still regularises.
+    pub attention_dropout: f64,
     pub lr: f64,
     pub beta1: f64,
     pub beta2: f64,
@@ -40,6 +45,7 @@ impl Default for ImaginationConfig {
             heads: 8,
             embed: 64,
             dropout: 0.1,
+            attention_dropout: 0.0,
             lr: 6e-4,
             beta1: 0.9,
             beta2: 0.95,
@@ -62,8 +68,13 @@ impl ImaginationConfig {
                 self.embed, self.heads
             ));
         }
-        if !(0.0..1.0).contains(&self.dropout) {
-            return Err(format!("dropout {} must be in [0, 1)", self.dropout));
+        for (name, p) in [
+            ("dropout", self.dropout),
+            ("attention_dropout", self.attention_dropout),
+        ] {
+            if !(0.0..1.0).contains(&p) {
+                return Err(format!("{name} {p} must be in [0, 1)"));
+            }
         }
         Ok(())
     }

@@ -16,6 +16,7 @@ struct Block {
     out: Linear,
     heads: i64,
     dropout: f64,
+    attention_dropout: f64,
 }
 
 /// Keys and values of every layer for the tokens seen so far (`[B, H, L, head_dim]` each).
@@ -39,7 +40,7 @@ impl KvCache {
 }
 
 impl Block {
-    fn new(p: &nn::Path, embed: usize, heads: usize, dropout: f64) -> Self {
+    fn new(p: &nn::Path, embed: usize, heads: usize, dropout: (f64, f64)) -> Self {
         Self {
             ln1: layer_norm(&(p / "ln1"), embed),
             qkv: Linear::new(&(p / "qkv"), embed, 3 * embed),
@@ -48,7 +49,8 @@ impl Block {
             fc: Linear::new(&(p / "fc"), embed, 4 * embed),
             out: Linear::new(&(p / "out"), 4 * embed, embed),
             heads: heads as i64,
-            dropout,
+            dropout: dropout.0,
+            attention_dropout: dropout.1,
         }
     }
 
@@ -76,16 +78,17 @@ impl Block {
             *slot = Some((k.shallow_clone(), v.shallow_clone()));
         }
         let p = if train { self.dropout } else { 0.0 };
+        let pa = if train { self.attention_dropout } else { 0.0 };
         let att = if l == 1 {
-            Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, p, false, None, false)
+            Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, pa, false, None, false)
         } else if past == 0 {
-            Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, p, true, None, false)
+            Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, pa, true, None, false)
         } else {
             // new token i (absolute past + i) sees keys 0..=past + i
             let rows = Tensor::arange(l, (Kind::Int64, x.device())).view([l, 1]) + past;
             let cols = Tensor::arange(past + l, (Kind::Int64, x.device())).view([1, past + l]);
             let mask = cols.le_tensor(&rows);
-            Tensor::scaled_dot_product_attention(&q, &k, &v, Some(mask), p, false, None, false)
+            Tensor::scaled_dot_product_attention(&q, &k, &v, Some(mask), pa, false, None, false)
         };
         let att = att.transpose(1, 2).contiguous().view([b, l, d]);
         let x = x + self.proj.forward(&att).dropout(p, train);
@@ -104,7 +107,14 @@ pub struct Gpt {
 }
 
 impl Gpt {
-    pub fn new(p: &nn::Path, layers: usize, embed: usize, heads: usize, dropout: f64) -> Self {
+    /// `dropout` = (residual/MLP dropout, attention-weight dropout).
+    pub fn new(
+        p: &nn::Path,
+        layers: usize,
+        embed: usize,
+        heads: usize,
+        dropout: (f64, f64),
+    ) -> Self {
         Self {
             blocks: (0..layers)
                 .map(|i| Block::new(&(p / format!("block{i}")), embed, heads, dropout))
@@ -144,7 +154,7 @@ mod tests {
     fn cached_token_by_token_matches_the_whole_sequence_pass() {
         tch::manual_seed(0);
         let vs = nn::VarStore::new(Device::Cpu);
-        let gpt = Gpt::new(&vs.root(), 2, 16, 4, 0.1);
+        let gpt = Gpt::new(&vs.root(), 2, 16, 4, (0.1, 0.1));
         let x = Tensor::randn([1, 7, 16], (Kind::Float, Device::Cpu));
         let full = tch::no_grad(|| gpt.forward(&x, false));
         let mut cache = KvCache::default();
@@ -166,7 +176,7 @@ mod tests {
     fn outputs_do_not_depend_on_future_tokens() {
         tch::manual_seed(0);
         let vs = nn::VarStore::new(Device::Cpu);
-        let gpt = Gpt::new(&vs.root(), 2, 16, 4, 0.0);
+        let gpt = Gpt::new(&vs.root(), 2, 16, 4, (0.0, 0.0));
         let x = Tensor::randn([2, 6, 16], (Kind::Float, Device::Cpu));
         let y = x.copy();
         let _ = y.narrow(1, 4, 2).fill_(3.0);

@@ -126,7 +126,7 @@ impl ImaginationModel {
                 config.layers,
                 d,
                 config.heads,
-                config.dropout,
+                (config.dropout, config.attention_dropout),
             ),
             Linear::new(&(&root / "action_head"), d, a),
             Linear::new(&(&root / "reward_head"), d, 1),
