@@ -140,6 +140,16 @@ impl Recipe {
                 .map_err(|e: toml::de::Error| {
                     let mut err = locate(file, "", &e);
                     err.file = format!("{file} (after --set {})", overrides.join(", "));
+                    // Name the override's full dotted key when the error is about it.
+                    let key = overrides
+                        .iter()
+                        .filter_map(|o| o.split_once('=').map(|(k, _)| k.trim()))
+                        .find(|k| {
+                            !err.field.is_empty() && k.rsplit('.').next() == Some(&*err.field)
+                        });
+                    if let Some(k) = key {
+                        err.field = k.to_string();
+                    }
                     err
                 })?;
         }
@@ -357,6 +367,8 @@ mod tests {
         assert!(e.file.contains("--set"), "{e}");
         let e = Recipe::parse("r.toml", GOOD, &["algorithm.gamma=2.0".into()]).unwrap_err();
         assert_eq!(e.field, "algorithm.gamma");
+        let e = Recipe::parse("r.toml", GOOD, &["run.t_maks=3".into()]).unwrap_err();
+        assert_eq!(e.field, "run.t_maks", "{e}");
         let e = Recipe::parse("r.toml", GOOD, &["nonsense".into()]).unwrap_err();
         assert!(e.message.contains("key=value"));
     }
