@@ -168,8 +168,14 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
         "qmix" => Ok(iie_models::bench::qmix_rows(quick, tch::Device::Cpu)?),
         "combat" => iie_combat::prelude::bench_rows(quick)
             .map_err(|e| IieError::Run(format!("bench combat: {e}"))),
+        "particles" => iie_particles::prelude::bench_rows(quick)
+            .map_err(|e| IieError::Run(format!("bench particles: {e}"))),
+        "pettingzoo" => iie_pettingzoo::bench_rows(quick)
+            .map_err(|e| IieError::Run(format!("bench pettingzoo: {e}"))),
+        "mujoco" => iie_mujoco::bench::bench_rows(quick)
+            .map_err(|e| IieError::Run(format!("bench mujoco: {e}"))),
         other => Err(IieError::Run(format!(
-            "unknown bench `{other}`; valid: qmix, combat"
+            "unknown bench `{other}`; valid: qmix, combat, particles, pettingzoo, mujoco"
         ))),
     }
 }
