@@ -137,8 +137,13 @@ pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
     s.validate()
         .map_err(|e| IieError::Run(format!("{}: env spec: {e}", path.display())))?;
     recipe.run.device.to_tch()?;
+    if recipe.iie.is_some() {
+        if let Some(why) = crate::iie_train::unsupported_reason(env.as_ref()) {
+            return Err(IieError::Run(format!("{}: [iie]: {why}", path.display())));
+        }
+    }
     Ok(format!(
-        "{}: ok — env {} ({} agents, obs {}, state {}, {} actions, limit {}), {:?}, t_max {}, seed {}",
+        "{}: ok — env {} ({} agents, obs {}, state {}, {} actions, limit {}), {:?}{}, t_max {}, seed {}",
         path.display(),
         s.name,
         s.n_agents,
@@ -147,6 +152,7 @@ pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
         s.n_actions,
         s.episode_limit,
         recipe.algorithm.kind,
+        if recipe.iie.is_some() { " + IIE" } else { "" },
         recipe.run.t_max,
         recipe.run.seed
     ))

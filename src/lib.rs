@@ -4,6 +4,8 @@
 pub mod checkpoint;
 pub mod commands;
 pub mod error;
+pub mod iie_init_stats;
+pub mod iie_train;
 pub mod metrics;
 pub mod plot;
 pub mod progress;

@@ -9,7 +9,8 @@ use crate::error::{IieError, Result};
 use crate::tfevents::EventWriter;
 
 /// Column order of the CSV; every row has every column (NaN where nothing was measured).
-pub const COLUMNS: [&str; 17] = [
+/// The `iie_*` columns are NaN for runs without an `[iie]` table.
+pub const COLUMNS: [&str; 38] = [
     "t_env",
     "episode",
     "return_mean",
@@ -27,6 +28,27 @@ pub const COLUMNS: [&str; 17] = [
     "updates",
     "env_steps_per_s",
     "updates_per_s",
+    "iie_episodes",
+    "iie_imagined_share",
+    "iie_imagined_len",
+    "iie_projection_distance",
+    "iie_state_error",
+    "iie_obs_error",
+    "iie_fallbacks",
+    "iie_fallback_decode_failed",
+    "iie_fallback_too_far",
+    "iie_fallback_terminal",
+    "iie_alpha",
+    "iie_store_size",
+    "iie_prompt_loss",
+    "iie_imagination_loss",
+    "iie_imagination_state_loss",
+    "iie_imagination_reward_loss",
+    "iie_imagination_action_loss",
+    "iie_imagination_obs_loss",
+    "iie_init_ally_health",
+    "iie_init_enemy_health",
+    "iie_init_ally_enemy_distance",
 ];
 
 /// Columns that depend on wall time, not on the run's seed.

@@ -15,6 +15,9 @@ use iie_models::config::{AlgorithmKind, DeviceSetting, LearnerConfig};
 pub struct Recipe {
     pub env: Box<dyn EnvConfig>,
     pub algorithm: LearnerConfig,
+    /// Present: train with imagine, initialize and explore on top of `algorithm`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iie: Option<crate::iie_train::IieConfig>,
     #[serde(default)]
     pub run: RunConfig,
 }
@@ -163,6 +166,15 @@ impl Recipe {
             },
             message: e.to_string(),
         })?;
+        if let Some(iie) = &recipe.iie {
+            iie.validate().map_err(|(field, message)| RecipeError {
+                file: file.into(),
+                line: 0,
+                column: 0,
+                field: format!("iie.{field}"),
+                message,
+            })?;
+        }
         if recipe.run.t_max == 0 || recipe.run.test_interval == 0 {
             return Err(RecipeError {
                 file: file.into(),

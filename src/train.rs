@@ -16,6 +16,7 @@ use iie_models::learner::{Learner, LearnerCounters, TrainStats};
 
 use crate::checkpoint;
 use crate::error::{IieError, Result};
+use crate::iie_train::IieState;
 use crate::metrics::{column, MetricsLog, Row, COLUMNS};
 use crate::progress::{Progress, Snapshot};
 use crate::recipe::Recipe;
@@ -88,6 +89,8 @@ pub struct Trainer {
     pub learner: Learner,
     pub buffer: ReplayBuffer,
     pub state: RunState,
+    /// Imagine, initialize and explore, when the recipe has `[iie]`.
+    pub iie: Option<IieState>,
     log: MetricsLog,
     window_start: Instant,
 }
@@ -125,6 +128,13 @@ impl Trainer {
         let shape = EpisodeShape::of(env.spec());
         let device = recipe.run.device.to_tch()?;
         let learner = Learner::new(recipe.algorithm.clone(), shape, device, seed)?;
+        let iie = match &recipe.iie {
+            Some(c) => Some(
+                IieState::new(c.clone(), env.as_ref(), device, seed)
+                    .map_err(|e| IieError::Run(format!("[iie]: {e}")))?,
+            ),
+            None => None,
+        };
         let buffer = ReplayBuffer::new(ReplayConfig {
             capacity: recipe.algorithm.buffer_size,
             batch_size: recipe.algorithm.batch_size,
@@ -152,6 +162,7 @@ impl Trainer {
             learner,
             buffer,
             state,
+            iie,
             log,
             window_start: Instant::now(),
         })
@@ -172,6 +183,13 @@ impl Trainer {
     /// Reopens `dir` at its latest checkpoint.
     pub fn resume(dir: &Path) -> Result<Self> {
         let (recipe, _) = Recipe::load(&dir.join("recipe.toml"), &[])?;
+        if recipe.iie.is_some() {
+            return Err(IieError::Run(format!(
+                "{}: cannot resume an IIE run: checkpoints do not hold the imagination model, \
+                 prompt generator or demonstration store yet; start a new run",
+                dir.display()
+            )));
+        }
         let ckpt = checkpoint::latest(dir)?.ok_or_else(|| {
             IieError::Run(format!("{}: no checkpoint to resume from", dir.display()))
         })?;
@@ -211,13 +229,23 @@ impl Trainer {
                 return Ok(self.dir);
             }
             self.learner.policy.t_env = self.state.t_env;
-            let episode = rollout(
-                self.env.as_mut(),
-                &mut self.learner.policy,
-                mix_seed(seed, self.state.episodes),
-                true,
-            )?;
-            self.state.t_env += episode.len() as u64;
+            let episode_seed = mix_seed(seed, self.state.episodes);
+            let episode = match self.iie.as_mut() {
+                Some(iie) => iie.play(
+                    self.env.as_mut(),
+                    &mut self.learner,
+                    self.state.t_env,
+                    episode_seed,
+                )?,
+                None => rollout(
+                    self.env.as_mut(),
+                    &mut self.learner.policy,
+                    episode_seed,
+                    true,
+                )?,
+            };
+            // An imagined prefix is not env interaction: t_env counts real steps only.
+            self.state.t_env += episode.imagined.iter().filter(|&&i| !i).count() as u64;
             self.state.episodes += 1;
             self.state.window.add_episode(&episode);
             self.buffer.insert(episode);
@@ -299,6 +327,11 @@ impl Trainer {
         set("updates", self.learner.counters.updates as f64);
         set("env_steps_per_s", w.lengths / secs);
         set("updates_per_s", w.updates as f64 / secs);
+        if let Some(iie) = self.iie.as_mut() {
+            for (name, v) in iie.take_row(self.state.t_env) {
+                set(name, v);
+            }
+        }
         self.log.write(&row)?;
         self.state.metric_rows = self.log.rows;
         self.state.last_test_win_rate = test_win;
