@@ -207,9 +207,14 @@ impl IieState {
         let shape = EpisodeShape::of(spec);
         let space = PromptSpace::of(spec);
         let ablation = config.prompt_variant.ablation();
-        tch::manual_seed(seed as i64 ^ 0x11E);
-        let generator = PromptGenerator::new(spec.state_dim, space, config.prompt.clone(), device)?;
-        let model = ImaginationModel::new(shape, space, ablation, config.imagination, device)?;
+        let (generator, model) =
+            iie_models::seeding::with_torch_seed(seed as i64 ^ 0x11E, || -> Result<_, String> {
+                let generator =
+                    PromptGenerator::new(spec.state_dim, space, config.prompt.clone(), device)?;
+                let model =
+                    ImaginationModel::new(shape, space, ablation, config.imagination, device)?;
+                Ok((generator, model))
+            })?;
         Ok(Self {
             imaginer: Imaginer::new(generator, model, config.store_capacity),
             explorer: IieExplorer::new(config.initialize),

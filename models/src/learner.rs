@@ -58,24 +58,27 @@ impl Learner {
         seed: u64,
     ) -> Result<Self> {
         config.validate()?;
-        tch::manual_seed(seed as i64);
-        let vs = nn::VarStore::new(device);
-        let mut target_vs = nn::VarStore::new(device);
-        let build = |vs: &nn::VarStore| {
-            let agent = RnnAgent::new(vs.root() / "agent", shape, config.rnn_hidden);
-            let mixer = Mixer::new(
-                config.kind,
-                vs.root() / "mixer",
-                shape.n_agents as i64,
-                shape.state_dim as i64,
-                config.mixing_embed,
-                config.hypernet_embed,
-            );
-            (agent, mixer)
-        };
-        let (agent, mixer) = build(&vs);
-        let (target_agent, target_mixer) = build(&target_vs);
-        target_vs.copy(&vs)?;
+        let (vs, target_vs, agent, mixer, target_agent, target_mixer) =
+            crate::seeding::with_torch_seed(seed as i64, || -> Result<_> {
+                let vs = nn::VarStore::new(device);
+                let mut target_vs = nn::VarStore::new(device);
+                let build = |vs: &nn::VarStore| {
+                    let agent = RnnAgent::new(vs.root() / "agent", shape, config.rnn_hidden);
+                    let mixer = Mixer::new(
+                        config.kind,
+                        vs.root() / "mixer",
+                        shape.n_agents as i64,
+                        shape.state_dim as i64,
+                        config.mixing_embed,
+                        config.hypernet_embed,
+                    );
+                    (agent, mixer)
+                };
+                let (agent, mixer) = build(&vs);
+                let (target_agent, target_mixer) = build(&target_vs);
+                target_vs.copy(&vs)?;
+                Ok((vs, target_vs, agent, mixer, target_agent, target_mixer))
+            })?;
         let optim = Optimizer::new(&vs, &config);
         let policy = QPolicy::new(agent, config.epsilon, seed ^ 0x9E37_79B9_7F4A_7C15);
         Ok(Self {

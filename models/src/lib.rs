@@ -10,6 +10,7 @@ pub mod learner;
 pub mod mixer;
 pub mod optim;
 pub mod policy;
+pub mod seeding;
 pub mod targets;
 
 pub use error::{ModelError, Result};
