@@ -10,7 +10,10 @@ use crate::tfevents::EventWriter;
 
 /// Column order of the CSV; every row has every column (NaN where nothing was measured).
 /// The `iie_*` columns are NaN for runs without an `[iie]` table.
-pub const COLUMNS: [&str; 38] = [
+pub const COLUMNS: [&str; 38] = concat(QMIX_COLUMNS, crate::iie_train::IIE_COLUMNS);
+
+/// The learner's columns; IIE runs fill [`crate::iie_train::IIE_COLUMNS`] after them.
+const QMIX_COLUMNS: [&str; 17] = [
     "t_env",
     "episode",
     "return_mean",
@@ -28,28 +31,26 @@ pub const COLUMNS: [&str; 38] = [
     "updates",
     "env_steps_per_s",
     "updates_per_s",
-    "iie_episodes",
-    "iie_imagined_share",
-    "iie_imagined_len",
-    "iie_projection_distance",
-    "iie_state_error",
-    "iie_obs_error",
-    "iie_fallbacks",
-    "iie_fallback_decode_failed",
-    "iie_fallback_too_far",
-    "iie_fallback_terminal",
-    "iie_alpha",
-    "iie_store_size",
-    "iie_prompt_loss",
-    "iie_imagination_loss",
-    "iie_imagination_state_loss",
-    "iie_imagination_reward_loss",
-    "iie_imagination_action_loss",
-    "iie_imagination_obs_loss",
-    "iie_init_ally_health",
-    "iie_init_enemy_health",
-    "iie_init_ally_enemy_distance",
 ];
+
+const fn concat<const A: usize, const B: usize, const C: usize>(
+    a: [&'static str; A],
+    b: [&'static str; B],
+) -> [&'static str; C] {
+    assert!(A + B == C, "column counts must add up");
+    let mut out = [""; C];
+    let mut i = 0;
+    while i < A {
+        out[i] = a[i];
+        i += 1;
+    }
+    let mut j = 0;
+    while j < B {
+        out[A + j] = b[j];
+        j += 1;
+    }
+    out
+}
 
 /// Columns that depend on wall time, not on the run's seed.
 pub const TIMING_COLUMNS: [&str; 2] = ["env_steps_per_s", "updates_per_s"];
