@@ -24,24 +24,10 @@ impl RnnAgent {
 
     pub fn new(path: nn::Path, shape: EpisodeShape, hidden: i64) -> Self {
         let device = path.device();
-        let rnn = nn::RNNConfig {
-            batch_first: true,
-            ..Default::default()
-        };
         Self {
-            fc1: nn::linear(
-                &path / "fc1",
-                Self::input_dim(&shape),
-                hidden,
-                Default::default(),
-            ),
-            gru: nn::gru(&path / "gru", hidden, hidden, rnn),
-            fc2: nn::linear(
-                &path / "fc2",
-                hidden,
-                shape.n_actions as i64,
-                Default::default(),
-            ),
+            fc1: crate::init::linear(&path / "fc1", Self::input_dim(&shape), hidden),
+            gru: crate::init::gru(&path / "gru", hidden, hidden),
+            fc2: crate::init::linear(&path / "fc2", hidden, shape.n_actions as i64),
             shape,
             hidden,
             device,

@@ -365,4 +365,51 @@ mod tests {
         assert_eq!(sa, sb);
         std::fs::remove_dir_all(&dir).ok();
     }
+
+    #[test]
+    fn q_tot_converges_to_the_discounted_return_on_a_fixed_task() {
+        // Every episode: 5 steps, reward 1 each, terminated at the end, one available action.
+        // The only consistent Q_tot at slot t is sum_{k<5-t} gamma^k; an overestimating learner
+        // (wrong bootstrap, masking, or optimizer) drifts above it.
+        let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
+        c.rnn_hidden = 16;
+        c.mixing_embed = 8;
+        c.hypernet_embed = 16;
+        let mut l = Learner::new(c, shape(), Device::Cpu, 3).unwrap();
+        let eps: Vec<_> = (0..8)
+            .map(|i| {
+                let mut e = episode(5, i as f32);
+                e.rewards.iter_mut().for_each(|r| *r = 1.0);
+                e.actions.iter_mut().for_each(|a| *a = 0);
+                // Only action 0 exists, so no untried action can be bootstrapped from.
+                e.avail
+                    .iter_mut()
+                    .enumerate()
+                    .for_each(|(k, a)| *a = f32::from(k % 3 == 0));
+                e
+            })
+            .collect();
+        let refs: Vec<_> = eps.iter().collect();
+        let batch = EpisodeBatch::from_episodes(&refs);
+        for update in 0..1500u64 {
+            l.train(&batch).unwrap();
+            l.maybe_update_targets(update).unwrap();
+        }
+        let states = l.batch_states(&batch);
+        let qs = l.agent_qs(&batch);
+        let actions = Tensor::from_slice(&batch.actions).view([8, 6, 2, 1]);
+        let chosen = qs.gather(3, &actions, false).squeeze_dim(3);
+        let q_tot = to_vec(&l.mix(&chosen, &states));
+        let gamma: f32 = 0.99;
+        for slot in 0..5 {
+            let want: f32 = (0..5 - slot).map(|k| gamma.powi(k as i32)).sum();
+            let got: Vec<f32> = (0..8).map(|e| q_tot[e * 6 + slot]).collect();
+            let mean = got.iter().sum::<f32>() / 8.0;
+            let worst = got.iter().map(|q| (q - want).abs()).fold(0.0, f32::max);
+            assert!(
+                (mean - want).abs() < 0.25 && worst < 0.5,
+                "slot {slot}: Q_tot {got:?} vs return {want}"
+            );
+        }
+    }
 }

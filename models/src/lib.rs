@@ -6,6 +6,7 @@ pub mod bench;
 pub mod config;
 pub mod error;
 pub mod iie;
+pub mod init;
 pub mod learner;
 pub mod mixer;
 pub mod optim;

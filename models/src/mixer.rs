@@ -26,7 +26,7 @@ impl QmixMixer {
         embed: i64,
         hyper_embed: i64,
     ) -> Self {
-        let lin = |p: nn::Path, i, o| nn::linear(p, i, o, Default::default());
+        let lin = |p: nn::Path, i, o| crate::init::linear(p, i, o);
         Self {
             hyper_w1: nn::seq()
                 .add(lin(&path / "hyper_w1" / "0", state_dim, hyper_embed))
