@@ -1,5 +1,7 @@
 //! Checkpoints under `<run>/checkpoints/<t_env>/`: networks, targets, optimizer state
-//! (`*.ot`), counters and rng states (`state.json`), the replay buffer (`replay.bin`). Each is
+//! (`*.ot`), counters and rng states (`state.json`), the replay buffer (`replay.bin`), and for
+//! IIE runs the prompt generator and imagination model with their optimiser state
+//! (`iie_*.ot`) and the demonstration store, rng and counters (`iie_state.bin`). Each is
 //! written into a temporary directory that is renamed into place, then `latest` is replaced
 //! the same way, so a crash never leaves a half-written checkpoint as the latest.
 
@@ -9,6 +11,7 @@ use iie_framework::replay::ReplayBuffer;
 use iie_models::learner::Learner;
 
 use crate::error::{IieError, Result};
+use crate::iie_train::IieState;
 use crate::train::RunState;
 
 /// Checkpoints kept per run (older ones are deleted after a new one is in place).
@@ -26,6 +29,7 @@ pub fn write(
     state: &RunState,
     learner: &Learner,
     replay: Option<&ReplayBuffer>,
+    iie: Option<&IieState>,
 ) -> Result<()> {
     let root = run_dir.join("checkpoints");
     std::fs::create_dir_all(&root).map_err(io(&root))?;
@@ -36,6 +40,9 @@ pub fn write(
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
     learner.save(&tmp)?;
+    if let Some(iie) = iie {
+        iie.save(&tmp)?;
+    }
     let state_path = tmp.join("state.json");
     let json = serde_json::to_vec_pretty(state)
         .map_err(|e| IieError::Run(format!("{}: {e}", state_path.display())))?;
@@ -98,9 +105,18 @@ pub fn read_state(ckpt: &Path) -> Result<RunState> {
     serde_json::from_slice(&text).map_err(|e| IieError::Run(format!("{}: {e}", path.display())))
 }
 
-/// Loads networks and optimizer, and the replay buffer if the checkpoint has one.
-pub fn restore(ckpt: &Path, learner: &mut Learner, buffer: &mut ReplayBuffer) -> Result<()> {
+/// Loads networks and optimizer, the IIE state for an IIE run, and the replay buffer if the
+/// checkpoint has one.
+pub fn restore(
+    ckpt: &Path,
+    learner: &mut Learner,
+    buffer: &mut ReplayBuffer,
+    iie: Option<&mut IieState>,
+) -> Result<()> {
     learner.load(ckpt)?;
+    if let Some(iie) = iie {
+        iie.load(ckpt)?;
+    }
     let path = ckpt.join("replay.bin");
     if path.exists() {
         let file = std::fs::File::open(&path).map_err(io(&path))?;

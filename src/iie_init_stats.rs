@@ -7,7 +7,7 @@ use iie_framework::episode::Episode;
 use iie_framework::spec::StateLayout;
 
 /// Sums over one logging interval.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InitStats {
     count: u64,
     ally_health: f64,

@@ -4,6 +4,8 @@
 //! segments (top-K influence ends, through the learner's mixer) feed the demonstration store.
 //! The prompt generator and imagination model train from the store every N s0 episodes.
 
+use std::path::Path;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -11,8 +13,8 @@ use serde::{Deserialize, Serialize};
 use iie_framework::env::{ResetToSupport, ResettableMultiAgentEnv};
 use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::iie::{
-    AlphaSchedule, IieExplorer, InfluenceNorm, InfluenceScale, InitializeConfig, PromptAblation,
-    PromptSpace, SegmentConfig,
+    AlphaSchedule, DemoStore, IieDiagnostics, IieExplorer, InfluenceNorm, InfluenceScale,
+    InitializeConfig, PromptAblation, PromptSpace, SegmentConfig,
 };
 use iie_framework::spec::StateLayout;
 use iie_models::iie::{
@@ -21,6 +23,7 @@ use iie_models::iie::{
 };
 use iie_models::learner::Learner;
 
+use crate::error::IieError;
 use crate::iie_init_stats::InitStats;
 
 /// Which prompt parts imagination uses (the paper's ablations).
@@ -86,11 +89,18 @@ pub struct IieConfig {
     pub initialize: InitializeConfig,
     pub prompt_variant: PromptVariant,
     pub influence_norm: InfluenceNorm,
-    /// Train both networks after every `train_every` s0 episodes ...
+    /// Train the imagination model (GPT) after every `train_every` s0 episodes ...
     pub train_every: u64,
     /// ... for `train_batches` steps of `train_batch_size` segments from the store.
     pub train_batches: usize,
     pub train_batch_size: usize,
+    /// The prompt generator trains after every s0 episode (Algorithm 2, line 16): it is a
+    /// small MLP, so `prompt_train_batches` steps of `prompt_batch_size` stored segments cost
+    /// well under a millisecond each. Undertrained, its logits stay near uniform and
+    /// Algorithm 1's tilt (kappa = 10 over 0..E_max) then draws T near E_max - E_max / kappa,
+    /// far beyond the segment lengths it should imitate.
+    pub prompt_train_batches: usize,
+    pub prompt_batch_size: usize,
 }
 
 impl Default for IieConfig {
@@ -104,9 +114,11 @@ impl Default for IieConfig {
             initialize: InitializeConfig::default(),
             prompt_variant: PromptVariant::Full,
             influence_norm: InfluenceNorm::RunningMax,
-            train_every: 20,
-            train_batches: 2,
+            train_every: 40,
+            train_batches: 1,
             train_batch_size: 16,
+            prompt_train_batches: 4,
+            prompt_batch_size: 32,
         }
     }
 }
@@ -132,11 +144,14 @@ impl IieConfig {
         if self.store_capacity == 0 {
             return Err(("store_capacity", "must be at least 1".into()));
         }
-        if self.train_every == 0 || self.train_batch_size == 0 {
-            return Err((
-                "train_every",
-                "train_every and train_batch_size must be at least 1".into(),
-            ));
+        if self.train_every == 0 {
+            return Err(("train_every", "must be at least 1".into()));
+        }
+        if self.train_batch_size == 0 {
+            return Err(("train_batch_size", "must be at least 1".into()));
+        }
+        if self.prompt_batch_size == 0 {
+            return Err(("prompt_batch_size", "must be at least 1".into()));
         }
         let m = self.initialize.max_projection_rms;
         if !(m.is_finite() && m >= 0.0) {
@@ -168,10 +183,11 @@ pub fn unsupported_reason(env: &dyn ResettableMultiAgentEnv) -> Option<String> {
 }
 
 /// Sums over one logging interval of the networks' training losses.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 struct LossWindow {
-    steps: u64,
+    prompt_steps: u64,
     prompt: f64,
+    steps: u64,
     total: f64,
     state: f64,
     reward: f64,
@@ -284,14 +300,27 @@ impl IieState {
         });
         self.imaginer.ingest(&segments);
         self.s0_episodes += 1;
+        let c = &self.config;
+        let prompt_loss = self.imaginer.train_prompt_from_store(
+            c.prompt_train_batches,
+            c.prompt_batch_size,
+            &mut self.rng,
+        );
+        if prompt_loss.is_finite() {
+            self.losses.prompt_steps += 1;
+            self.losses.prompt += prompt_loss;
+        }
         if self.s0_episodes % self.config.train_every == 0 {
             for _ in 0..self.config.train_batches {
-                let (prompt, l) =
-                    self.imaginer
-                        .train_from_store(1, self.config.train_batch_size, &mut self.rng);
+                let Some(l) = self.imaginer.train_imagination_from_store(
+                    1,
+                    self.config.train_batch_size,
+                    &mut self.rng,
+                ) else {
+                    break;
+                };
                 let w = &mut self.losses;
                 w.steps += 1;
-                w.prompt += prompt;
                 w.total += l.total;
                 w.state += l.state;
                 w.reward += l.reward;
@@ -306,17 +335,12 @@ impl IieState {
     pub fn take_row(&mut self, t_env: u64) -> Vec<(&'static str, f64)> {
         let mut row = self.explorer.diagnostics.take().row();
         let w = std::mem::take(&mut self.losses);
-        let mean = |v: f64| {
-            if w.steps == 0 {
-                f64::NAN
-            } else {
-                v / w.steps as f64
-            }
-        };
+        let per = |v: f64, n: u64| if n == 0 { f64::NAN } else { v / n as f64 };
+        let mean = |v: f64| per(v, w.steps);
         row.extend([
             ("iie_alpha", self.alpha(t_env)),
             ("iie_store_size", self.imaginer.store.len() as f64),
-            ("iie_prompt_loss", mean(w.prompt)),
+            ("iie_prompt_loss", per(w.prompt, w.prompt_steps)),
             ("iie_imagination_loss", mean(w.total)),
             ("iie_imagination_state_loss", mean(w.state)),
             ("iie_imagination_reward_loss", mean(w.reward)),
@@ -325,6 +349,76 @@ impl IieState {
         ]);
         row.extend(self.init_stats.take_row());
         row
+    }
+}
+
+/// What a checkpoint holds of an IIE run besides the two networks' `.ot` files.
+#[derive(Debug, Serialize, Deserialize)]
+struct SavedIie {
+    store: DemoStore,
+    scale: InfluenceScale,
+    diagnostics: IieDiagnostics,
+    init_stats: InitStats,
+    rng: ChaCha8Rng,
+    s0_episodes: u64,
+    losses: LossWindow,
+}
+
+const PROMPT_FILE: &str = "iie_prompt_generator";
+const MODEL_FILE: &str = "iie_imagination";
+const STATE_FILE: &str = "iie_state.bin";
+
+impl IieState {
+    /// Writes the prompt generator and imagination model (weights and optimiser state), the
+    /// demonstration store, influence scale, rng, counters and the open logging window into
+    /// `dir` (a checkpoint's temporary directory, renamed into place by the caller).
+    pub fn save(&self, dir: &Path) -> crate::Result<()> {
+        self.imaginer.generator.save(dir, PROMPT_FILE)?;
+        self.imaginer.model.save(dir, MODEL_FILE)?;
+        let saved = SavedIie {
+            store: self.imaginer.store.clone(),
+            scale: self.scale,
+            diagnostics: self.explorer.diagnostics,
+            init_stats: self.init_stats,
+            rng: self.rng.clone(),
+            s0_episodes: self.s0_episodes,
+            losses: self.losses,
+        };
+        let path = dir.join(STATE_FILE);
+        let file = std::fs::File::create(&path).map_err(|source| IieError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        bincode::serialize_into(std::io::BufWriter::new(file), &saved)
+            .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))
+    }
+
+    /// Restores what [`save`](Self::save) wrote.
+    pub fn load(&mut self, dir: &Path) -> crate::Result<()> {
+        let path = dir.join(STATE_FILE);
+        if !path.exists() {
+            return Err(IieError::Run(format!(
+                "{}: missing; this checkpoint was written without the IIE state (by an older \
+                 version?), so the run cannot resume as IIE",
+                path.display()
+            )));
+        }
+        self.imaginer.generator.load(dir, PROMPT_FILE)?;
+        self.imaginer.model.load(dir, MODEL_FILE)?;
+        let file = std::fs::File::open(&path).map_err(|source| IieError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let saved: SavedIie = bincode::deserialize_from(std::io::BufReader::new(file))
+            .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
+        self.imaginer.store = saved.store;
+        self.scale = saved.scale;
+        self.explorer.diagnostics = saved.diagnostics;
+        self.init_stats = saved.init_stats;
+        self.rng = saved.rng;
+        self.s0_episodes = saved.s0_episodes;
+        self.losses = saved.losses;
+        Ok(())
     }
 }
 

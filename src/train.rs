@@ -183,19 +183,12 @@ impl Trainer {
     /// Reopens `dir` at its latest checkpoint.
     pub fn resume(dir: &Path) -> Result<Self> {
         let (recipe, _) = Recipe::load(&dir.join("recipe.toml"), &[])?;
-        if recipe.iie.is_some() {
-            return Err(IieError::Run(format!(
-                "{}: cannot resume an IIE run: checkpoints do not hold the imagination model, \
-                 prompt generator or demonstration store yet; start a new run",
-                dir.display()
-            )));
-        }
         let ckpt = checkpoint::latest(dir)?.ok_or_else(|| {
             IieError::Run(format!("{}: no checkpoint to resume from", dir.display()))
         })?;
         let state: RunState = checkpoint::read_state(&ckpt)?;
         let mut t = Self::build(recipe, dir.to_path_buf(), state.metric_rows)?;
-        checkpoint::restore(&ckpt, &mut t.learner, &mut t.buffer)?;
+        checkpoint::restore(&ckpt, &mut t.learner, &mut t.buffer, t.iie.as_mut())?;
         t.learner.counters = state.learner;
         t.learner.policy.rng = state.policy_rng.clone();
         t.state = state;
@@ -345,7 +338,13 @@ impl Trainer {
         self.state.policy_rng = self.learner.policy.rng.clone();
         self.state.last_checkpoint_t = self.state.t_env;
         let replay = self.recipe.run.save_replay.then_some(&self.buffer);
-        checkpoint::write(&self.dir, &self.state, &self.learner, replay)
+        checkpoint::write(
+            &self.dir,
+            &self.state,
+            &self.learner,
+            replay,
+            self.iie.as_ref(),
+        )
     }
 }
 

@@ -110,11 +110,22 @@ fn short_iie_run_starts_from_imagined_states_and_logs_diagnostics() {
             .any(|r| r[col("iie_projection_distance")].is_finite()
                 && r[col("iie_state_error")] >= 0.0)
     );
-    let err = Trainer::resume(&dir).expect_err("IIE resume is refused");
-    assert!(
-        err.to_string().contains("cannot resume an IIE run"),
-        "{err}"
+    let latest = dir.join("checkpoints").join(
+        std::fs::read_to_string(dir.join("checkpoints/latest"))
+            .expect("latest")
+            .trim(),
     );
+    for f in [
+        "iie_prompt_generator.ot",
+        "iie_prompt_generator_opt.ot",
+        "iie_imagination.ot",
+        "iie_imagination_opt.ot",
+        "iie_state.bin",
+    ] {
+        assert!(latest.join(f).exists(), "checkpoint lacks {f}");
+    }
+    let resumed = Trainer::resume(&dir).expect("IIE runs resume");
+    assert!(resumed.iie.is_some());
 }
 
 #[test]

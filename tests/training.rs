@@ -118,6 +118,64 @@ fn resumed_run_matches_an_uninterrupted_one() {
     assert_eq!(a, b, "resumed metrics differ from the uninterrupted run");
 }
 
+/// The shipped predator-prey IIE recipe, shrunk: imagination starts at 200 steps, the GPT trains
+/// every other s0 episode, checkpoints every 400 steps.
+fn iie_trainer(runs: &Path) -> Trainer {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/predator_prey_iie.toml");
+    let set: Vec<String> = [
+        format!("run.runs_dir={:?}", runs.display().to_string()),
+        "run.t_max=1300".into(),
+        "run.test_interval=300".into(),
+        "run.test_episodes=2".into(),
+        "run.checkpoint_interval=400".into(),
+        "env.episode_limit=15".into(),
+        "algorithm.batch_size=8".into(),
+        "iie.alpha={ pretrain_steps = 200, anneal_steps = 200, start = 1.0, end = 0.3 }".into(),
+        "iie.imagination={ layers = 1, heads = 2, embed = 16, obs_hidden = 16 }".into(),
+        "iie.initialize={ max_projection_rms = 10.0 }".into(),
+        "iie.train_every=2".into(),
+        "iie.train_batch_size=4".into(),
+    ]
+    .into();
+    let (recipe, resolved) = Recipe::load(&path, &set).expect("recipe loads");
+    Trainer::create(recipe, &resolved).expect("trainer builds")
+}
+
+#[test]
+fn resumed_iie_run_matches_an_uninterrupted_one() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let full = iie_trainer(&tmp.path().join("a"))
+        .run(&quiet(None))
+        .expect("full run");
+    let crashed = iie_trainer(&tmp.path().join("b"))
+        .run(&quiet(Some(1000)))
+        .expect("crashed run");
+    let resumed = Trainer::resume(&crashed).expect("IIE runs resume");
+    let at = resumed.state.t_env;
+    assert!((400..1000).contains(&at), "resumes from a checkpoint: {at}");
+    let iie = resumed.iie.as_ref().expect("IIE state restored");
+    assert!(!iie.imaginer.store.is_empty(), "the store came back");
+    resumed.run(&quiet(None)).expect("resumed run");
+    let (a, b) = (seeded_metrics(&full), seeded_metrics(&crashed));
+    let col = |rows: &[Vec<String>], name: &str| -> Vec<String> {
+        rows.iter()
+            .flat_map(|r| r.iter().filter(|c| c.starts_with(&format!("{name}="))))
+            .cloned()
+            .collect()
+    };
+    // The comparison must cover imagined starts after the resume point, or it proves little.
+    let imagined: f64 = col(&a, "iie_imagined_share")
+        .iter()
+        .filter_map(|c| c.split('=').nth(1)?.parse::<f64>().ok())
+        .filter(|v| v.is_finite())
+        .sum();
+    assert!(imagined > 0.0, "some episodes started from imagination");
+    assert_eq!(
+        a, b,
+        "resumed IIE metrics differ from the uninterrupted run"
+    );
+}
+
 #[test]
 fn vdn_trains_and_changing_the_seed_changes_the_run() {
     let tmp = tempfile::tempdir().expect("tempdir");

@@ -16,9 +16,12 @@
 
 use iie_framework::episode::EpisodeShape;
 use iie_framework::iie::{PromptAblation, PromptSpace, Segment};
-use tch::nn::{self, Module, OptimizerConfig};
+use std::path::Path;
+
+use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
+use crate::iie::adamw::{load_var_store, AdamW, AdamWConfig};
 use crate::iie::config::ImaginationConfig;
 use crate::iie::gpt::Gpt;
 use crate::iie::layers::{Embed, Linear, NO_DECAY};
@@ -41,7 +44,7 @@ pub struct ImaginationModel {
     pub space: PromptSpace,
     pub ablation: PromptAblation,
     vs: nn::VarStore,
-    opt: nn::Optimizer,
+    opt: AdamW,
     state_embed: Embed,
     obs_embed: Embed,
     prompt_embed: Embed,
@@ -93,21 +96,11 @@ impl ImaginationModel {
         let emb_cfg = nn::EmbeddingConfig::default();
         let h = config.obs_hidden as i64;
         let obs_model = nn::seq()
-            .add(nn::linear(
-                &root / "obs1",
-                (s + n) as i64,
-                h,
-                Default::default(),
-            ))
+            .add(crate::init::linear(&root / "obs1", (s + n) as i64, h))
             .add_fn(|x| x.relu())
-            .add(nn::linear(&root / "obs2", h, h, Default::default()))
+            .add(crate::init::linear(&root / "obs2", h, h))
             .add_fn(|x| x.relu())
-            .add(nn::linear(
-                &root / "obs3",
-                h,
-                (o + a) as i64,
-                Default::default(),
-            ));
+            .add(crate::init::linear(&root / "obs3", h, (o + a) as i64));
         let model_parts = (
             Embed::new(&(&root / "state"), s, d),
             Embed::new(&(&root / "obs"), o, d),
@@ -132,17 +125,16 @@ impl ImaginationModel {
             Linear::new(&(&root / "reward_head"), d, 1),
             Linear::new(&(&root / "state_head"), d, s),
         );
-        let mut opt = nn::AdamW {
-            beta1: config.beta1,
-            beta2: config.beta2,
-            wd: config.weight_decay,
-            eps: 1e-8,
-            amsgrad: false,
-        }
-        .build(&vs, config.lr)
-        .map_err(|e| e.to_string())?;
-        opt.zero_grad();
-        opt.set_weight_decay_group(NO_DECAY, 0.0);
+        let opt = AdamW::new(
+            &vs,
+            AdamWConfig {
+                lr: config.lr,
+                beta1: config.beta1,
+                beta2: config.beta2,
+                eps: 1e-8,
+                weight_decay: config.weight_decay,
+            },
+        );
         Ok(Self {
             config,
             shape,
@@ -407,11 +399,20 @@ impl ImaginationModel {
     pub fn train_step(&mut self, segments: &[&Segment]) -> ImaginationLosses {
         let batch = SegmentBatch::new(segments, &self.space, &self.ablation, self.device());
         let (total, losses) = self.loss(&batch, true);
-        self.opt.zero_grad();
-        total.backward();
-        self.opt.clip_grad_norm(self.config.grad_clip);
-        self.opt.step();
+        self.opt.backward_step(&total, Some(self.config.grad_clip));
         losses
+    }
+
+    /// Writes weights (`<name>.ot`) and AdamW state (`<name>_opt.ot`) into `dir`.
+    pub fn save(&self, dir: &Path, name: &str) -> crate::error::Result<()> {
+        self.vs.save(dir.join(format!("{name}.ot")))?;
+        self.opt.save(&dir.join(format!("{name}_opt.ot")))
+    }
+
+    /// Restores what [`save`](Self::save) wrote.
+    pub fn load(&mut self, dir: &Path, name: &str) -> crate::error::Result<()> {
+        load_var_store(&mut self.vs, &dir.join(format!("{name}.ot")))?;
+        self.opt.load(&dir.join(format!("{name}_opt.ot")))
     }
 
     /// The losses without training (dropout off, no gradients).

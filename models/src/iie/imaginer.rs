@@ -48,9 +48,21 @@ impl Imaginer {
 }
 
 impl Imaginer {
+    /// `batch_size` segments drawn uniformly (with replacement) from the store.
+    fn draw<R: Rng + ?Sized>(&self, batch_size: usize, rng: &mut R) -> Vec<Segment> {
+        let stored = self.store.segments().len();
+        if stored == 0 {
+            return Vec::new();
+        }
+        (0..batch_size)
+            .map(|_| self.store.segments()[rng.random_range(0..stored)].clone())
+            .collect()
+    }
+
     /// `batches` training steps, each on `batch_size` segments drawn uniformly (with
     /// replacement) from the demonstration store: the "every N episodes, M batches" schedule.
-    /// Returns the last step's losses (zeros when the store is empty).
+    /// Returns the last step's losses (zeros when the store is empty). Dropout draws from
+    /// libtorch's RNG, seeded from `rng` per step, so runs (and resumed runs) repeat.
     pub fn train_from_store<R: Rng + ?Sized>(
         &mut self,
         batches: usize,
@@ -58,16 +70,63 @@ impl Imaginer {
         rng: &mut R,
     ) -> (f64, ImaginationLosses) {
         let mut last = (0.0, ImaginationLosses::default());
-        let stored = self.store.segments().len();
-        if stored == 0 || batch_size == 0 {
-            return last;
-        }
         for _ in 0..batches {
-            let picks: Vec<Segment> = (0..batch_size)
-                .map(|_| self.store.segments()[rng.random_range(0..stored)].clone())
-                .collect();
+            let picks = self.draw(batch_size, rng);
+            if picks.is_empty() {
+                break;
+            }
             let refs: Vec<&Segment> = picks.iter().collect();
-            last = self.train(&refs);
+            let seed = rng.next_u64() as i64;
+            last = crate::seeding::with_torch_seed(seed, || self.train(&refs));
+        }
+        last
+    }
+
+    /// Only the prompt generator: `batches` steps on `batch_size` stored segments. It is a
+    /// small MLP (well under a millisecond a step), so it can train on every s0 episode as
+    /// Algorithm 2 does, while the GPT trains on a sparser schedule. Returns the mean loss
+    /// (NaN when nothing was trained).
+    pub fn train_prompt_from_store<R: Rng + ?Sized>(
+        &mut self,
+        batches: usize,
+        batch_size: usize,
+        rng: &mut R,
+    ) -> f64 {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for _ in 0..batches {
+            let picks = self.draw(batch_size, rng);
+            if picks.is_empty() {
+                break;
+            }
+            let refs: Vec<&Segment> = picks.iter().collect();
+            sum += self.generator.train_step(&refs);
+            n += 1;
+        }
+        if n == 0 {
+            f64::NAN
+        } else {
+            sum / n as f64
+        }
+    }
+
+    /// Only the imagination model: `batches` steps; the last step's losses.
+    pub fn train_imagination_from_store<R: Rng + ?Sized>(
+        &mut self,
+        batches: usize,
+        batch_size: usize,
+        rng: &mut R,
+    ) -> Option<ImaginationLosses> {
+        let mut last = None;
+        for _ in 0..batches {
+            let picks = self.draw(batch_size, rng);
+            if picks.is_empty() {
+                break;
+            }
+            let refs: Vec<&Segment> = picks.iter().collect();
+            let seed = rng.next_u64() as i64;
+            last = Some(crate::seeding::with_torch_seed(seed, || {
+                self.model.train_step(&refs)
+            }));
         }
         last
     }

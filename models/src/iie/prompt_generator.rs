@@ -6,9 +6,12 @@ use iie_framework::iie::{
     sample_prompt, Prompt, PromptSpace, Segment, INFLUENCE_LEVELS, RETURN_LEVELS,
 };
 use rand::RngCore;
-use tch::nn::{self, Module, OptimizerConfig};
+use std::path::Path;
+
+use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
+use crate::iie::adamw::{load_var_store, AdamW, AdamWConfig};
 use crate::iie::config::PromptGeneratorConfig;
 
 pub struct PromptGenerator {
@@ -16,7 +19,7 @@ pub struct PromptGenerator {
     pub space: PromptSpace,
     state_dim: usize,
     vs: nn::VarStore,
-    opt: nn::Optimizer,
+    opt: AdamW,
     trunk: nn::Sequential,
     influence_head: nn::Linear,
     timestep_head: nn::Linear,
@@ -59,11 +62,10 @@ impl PromptGenerator {
         let mut width = state_dim as i64;
         for (i, &h) in config.hidden.iter().enumerate() {
             trunk = trunk
-                .add(nn::linear(
+                .add(crate::init::linear(
                     &root / format!("trunk{i}"),
                     width,
                     h as i64,
-                    Default::default(),
                 ))
                 .add_fn(|x| x.relu());
             width = h as i64;
@@ -73,12 +75,10 @@ impl PromptGenerator {
             space.timestep_classes() as i64,
             RETURN_LEVELS as i64,
         );
-        let influence_head = nn::linear(&root / "influence", width, ni, Default::default());
-        let timestep_head = nn::linear(&root / "timestep", width + ni, nt, Default::default());
-        let return_head = nn::linear(&root / "return", width + ni + nt, nr, Default::default());
-        let opt = nn::Adam::default()
-            .build(&vs, config.lr)
-            .map_err(|e| e.to_string())?;
+        let influence_head = crate::init::linear(&root / "influence", width, ni);
+        let timestep_head = crate::init::linear(&root / "timestep", width + ni, nt);
+        let return_head = crate::init::linear(&root / "return", width + ni + nt, nr);
+        let opt = AdamW::new(&vs, AdamWConfig::adam(config.lr));
         Ok(Self {
             config,
             space,
@@ -152,8 +152,20 @@ impl PromptGenerator {
             return 0.0;
         }
         let loss = self.loss(segments);
-        self.opt.backward_step(&loss);
+        self.opt.backward_step(&loss, None);
         f64::try_from(&loss).unwrap_or(f64::NAN)
+    }
+
+    /// Writes weights (`<name>.ot`) and Adam state (`<name>_opt.ot`) into `dir`.
+    pub fn save(&self, dir: &Path, name: &str) -> crate::error::Result<()> {
+        self.vs.save(dir.join(format!("{name}.ot")))?;
+        self.opt.save(&dir.join(format!("{name}_opt.ot")))
+    }
+
+    /// Restores what [`save`](Self::save) wrote.
+    pub fn load(&mut self, dir: &Path, name: &str) -> crate::error::Result<()> {
+        load_var_store(&mut self.vs, &dir.join(format!("{name}.ot")))?;
+        self.opt.load(&dir.join(format!("{name}_opt.ot")))
     }
 
     fn row(t: &Tensor) -> Vec<f32> {
