@@ -206,3 +206,72 @@ impl PromptGenerator {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iie_framework::episode::{Episode, EpisodeShape};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// Segments from two initial states whose lengths lie in 4..=12 (E_max = 60).
+    fn segments() -> Vec<Segment> {
+        let shape = EpisodeShape {
+            n_agents: 1,
+            obs_dim: 1,
+            state_dim: 2,
+            n_actions: 2,
+            max_len: 60,
+        };
+        (0..64)
+            .map(|i| Segment {
+                episode: Episode::new(shape, &[0.0], &[(i % 2) as f32, 1.0], &[true, true]),
+                prompt: Prompt {
+                    timestep_to_go: 4 + i % 9,
+                    return_to_go: i % 3,
+                    influence: 8 + i % 3,
+                },
+                end_influence: 1.0,
+            })
+            .collect()
+    }
+
+    fn mean_sampled_t(g: &PromptGenerator, rng: &mut ChaCha8Rng) -> f64 {
+        let n = 400;
+        let sum: usize = (0..n)
+            .map(|i| g.sample(&[(i % 2) as f32, 1.0], rng).timestep_to_go)
+            .sum();
+        sum as f64 / n as f64
+    }
+
+    /// Why imagined prefixes were ~54 of 60 steps: near-uniform logits plus the kappa = 10
+    /// tilt put T at about E_max - E_max / kappa. Trained on the segments, the sampled T stays
+    /// within the segment lengths (the tilt then only prefers the longer of them).
+    #[test]
+    fn sampled_timestep_follows_segment_lengths_once_trained() {
+        let space = PromptSpace {
+            max_timestep: 60,
+            return_low: 0.0,
+            return_high: 20.0,
+        };
+        let mut g = crate::seeding::with_torch_seed(1, || {
+            PromptGenerator::new(2, space, PromptGeneratorConfig::default(), Device::Cpu)
+        })
+        .expect("generator");
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let untrained = mean_sampled_t(&g, &mut rng);
+        assert!(untrained > 45.0, "untrained mean T {untrained}");
+        let segs = segments();
+        let refs: Vec<&Segment> = segs.iter().collect();
+        let before = g.train_step(&refs);
+        for _ in 0..300 {
+            g.train_step(&refs);
+        }
+        assert!(g.train_step(&refs) < before * 0.6, "loss falls");
+        let trained = mean_sampled_t(&g, &mut rng);
+        assert!(
+            (8.0..=13.0).contains(&trained),
+            "trained mean T {trained} (segments 4..=12)"
+        );
+    }
+}
