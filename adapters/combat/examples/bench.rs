@@ -1,12 +1,16 @@
 //! Prints the combat benchmark table: `cargo run --release -p iie-combat --example bench`
 //! (`-- --quick` for a short run, `-- --json` for one JSON object per line, `-- --map 8m` for
-//! one long run of one map, e.g. under a profiler).
+//! one long run of one map, e.g. under a profiler; `--steps N` sets its length).
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--map") {
         let map = args.get(i + 1).map_or("3m", String::as_str);
-        let rate = iie_combat::bench::steps_per_second(map, 200_000)?;
+        let steps = match args.iter().position(|a| a == "--steps") {
+            Some(k) => args.get(k + 1).map_or(Ok(200_000), |s| s.parse())?,
+            None => 200_000,
+        };
+        let rate = iie_combat::bench::steps_per_second(map, steps)?;
         println!("{map}: {rate:.0} steps/s");
         return Ok(());
     }

@@ -53,35 +53,46 @@ pub(crate) fn decide(world: &mut World, i: usize) -> Intent {
 }
 
 /// (nearest hostile in weapon range, nearest in acquisition range) that `i` can hit, healers
-/// only if nothing else is there; -1 for none. One pass over the packed bodies.
+/// only if nothing else is there; -1 for none. One pass over the other team's packed bodies.
 fn nearest_targets(world: &World, i: usize) -> (i32, i32) {
-    let u = &world.units[i];
-    let s = u.stats();
+    let s = world.units[i].stats();
     let me = world.bodies[i];
     let margin = if s.speed > 0.0 {
         ACQUIRE_MARGIN
     } else {
         f32::INFINITY
     };
+    // Loop invariants, hoisted: what this unit can hit and how far it reaches.
+    let (hits_air, hits_ground, scan) = (s.hits_air, s.hits_ground, s.scan);
+    let own_reach = s.range + me.radius;
+    let hostiles = world.team(!world.units[i].enemy);
+    // (healer, squared distance, index): fighters before healers, then the nearest.
     let mut in_reach = (true, f32::INFINITY, -1i32);
     let mut acquire = (true, f32::INFINITY, -1i32);
-    for (j, v) in world.bodies.iter().enumerate() {
-        if !v.alive || v.enemy == me.enemy || !(if v.air { s.hits_air } else { s.hits_ground }) {
+    let before = |healer: bool, d2: f32, best: (bool, f32, i32)| {
+        if healer == best.0 {
+            d2 < best.1
+        } else {
+            !healer
+        }
+    };
+    for (j, v) in world.bodies[hostiles.clone()].iter().enumerate() {
+        if !v.alive || !(if v.air { hits_air } else { hits_ground }) {
             continue;
         }
         let (dx, dy) = (v.x - me.x, v.y - me.y);
         let d2 = dx * dx + dy * dy;
-        let reach = s.range + me.radius + v.radius;
-        let limit = (reach + margin).min(s.scan);
+        let reach = own_reach + v.radius;
+        let limit = (reach + margin).min(scan);
         if d2 > limit * limit {
             continue;
         }
-        let key = (v.healer, d2);
-        if key < (acquire.0, acquire.1) {
-            acquire = (v.healer, d2, j as i32);
+        let j = (hostiles.start + j) as i32;
+        if before(v.healer, d2, acquire) {
+            acquire = (v.healer, d2, j);
         }
-        if d2 <= reach * reach && key < (in_reach.0, in_reach.1) {
-            in_reach = (v.healer, d2, j as i32);
+        if d2 <= reach * reach && before(v.healer, d2, in_reach) {
+            in_reach = (v.healer, d2, j);
         }
     }
     (in_reach.2, acquire.2)

@@ -1,7 +1,8 @@
 //! Movement: walking toward a goal, staying on the map and off forbidden terrain, and pushing
 //! overlapping units apart (sweep and prune on x).
 
-use crate::sim::{Body, World, DT, MOVE_SETUP};
+use crate::sim::{Unit, World, DT, MOVE_SETUP};
+use crate::terrain::Terrain;
 
 impl World {
     /// Walks toward `goal` at the unit's speed, sliding along terrain it may not enter.
@@ -28,24 +29,9 @@ impl World {
     }
 
     /// Moves unit `i` to (x, y) clamped to the map, or as far along one axis as terrain allows.
+    #[inline]
     pub(crate) fn place(&mut self, i: usize, x: f32, y: f32) {
-        let u = self.units[i];
-        let s = u.stats();
-        let r = s.radius;
-        let x = x.clamp(r, self.terrain.width - r);
-        let y = y.clamp(r, self.terrain.height - r);
-        let t = &self.terrain;
-        let (x, y) = if t.walkable(s, x, y) {
-            (x, y)
-        } else if t.walkable(s, x, u.y) {
-            (x, u.y)
-        } else if t.walkable(s, u.x, y) {
-            (u.x, y)
-        } else {
-            (u.x, u.y)
-        };
-        self.units[i].x = x;
-        self.units[i].y = y;
+        place(&self.terrain, &mut self.units[i], x, y);
     }
 
     /// Pushes overlapping units of the same layer (ground or air) apart; static units stay.
@@ -59,28 +45,43 @@ impl World {
         let n = self.bodies.len();
         if self.sweep.len() != n {
             self.sweep.clear();
-            self.sweep.extend(0..n as u16);
+            self.sweep.extend(0..n as u64);
             self.max_radius = self.bodies.iter().map(|b| b.radius).fold(0.0, f32::max);
         }
         // Insertion sort by (x, index): cheap on the nearly sorted order left by the last tick,
-        // and a unique order whatever came before (reset_to continues exactly).
-        let key = |b: &[Body], i: u16| (b[i as usize].x, i);
+        // and a unique order whatever came before (reset_to continues exactly). The packed keys
+        // compare as integers in exactly that order.
+        for entry in self.sweep.iter_mut() {
+            let i = (*entry & INDEX_MASK) as usize;
+            *entry = sweep_key(self.bodies[i].x, i);
+        }
         for k in 1..n {
+            let key = self.sweep[k];
             let mut m = k;
-            while m > 0 && key(&self.bodies, self.sweep[m - 1]) > key(&self.bodies, self.sweep[m]) {
-                self.sweep.swap(m - 1, m);
+            while m > 0 && self.sweep[m - 1] > key {
+                self.sweep[m] = self.sweep[m - 1];
                 m -= 1;
             }
+            self.sweep[m] = key;
         }
         let reach = 2.0 * self.max_radius;
-        for p in 0..n {
-            let i = self.sweep[p] as usize;
-            if !self.bodies[i].alive {
+        let Self {
+            units,
+            bodies,
+            sweep,
+            terrain,
+            ..
+        } = self;
+        let (units, bodies, sweep) = (&mut units[..n], &mut bodies[..n], &sweep[..n]);
+        for (p, &entry) in sweep.iter().enumerate() {
+            let i = (entry & INDEX_MASK) as usize;
+            let mut a = bodies[i];
+            if !a.alive {
                 continue;
             }
-            for q in p + 1..n {
-                let j = self.sweep[q] as usize;
-                let (a, b) = (self.bodies[i], self.bodies[j]);
+            for &other in &sweep[p + 1..] {
+                let j = (other & INDEX_MASK) as usize;
+                let b = bodies[j];
                 let dx = b.x - a.x;
                 if dx >= reach {
                     break;
@@ -108,18 +109,58 @@ impl World {
                     (false, false) => continue,
                 };
                 if wa > 0.0 {
-                    self.place(i, a.x - nx * overlap * wa, a.y - ny * overlap * wa);
-                    self.bodies[i].x = self.units[i].x;
-                    self.bodies[i].y = self.units[i].y;
+                    let u = &mut units[i];
+                    place(terrain, u, a.x - nx * overlap * wa, a.y - ny * overlap * wa);
+                    (a.x, a.y) = (u.x, u.y);
+                    bodies[i] = a;
                 }
                 if wb > 0.0 {
-                    self.place(j, b.x + nx * overlap * wb, b.y + ny * overlap * wb);
-                    self.bodies[j].x = self.units[j].x;
-                    self.bodies[j].y = self.units[j].y;
+                    let v = &mut units[j];
+                    place(terrain, v, b.x + nx * overlap * wb, b.y + ny * overlap * wb);
+                    (bodies[j].x, bodies[j].y) = (v.x, v.y);
                 }
             }
         }
     }
+}
+
+/// Moves `u` to (x, y) clamped to the map, or as far along one axis as `terrain` allows.
+#[inline(always)]
+fn place(terrain: &Terrain, u: &mut Unit, x: f32, y: f32) {
+    let s = u.stats();
+    let r = s.radius;
+    let x = x.clamp(r, terrain.width - r);
+    let y = y.clamp(r, terrain.height - r);
+    if terrain.is_open() && terrain.in_bounds(x, y) {
+        // Open ground: in bounds is walkable (the common case, without the cell lookups).
+        (u.x, u.y) = (x, y);
+        return;
+    }
+    (u.x, u.y) = if terrain.walkable(s, x, y) {
+        (x, y)
+    } else if terrain.walkable(s, x, u.y) {
+        (x, u.y)
+    } else if terrain.walkable(s, u.x, y) {
+        (u.x, y)
+    } else {
+        (u.x, u.y)
+    };
+}
+
+/// The low bits of a sweep entry: the unit index.
+const INDEX_MASK: u64 = 0xffff;
+
+/// A sweep entry: `x` mapped to bits that order as unsigned integers exactly as the floats
+/// compare (-0 and +0 equal; positions are never NaN), then the index as the tie-break.
+#[inline]
+fn sweep_key(x: f32, i: usize) -> u64 {
+    let bits = (x + 0.0).to_bits();
+    let ordered = if bits >> 31 == 1 {
+        !bits
+    } else {
+        bits | 1 << 31
+    };
+    u64::from(ordered) << 16 | i as u64
 }
 
 #[cfg(test)]

@@ -123,14 +123,14 @@ impl Intent {
 }
 
 /// What target searches and separation read of a unit, packed small and refreshed each tick
-/// (the hot loops stay in cache instead of walking whole `Unit`s and the stats table).
+/// (the hot loops stay in cache instead of walking whole `Unit`s and the stats table). 16
+/// bytes, so a copy is one load; the team is the index range (`World::team`).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub(crate) struct Body {
     pub x: f32,
     pub y: f32,
     pub radius: f32,
     pub alive: bool,
-    pub enemy: bool,
     pub air: bool,
     pub healer: bool,
     pub mobile: bool,
@@ -154,8 +154,9 @@ pub struct World {
     pub ai_goal_follows_allies: bool,
     pub strikes: Vec<Strike>,
     pub(crate) bodies: Vec<Body>,
-    /// Unit indices sorted by x, for the separation sweep (kept between ticks: nearly sorted).
-    pub(crate) sweep: Vec<u16>,
+    /// Unit indices sorted by (x, index), for the separation sweep (kept between ticks: nearly
+    /// sorted). Each entry packs x's order-preserving bits above the index, see `sweep_key`.
+    pub(crate) sweep: Vec<u64>,
     pub(crate) max_radius: f32,
 }
 
@@ -175,6 +176,16 @@ impl World {
             bodies: Vec::with_capacity(n_units),
             sweep: Vec::with_capacity(n_units),
             max_radius: 0.0,
+        }
+    }
+
+    /// Indices of one team's units: the allies (`enemy` false) come first, then the enemies.
+    #[inline]
+    pub fn team(&self, enemy: bool) -> std::ops::Range<usize> {
+        if enemy {
+            self.n_allies..self.units.len()
+        } else {
+            0..self.n_allies
         }
     }
 
@@ -223,7 +234,6 @@ impl World {
                 y: u.y,
                 radius: s.radius,
                 alive: u.alive,
-                enemy: u.enemy,
                 air: s.air,
                 healer: u.kind.is_healer(),
                 mobile: s.speed > 0.0,
@@ -314,20 +324,28 @@ impl World {
         let u = &self.units[i];
         let s = u.stats();
         let healer = u.kind.is_healer();
-        if !healer && u.cooldown > 0.0 {
+        // A fighter cooling down and a healer out of energy have nothing to do.
+        if if healer {
+            u.energy <= 0.0
+        } else {
+            u.cooldown > 0.0
+        } {
             return Intent::NONE;
         }
         let me = self.bodies[i];
+        // Healers look at friends, fighters at hostiles.
+        let team = self.team(u.enemy == healer);
+        let (hits_air, hits_ground, range) = (s.hits_air, s.hits_ground, s.range);
         let mut best = (f32::INFINITY, -1i32);
-        for (j, b) in self.bodies.iter().enumerate() {
-            // Healers look at friends, fighters at hostiles they can hit.
-            if !b.alive || j == i || (b.enemy == me.enemy) != healer {
+        for (j, b) in self.bodies[team.clone()].iter().enumerate() {
+            let j = team.start + j;
+            if !b.alive || j == i {
                 continue;
             }
-            if !healer && !(if b.air { s.hits_air } else { s.hits_ground }) {
+            if !healer && !(if b.air { hits_air } else { hits_ground }) {
                 continue;
             }
-            let reach = s.range + me.radius + b.radius;
+            let reach = range + me.radius + b.radius;
             let (dx, dy) = (b.x - me.x, b.y - me.y);
             let d2 = dx * dx + dy * dy;
             if d2 > reach * reach {
@@ -336,7 +354,7 @@ impl World {
             let score = if healer {
                 let v = &self.units[j];
                 let vs = v.stats();
-                if !vs.biological || v.hp >= vs.hp || u.energy <= 0.0 {
+                if !vs.biological || v.hp >= vs.hp {
                     continue;
                 }
                 v.hp / vs.hp
