@@ -6,11 +6,24 @@ use tch::{Device, Kind, Tensor};
 
 use iie_framework::episode::{EpisodeBatch, EpisodeShape};
 
+/// The GRU's parameters in PyTorch's layout (gates r, z, n), shared with `RnnAgent::gru`.
+#[derive(Debug)]
+struct GruWeights {
+    w_ih: Tensor,
+    /// `weight_hh_l0` transposed (a view), the right operand of `h · W_hh^T`.
+    w_hh_t: Tensor,
+    b_ih: Tensor,
+    b_hh: Tensor,
+}
+
 /// Parameters live under the given VarStore path (`fc1`, `gru`, `fc2`).
 #[derive(Debug)]
 pub struct RnnAgent {
     fc1: nn::Linear,
+    /// libtorch's GRU: only the per-step (pymarl GRUCell) formulation calls it.
     gru: nn::GRU,
+    /// The same tensors as `gru`'s, for the hand-written cell that the fused path and acting use.
+    gru_w: GruWeights,
     fc2: nn::Linear,
     pub shape: EpisodeShape,
     pub hidden: i64,
@@ -24,9 +37,23 @@ impl RnnAgent {
 
     pub fn new(path: nn::Path, shape: EpisodeShape, hidden: i64) -> Self {
         let device = path.device();
+        let gru_path = &path / "gru";
+        let gru = crate::init::gru(&gru_path, hidden, hidden);
+        let var = |name: &str| {
+            gru_path
+                .get(name)
+                .expect("nn::gru creates weight_ih_l0, weight_hh_l0, bias_ih_l0, bias_hh_l0")
+        };
+        let gru_w = GruWeights {
+            w_ih: var("weight_ih_l0"),
+            w_hh_t: var("weight_hh_l0").tr(),
+            b_ih: var("bias_ih_l0"),
+            b_hh: var("bias_hh_l0"),
+        };
         Self {
             fc1: crate::init::linear(&path / "fc1", Self::input_dim(&shape), hidden),
-            gru: crate::init::gru(&path / "gru", hidden, hidden),
+            gru,
+            gru_w,
             fc2: crate::init::linear(&path / "fc2", hidden, shape.n_actions as i64),
             shape,
             hidden,
@@ -73,36 +100,66 @@ impl RnnAgent {
     }
 
     /// Q values for all actions at every slot, `[B, T, N, A]`, from inputs `[B, T, N, in]`.
-    /// `fused` runs the GRU over the whole sequence in one op; otherwise one call per step.
+    /// `fused` projects the inputs of all T steps through W_ih in one matmul and loops only over
+    /// `h · W_hh` with a six-op cell (what libtorch's CPU `at::gru` does too, with ~14 ops a
+    /// step); otherwise it calls libtorch's GRU once per step, as pymarl's GRUCell agent does.
     pub fn forward_seq(&self, inputs: &Tensor, fused: bool) -> Tensor {
         let (b, t, n, d) = inputs.size4().expect("agent inputs are [B, T, N, in]");
+        let na = self.shape.n_actions as i64;
+        if fused {
+            // Time-major rows so that each step's slice is contiguous.
+            let x = inputs.permute([1, 0, 2, 3]).reshape([t, b * n, d]);
+            let x = self.fc1.forward(&x).relu();
+            let w = &self.gru_w;
+            let gi = x.linear(&w.w_ih, Some(&w.b_ih));
+            let mut h = Tensor::zeros([b * n, self.hidden], (Kind::Float, self.device));
+            let mut outs = Vec::with_capacity(t as usize);
+            // unbind (not select) per step: its backward is one stack, select's a full-size
+            // zero tensor per step.
+            for gi_t in gi.unbind(0) {
+                h = self.cell(&gi_t, &h);
+                outs.push(h.shallow_clone());
+            }
+            return self
+                .fc2
+                .forward(&Tensor::stack(&outs, 0))
+                .view([t, b, n, na])
+                .permute([1, 0, 2, 3]);
+        }
         let x = inputs.permute([0, 2, 1, 3]).reshape([b * n, t, d]);
         let x = self.fc1.forward(&x).relu();
-        let h0 = self.zero_hidden(b * n);
-        let out = if fused {
-            self.gru.seq_init(&x, &nn::GRUState(h0)).0
-        } else {
-            let mut h = nn::GRUState(h0);
-            let mut outs = Vec::with_capacity(t as usize);
-            for step in 0..t {
-                h = self.gru.step(&x.select(1, step), &h);
-                outs.push(h.0.select(0, 0));
-            }
-            Tensor::stack(&outs, 1)
-        };
+        let mut h = nn::GRUState(self.zero_hidden(b * n));
+        let mut outs = Vec::with_capacity(t as usize);
+        for step in 0..t {
+            h = self.gru.step(&x.select(1, step), &h);
+            outs.push(h.0.select(0, 0));
+        }
         self.fc2
-            .forward(&out)
-            .reshape([b, n, t, self.shape.n_actions as i64])
+            .forward(&Tensor::stack(&outs, 1))
+            .reshape([b, n, t, na])
             .permute([0, 2, 1, 3])
+    }
+
+    /// One GRU step from the input projection `gi = x · W_ih^T + b_ih` (`[rows, 3H]`) and `h`
+    /// (`[rows, H]`): PyTorch's equations, `n + z * (h - n)` written as `lerp(n, h, z)`.
+    fn cell(&self, gi: &Tensor, h: &Tensor) -> Tensor {
+        let hd = self.hidden;
+        let w = &self.gru_w;
+        let gh = w.b_hh.addmm(h, &w.w_hh_t).split_with_sizes([2 * hd, hd], 1);
+        let gi = gi.split_with_sizes([2 * hd, hd], 1);
+        let rz = (&gi[0] + &gh[0]).sigmoid().split(hd, 1);
+        let n = gi[1].addcmul(&rz[0], &gh[1]).tanh();
+        n.lerp_tensor(h, &rz[1])
     }
 
     /// One step for `rows` agent-rows: inputs `[rows, in]`, hidden `[1, rows, H]`;
     /// returns (Q `[rows, A]`, new hidden).
     pub fn step(&self, inputs: &Tensor, hidden: &Tensor) -> (Tensor, Tensor) {
         let x = self.fc1.forward(inputs).relu();
-        let h = self.gru.step(&x, &nn::GRUState(hidden.shallow_clone())).0;
-        let q = self.fc2.forward(&h.select(0, 0));
-        (q, h)
+        let w = &self.gru_w;
+        let h = self.cell(&x.linear(&w.w_ih, Some(&w.b_ih)), &hidden.select(0, 0));
+        let q = self.fc2.forward(&h);
+        (q, h.unsqueeze(0))
     }
 
     /// Writes one step's inputs for all agents into `out` (`N * input_dim`).
@@ -184,6 +241,19 @@ pub(crate) mod tests {
         assert_eq!(fused.size(), vec![2, 6, 2, 3]);
         let diff = (&fused - &stepped).abs().max().double_value(&[]);
         assert!(diff < 1e-5, "fused vs per-step differ by {diff}");
+        // And libtorch's whole-sequence GRU agrees with the hand-written cell.
+        let x = agent
+            .fc1
+            .forward(&inputs.permute([0, 2, 1, 3]).reshape([4, 6, -1]))
+            .relu();
+        let (out, _) = agent.gru.seq_init(&x, &nn::GRUState(agent.zero_hidden(4)));
+        let at_gru = agent
+            .fc2
+            .forward(&out)
+            .view([2, 2, 6, 3])
+            .permute([0, 2, 1, 3]);
+        let diff = (&fused - &at_gru).abs().max().double_value(&[]);
+        assert!(diff < 1e-5, "hand-written GRU vs at::gru differ by {diff}");
 
         // Acting step by step on episode 1 reproduces the training-time Qs.
         let mut h = agent.zero_hidden(2);

@@ -16,7 +16,7 @@ use crate::error::Result;
 use crate::learner::Learner;
 
 /// SMAC's sizes: (map, agents, obs_dim, state_dim, actions, episode_limit).
-const CASES: [(&str, usize, usize, usize, usize, usize); 2] =
+pub const CASES: [(&str, usize, usize, usize, usize, usize); 2] =
     [("3m", 3, 30, 48, 9, 60), ("8m", 8, 80, 168, 14, 120)];
 
 fn shape_of(case: (&str, usize, usize, usize, usize, usize)) -> EpisodeShape {
@@ -64,6 +64,17 @@ fn random_episode(shape: EpisodeShape, rng: &mut ChaCha8Rng) -> Episode {
     e
 }
 
+/// The benchmark's batch for `map` (`3m` or `8m`): 32 full-length random episodes.
+pub fn case_episodes(map: &str) -> Option<(EpisodeShape, Vec<Episode>)> {
+    let case = CASES.into_iter().find(|c| c.0 == map)?;
+    let shape = shape_of(case);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    Some((
+        shape,
+        (0..32).map(|_| random_episode(shape, &mut rng)).collect(),
+    ))
+}
+
 fn median(mut xs: Vec<f64>) -> f64 {
     xs.sort_by(|a, b| a.total_cmp(b));
     xs[xs.len() / 2]
@@ -89,9 +100,7 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
     let iters = if quick { 3 } else { 15 };
     let mut rows = Vec::new();
     for case in CASES {
-        let shape = shape_of(case);
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let episodes: Vec<Episode> = (0..32).map(|_| random_episode(shape, &mut rng)).collect();
+        let (shape, episodes) = case_episodes(case.0).expect("CASES names its own maps");
         let refs: Vec<&Episode> = episodes.iter().collect();
         let batch = EpisodeBatch::from_episodes(&refs);
         for fused in [true, false] {

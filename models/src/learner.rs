@@ -115,11 +115,13 @@ impl Learner {
 
     /// Target-network per-agent Qs `[B, T, N, A]` (no grad).
     pub fn target_agent_qs(&self, batch: &EpisodeBatch) -> Tensor {
-        tch::no_grad(|| {
-            let inputs = self.target_agent.batch_inputs(batch);
-            self.target_agent
-                .forward_seq(&inputs, self.config.fused_gru)
-        })
+        self.target_agent_qs_from(&self.target_agent.batch_inputs(batch))
+    }
+
+    /// As [`target_agent_qs`](Self::target_agent_qs) from inputs built by `batch_inputs` (the
+    /// online and target agents take the same inputs).
+    fn target_agent_qs_from(&self, inputs: &Tensor) -> Tensor {
+        tch::no_grad(|| self.target_agent.forward_seq(inputs, self.config.fused_gru))
     }
 
     /// Online mixer on arbitrary chosen-action Qs `[B, T, N]` and states `[B, T, S]` -> `[B, T]`.
@@ -157,16 +159,18 @@ impl Learner {
     }
 
     /// TD targets `[B, T-1]` (no grad) and the loss mask `[B, T-1]`.
+    /// `inputs` are the batch's agent inputs (`RnnAgent::batch_inputs`).
     fn targets(
         &self,
         batch: &EpisodeBatch,
+        inputs: &Tensor,
         states: &Tensor,
         online_qs: &Tensor,
     ) -> (Tensor, Tensor) {
         let (b, t) = (batch.batch_size, batch.max_t);
         let na = self.shape.n_actions as i64;
         let target_tot = tch::no_grad(|| {
-            let target_qs = self.target_agent_qs(batch);
+            let target_qs = self.target_agent_qs_from(inputs);
             let avail = self.tensor(
                 &batch.avail,
                 &[b as i64, t as i64, self.shape.n_agents as i64, na],
@@ -222,7 +226,11 @@ impl Learner {
             self.shape.n_agents as i64,
         );
         let states = self.batch_states(batch);
-        let qs = self.agent_qs(batch);
+        let inputs = self.policy.agent.batch_inputs(batch);
+        let qs = self
+            .policy
+            .agent
+            .forward_seq(&inputs, self.config.fused_gru);
         let actions = Tensor::from_slice(&batch.actions)
             .view([b, t, n, 1])
             .to_device(self.device());
@@ -231,7 +239,7 @@ impl Learner {
             .gather(3, &actions.narrow(1, 0, t - 1), false)
             .squeeze_dim(3);
         let chosen_tot = self.mixer.forward(&chosen, &states.narrow(1, 0, t - 1));
-        let (y, mask) = self.targets(batch, &states, &qs);
+        let (y, mask) = self.targets(batch, &inputs, &states, &qs);
         let td = (&chosen_tot - &y) * &mask;
         let count = mask.sum(Kind::Float).clamp_min(1.0);
         let loss = td.square().sum(Kind::Float) / &count;
@@ -314,8 +322,9 @@ mod tests {
         let padded = EpisodeBatch::from_episodes(&[&short, &long]);
         let terms = |batch: &EpisodeBatch| {
             let states = l.batch_states(batch);
+            let inputs = l.policy.agent.batch_inputs(batch);
             let qs = l.agent_qs(batch);
-            let (y, mask) = l.targets(batch, &states, &qs);
+            let (y, mask) = l.targets(batch, &inputs, &states, &qs);
             to_vec(&(y * mask).get(0))
         };
         let a = terms(&alone);
