@@ -70,7 +70,8 @@ impl RnnAgent {
         Tensor::zeros([1, rows, self.hidden], (Kind::Float, self.device))
     }
 
-    /// Agent inputs for every slot of a batch: `[B, T, N, input_dim]`.
+    /// Agent inputs for every slot of a batch: `[B, T, N, input_dim]`. Stored time-major (a
+    /// permuted view of a contiguous `[T, B, N, in]`), so the fused GRU path needs no copy.
     pub fn batch_inputs(&self, batch: &EpisodeBatch) -> Tensor {
         let s = &self.shape;
         let (b, t, n, a) = (
@@ -79,24 +80,31 @@ impl RnnAgent {
             s.n_agents as i64,
             s.n_actions as i64,
         );
-        let obs = Tensor::from_slice(&batch.obs)
+        let on_device = |x: Tensor| {
+            if self.device == Device::Cpu {
+                x
+            } else {
+                x.to_device(self.device)
+            }
+        };
+        let obs = on_device(Tensor::from_slice(&batch.obs))
             .view([b, t, n, s.obs_dim as i64])
-            .to_device(self.device);
-        let actions = Tensor::from_slice(&batch.actions)
+            .permute([1, 0, 2, 3]);
+        let actions = on_device(Tensor::from_slice(&batch.actions))
             .view([b, t, n])
-            .to_device(self.device);
-        let onehot = actions.one_hot(a).to_kind(Kind::Float);
+            .permute([1, 0, 2]);
+        let onehot = actions.narrow(0, 0, t - 1).one_hot(a).to_kind(Kind::Float);
         let last = Tensor::cat(
             &[
-                Tensor::zeros([b, 1, n, a], (Kind::Float, self.device)),
-                onehot.narrow(1, 0, t - 1),
+                Tensor::zeros([1, b, n, a], (Kind::Float, self.device)),
+                onehot,
             ],
-            1,
+            0,
         );
         let ids = Tensor::eye(n, (Kind::Float, self.device))
             .view([1, 1, n, n])
-            .expand([b, t, n, n], false);
-        Tensor::cat(&[obs, last, ids], 3)
+            .expand([t, b, n, n], false);
+        Tensor::cat(&[obs, last, ids], 3).permute([1, 0, 2, 3])
     }
 
     /// Q values for all actions at every slot, `[B, T, N, A]`, from inputs `[B, T, N, in]`.
@@ -140,6 +148,57 @@ impl RnnAgent {
             .permute([0, 2, 1, 3])
     }
 
+    /// The fused forward for training, `[B, T, N, A]`, with a hand-written GRU backward: the
+    /// recurrence runs without autograd and keeps its gates in the returned [`GruTape`]; after
+    /// `loss.backward()`, [`GruTape::backward`] adds the GRU's and `fc1`'s gradients. Same
+    /// maths as `forward_seq(inputs, true)`, about half the backward's op count.
+    pub fn forward_train(&self, inputs: &Tensor) -> (Tensor, GruTape<'_>) {
+        let (b, t, n, d) = inputs.size4().expect("agent inputs are [B, T, N, in]");
+        let x = inputs.permute([1, 0, 2, 3]).reshape([t, b * n, d]);
+        let x1 = self.fc1.forward(&x).relu();
+        let w = &self.gru_w;
+        let mut steps = Vec::with_capacity(t as usize);
+        let hs = tch::no_grad(|| {
+            let gi = x1.linear(&w.w_ih, Some(&w.b_ih));
+            let mut h = Tensor::zeros([b * n, self.hidden], (Kind::Float, self.device));
+            let mut outs = Vec::with_capacity(t as usize);
+            for gi_t in gi.unbind(0) {
+                let (h_new, step) = self.cell_saving(&gi_t, &h);
+                h = h_new;
+                outs.push(h.shallow_clone());
+                steps.push(step);
+            }
+            Tensor::stack(&outs, 0)
+        });
+        let hs = hs.set_requires_grad(true);
+        let q = self
+            .fc2
+            .forward(&hs)
+            .view([t, b, n, self.shape.n_actions as i64])
+            .permute([1, 0, 2, 3]);
+        let tape = GruTape {
+            agent: self,
+            x1,
+            hs,
+            steps,
+        };
+        (q, tape)
+    }
+
+    /// [`cell`](Self::cell) without autograd, keeping what its backward needs.
+    fn cell_saving(&self, gi: &Tensor, h: &Tensor) -> (Tensor, GateTape) {
+        let hd = self.hidden;
+        let w = &self.gru_w;
+        let gh = w.b_hh.addmm(h, &w.w_hh_t);
+        let gh_parts = gh.split_with_sizes([2 * hd, hd], 1);
+        let gi = gi.split_with_sizes([2 * hd, hd], 1);
+        let rz = (&gi[0] + &gh_parts[0]).sigmoid();
+        let n = gi[1].addcmul(&rz.narrow(1, 0, hd), &gh_parts[1]).tanh();
+        let h_new = n.lerp_tensor(h, &rz.narrow(1, hd, hd));
+        let gh_n = gh_parts[1].shallow_clone();
+        (h_new, GateTape { rz, n, gh_n })
+    }
+
     /// One GRU step from the input projection `gi = x · W_ih^T + b_ih` (`[rows, 3H]`) and `h`
     /// (`[rows, H]`): PyTorch's equations, `n + z * (h - n)` written as `lerp(n, h, z)`.
     fn cell(&self, gi: &Tensor, h: &Tensor) -> Tensor {
@@ -180,6 +239,95 @@ impl RnnAgent {
             }
             out[start + s.n_actions + agent] = 1.0;
         }
+    }
+}
+
+/// One step's gates: `rz = [r, z]`, `n`, and `gh_n = W_hn h + b_hn`.
+#[derive(Debug)]
+struct GateTape {
+    rz: Tensor,
+    n: Tensor,
+    gh_n: Tensor,
+}
+
+/// What [`RnnAgent::forward_train`] keeps for the GRU's backward.
+#[derive(Debug)]
+pub struct GruTape<'a> {
+    agent: &'a RnnAgent,
+    /// `relu(fc1(x))`, `[T, rows, H]`, still in autograd's graph (so fc1 gets its gradient).
+    x1: Tensor,
+    /// The GRU outputs `[T, rows, H]`, a leaf: `fc2` and the loss see it, its grad seeds BPTT.
+    hs: Tensor,
+    steps: Vec<GateTape>,
+}
+
+impl GruTape<'_> {
+    /// Back-propagates `hs`'s gradient (set by `loss.backward()`) through time and adds the
+    /// gradients of the GRU's weights and of `fc1` to theirs. PyTorch's GRU equations:
+    /// `r, z = σ(gi_rz + gh_rz)`, `n = tanh(gi_n + r * gh_n)`, `h' = n + z * (h - n)`.
+    pub fn backward(self) {
+        let d_hs = self.hs.grad();
+        if !d_hs.defined() {
+            return;
+        }
+        let agent = self.agent;
+        let (w, hd) = (&agent.gru_w, agent.hidden);
+        let (t, rows) = (self.steps.len() as i64, d_hs.size()[1]);
+        let hs = self.hs.detach();
+        let (d_gi, d_gh, h_prev) = tch::no_grad(|| {
+            let h_prev = Tensor::cat(
+                &[
+                    Tensor::zeros([1, rows, hd], (Kind::Float, agent.device)),
+                    hs.narrow(0, 0, t - 1),
+                ],
+                0,
+            );
+            let w_hh = w.w_hh_t.tr();
+            let (mut d_gi, mut d_gh) = (Vec::with_capacity(t as usize), Vec::new());
+            let mut d_next: Option<Tensor> = None;
+            for (step, g) in self.steps.iter().enumerate().rev() {
+                let d_out = d_hs.get(step as i64);
+                let dh = match &d_next {
+                    Some(d) => d_out + d,
+                    None => d_out,
+                };
+                let (r, z) = (g.rz.narrow(1, 0, hd), g.rz.narrow(1, hd, hd));
+                let dz = &dh * (h_prev.get(step as i64) - &g.n);
+                let dh_z = &dh * &z;
+                let da_n = Tensor::tanh_backward(&(&dh - &dh_z), &g.n);
+                let da_r = Tensor::sigmoid_backward(&(&da_n * &g.gh_n), &r);
+                let da_z = Tensor::sigmoid_backward(&dz, &z);
+                let gh_t = Tensor::cat(&[&da_r, &da_z, &(&da_n * &r)], 1);
+                d_next = Some(dh_z.addmm(&gh_t, &w_hh));
+                d_gi.push(Tensor::cat(&[da_r, da_z, da_n], 1));
+                d_gh.push(gh_t);
+            }
+            d_gi.reverse();
+            d_gh.reverse();
+            (
+                Tensor::stack(&d_gi, 0).view([-1, 3 * hd]),
+                Tensor::stack(&d_gh, 0).view([-1, 3 * hd]),
+                h_prev.view([-1, hd]),
+            )
+        });
+        // Weight gradients over all steps at once, then handed to autograd as the gradients of
+        // `sum(param * g)`, which also carries `d x1` back through fc1 and the ReLU.
+        let (g_w_ih, g_b_ih, g_w_hh, g_b_hh, d_x1) = tch::no_grad(|| {
+            let x1 = self.x1.detach().view([-1, hd]);
+            (
+                d_gi.tr().mm(&x1),
+                d_gi.sum_dim_intlist(0, false, Kind::Float),
+                d_gh.tr().mm(&h_prev),
+                d_gh.sum_dim_intlist(0, false, Kind::Float),
+                d_gi.mm(&w.w_ih).view(self.x1.size().as_slice()),
+            )
+        });
+        let surrogate = (&self.x1 * d_x1).sum(Kind::Float)
+            + (&w.w_ih * g_w_ih).sum(Kind::Float)
+            + (&w.b_ih * g_b_ih).sum(Kind::Float)
+            + (&w.w_hh_t * g_w_hh.tr()).sum(Kind::Float)
+            + (&w.b_hh * g_b_hh).sum(Kind::Float);
+        surrogate.backward();
     }
 }
 
@@ -254,6 +402,40 @@ pub(crate) mod tests {
             .permute([0, 2, 1, 3]);
         let diff = (&fused - &at_gru).abs().max().double_value(&[]);
         assert!(diff < 1e-5, "hand-written GRU vs at::gru differ by {diff}");
+
+        // The hand-written backward gives autograd's gradients for every parameter.
+        let weights = Tensor::randn(fused.size(), (Kind::Float, Device::Cpu));
+        let grads = |train: bool| -> Vec<(String, Tensor)> {
+            for (_, mut p) in vs.variables() {
+                p.zero_grad();
+            }
+            if train {
+                let (q, tape) = agent.forward_train(&inputs);
+                (q * &weights).sum(Kind::Float).backward();
+                tape.backward();
+            } else {
+                (agent.forward_seq(&inputs, false) * &weights)
+                    .sum(Kind::Float)
+                    .backward();
+            }
+            let mut v: Vec<_> = vs
+                .variables()
+                .into_iter()
+                .map(|(k, p)| (k, p.grad().copy()))
+                .collect();
+            v.sort_by(|a, b| a.0.cmp(&b.0));
+            v
+        };
+        let (manual, auto) = (grads(true), grads(false));
+        assert_eq!(manual.len(), 8);
+        for ((name, m), (_, a)) in manual.iter().zip(&auto) {
+            let scale = a.abs().max().double_value(&[]).max(1e-3);
+            let d = (m - a).abs().max().double_value(&[]) / scale;
+            assert!(
+                d < 1e-4,
+                "{name}: hand-written grad differs by {d} (relative)"
+            );
+        }
 
         // Acting step by step on episode 1 reproduces the training-time Qs.
         let mut h = agent.zero_hidden(2);

@@ -226,11 +226,14 @@ impl Learner {
             self.shape.n_agents as i64,
         );
         let states = self.batch_states(batch);
-        let inputs = self.policy.agent.batch_inputs(batch);
-        let qs = self
-            .policy
-            .agent
-            .forward_seq(&inputs, self.config.fused_gru);
+        let agent = &self.policy.agent;
+        let inputs = agent.batch_inputs(batch);
+        let (qs, tape) = if self.config.fused_gru {
+            let (qs, tape) = agent.forward_train(&inputs);
+            (qs, Some(tape))
+        } else {
+            (agent.forward_seq(&inputs, false), None)
+        };
         let actions = Tensor::from_slice(&batch.actions)
             .view([b, t, n, 1])
             .to_device(self.device());
@@ -245,6 +248,9 @@ impl Learner {
         let loss = td.square().sum(Kind::Float) / &count;
         self.optim.zero_grad();
         loss.backward();
+        if let Some(tape) = tape {
+            tape.backward();
+        }
         let grad_norm = self.optim.clip_grad_norm(self.config.grad_clip);
         self.optim.step();
         self.counters.updates += 1;
