@@ -24,6 +24,9 @@ impl World {
             (u.x + dx / d * step, u.y + dy / d * step)
         };
         self.place(i, nx, ny);
+        // Keep the packed copy current for the separation sweep.
+        let (b, u) = (&mut self.bodies[i], &self.units[i]);
+        (b.x, b.y) = (u.x, u.y);
         let u = &mut self.units[i];
         u.cooldown = u.cooldown.max(MOVE_SETUP);
     }
@@ -36,17 +39,12 @@ impl World {
 
     /// Pushes overlapping units of the same layer (ground or air) apart; static units stay.
     pub(crate) fn separate(&mut self) {
-        // Positions changed by this tick's movement.
-        for (b, u) in self.bodies.iter_mut().zip(&self.units) {
-            b.x = u.x;
-            b.y = u.y;
-            b.alive = u.alive;
-        }
+        // `bodies` is current: refreshed at the start of the tick, positions kept up to date by
+        // `move_toward`, and nobody dies before `finish_tick`.
         let n = self.bodies.len();
         if self.sweep.len() != n {
             self.sweep.clear();
             self.sweep.extend(0..n as u64);
-            self.max_radius = self.bodies.iter().map(|b| b.radius).fold(0.0, f32::max);
         }
         // Insertion sort by (x, index): cheap on the nearly sorted order left by the last tick,
         // and a unique order whatever came before (reset_to continues exactly). The packed keys

@@ -157,6 +157,7 @@ pub struct World {
     /// Unit indices sorted by (x, index), for the separation sweep (kept between ticks: nearly
     /// sorted). Each entry packs x's order-preserving bits above the index, see `sweep_key`.
     pub(crate) sweep: Vec<u64>,
+    /// The largest unit radius this tick: the sweep's reach.
     pub(crate) max_radius: f32,
 }
 
@@ -239,6 +240,8 @@ impl World {
                 mobile: s.speed > 0.0,
             }
         }));
+        // Per tick, not once per world: procedural maps draw new unit types every episode.
+        self.max_radius = self.bodies.iter().map(|b| b.radius).fold(0.0, f32::max);
     }
 
     pub fn tick(&mut self) {
