@@ -154,10 +154,12 @@ pub struct World {
     pub ai_goal_follows_allies: bool,
     pub strikes: Vec<Strike>,
     pub(crate) bodies: Vec<Body>,
+    /// The unit type each body's type-derived fields were filled from.
+    pub(crate) body_kinds: Vec<Option<UnitKind>>,
     /// Unit indices sorted by (x, index), for the separation sweep (kept between ticks: nearly
     /// sorted). Each entry packs x's order-preserving bits above the index, see `sweep_key`.
     pub(crate) sweep: Vec<u64>,
-    /// The largest unit radius this tick: the sweep's reach.
+    /// The largest radius of the current units (of any type change): the sweep's reach.
     pub(crate) max_radius: f32,
 }
 
@@ -175,6 +177,7 @@ impl World {
             ai_goal_follows_allies: false,
             strikes: Vec::with_capacity(n_units * (TICKS_PER_STEP + 1)),
             bodies: Vec::with_capacity(n_units),
+            body_kinds: Vec::with_capacity(n_units),
             sweep: Vec::with_capacity(n_units),
             max_radius: 0.0,
         }
@@ -227,21 +230,31 @@ impl World {
     }
 
     fn refresh_bodies(&mut self) {
-        self.bodies.clear();
-        self.bodies.extend(self.units.iter().map(|u| {
-            let s = u.stats();
-            Body {
-                x: u.x,
-                y: u.y,
-                radius: s.radius,
-                alive: u.alive,
-                air: s.air,
-                healer: u.kind.is_healer(),
-                mobile: s.speed > 0.0,
+        let n = self.units.len();
+        if self.bodies.len() != n {
+            self.bodies.resize(n, Body::default());
+            self.body_kinds.clear();
+        }
+        self.body_kinds.resize(n, None);
+        // What follows from the unit type is refreshed only when a type changes (a reset to
+        // a procedural map's new teams); positions and deaths every tick.
+        let mut retyped = false;
+        let cached = self.bodies.iter_mut().zip(&mut self.body_kinds);
+        for ((b, kind), u) in cached.zip(&self.units) {
+            if *kind != Some(u.kind) {
+                let s = u.stats();
+                b.radius = s.radius;
+                b.air = s.air;
+                b.healer = u.kind.is_healer();
+                b.mobile = s.speed > 0.0;
+                *kind = Some(u.kind);
+                retyped = true;
             }
-        }));
-        // Per tick, not once per world: procedural maps draw new unit types every episode.
-        self.max_radius = self.bodies.iter().map(|b| b.radius).fold(0.0, f32::max);
+            (b.x, b.y, b.alive) = (u.x, u.y, u.alive);
+        }
+        if retyped {
+            self.max_radius = self.bodies.iter().map(|b| b.radius).fold(0.0, f32::max);
+        }
     }
 
     pub fn tick(&mut self) {
@@ -342,7 +355,8 @@ impl World {
         let mut best = (f32::INFINITY, -1i32);
         for (j, b) in self.bodies[team.clone()].iter().enumerate() {
             let j = team.start + j;
-            if !b.alive || j == i {
+            // Only a healer's own team holds `i` itself.
+            if !b.alive || (healer && j == i) {
                 continue;
             }
             if !healer && !(if b.air { hits_air } else { hits_ground }) {
