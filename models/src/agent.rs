@@ -274,54 +274,55 @@ impl GruTape<'_> {
         let (w, hd) = (&agent.gru_w, agent.hidden);
         let (t, rows) = (self.steps.len() as i64, d_hs.size()[1]);
         let hs = self.hs.detach();
-        let (d_gi, d_gh, h_prev) = tch::no_grad(|| {
-            let h_prev = Tensor::cat(
-                &[
-                    Tensor::zeros([1, rows, hd], (Kind::Float, agent.device)),
-                    hs.narrow(0, 0, t - 1),
-                ],
-                0,
-            );
+        let x1 = self.x1.detach();
+        // Weight gradients accumulate step by step in place (in-cache matmuls; on 8m shapes the
+        // stacked all-steps form is memory-bound and slower).
+        let (g_w_ih, g_b_ih, g_w_hh, g_b_hh, d_x1) = tch::no_grad(|| {
+            let zeros = |shape: &[i64]| Tensor::zeros(shape, (Kind::Float, agent.device));
+            let (mut g_w_ih, mut g_w_hh) = (zeros(&[3 * hd, hd]), zeros(&[3 * hd, hd]));
+            let (mut g_b_ih, mut g_b_hh) = (zeros(&[1, 3 * hd]), zeros(&[1, 3 * hd]));
+            let ones = Tensor::ones([1, rows], (Kind::Float, agent.device));
             let w_hh = w.w_hh_t.tr();
-            let (mut d_gi, mut d_gh) = (Vec::with_capacity(t as usize), Vec::new());
+            let mut d_x1 = Vec::with_capacity(t as usize);
             let mut d_next: Option<Tensor> = None;
             for (step, g) in self.steps.iter().enumerate().rev() {
-                let d_out = d_hs.get(step as i64);
+                let i = step as i64;
+                let d_out = d_hs.get(i);
                 let dh = match &d_next {
                     Some(d) => d_out + d,
                     None => d_out,
                 };
+                let h_prev = if step == 0 {
+                    zeros(&[rows, hd])
+                } else {
+                    hs.get(i - 1)
+                };
                 let (r, z) = (g.rz.narrow(1, 0, hd), g.rz.narrow(1, hd, hd));
-                let dz = &dh * (h_prev.get(step as i64) - &g.n);
+                let dz = &dh * (&h_prev - &g.n);
                 let dh_z = &dh * &z;
                 let da_n = Tensor::tanh_backward(&(&dh - &dh_z), &g.n);
                 let da_r = Tensor::sigmoid_backward(&(&da_n * &g.gh_n), &r);
                 let da_z = Tensor::sigmoid_backward(&dz, &z);
-                let gh_t = Tensor::cat(&[&da_r, &da_z, &(&da_n * &r)], 1);
-                d_next = Some(dh_z.addmm(&gh_t, &w_hh));
-                d_gi.push(Tensor::cat(&[da_r, da_z, da_n], 1));
-                d_gh.push(gh_t);
+                let d_gh = Tensor::cat(&[&da_r, &da_z, &(&da_n * &r)], 1);
+                let d_gi = Tensor::cat(&[da_r, da_z, da_n], 1);
+                d_next = Some(dh_z.addmm(&d_gh, &w_hh));
+                let _ = g_w_hh.addmm_(&d_gh.tr(), &h_prev);
+                let _ = g_b_hh.addmm_(&ones, &d_gh);
+                let _ = g_w_ih.addmm_(&d_gi.tr(), &x1.get(i));
+                let _ = g_b_ih.addmm_(&ones, &d_gi);
+                d_x1.push(d_gi.mm(&w.w_ih));
             }
-            d_gi.reverse();
-            d_gh.reverse();
+            d_x1.reverse();
             (
-                Tensor::stack(&d_gi, 0).view([-1, 3 * hd]),
-                Tensor::stack(&d_gh, 0).view([-1, 3 * hd]),
-                h_prev.view([-1, hd]),
+                g_w_ih,
+                g_b_ih.view([-1]),
+                g_w_hh,
+                g_b_hh.view([-1]),
+                Tensor::stack(&d_x1, 0),
             )
         });
-        // Weight gradients over all steps at once, then handed to autograd as the gradients of
-        // `sum(param * g)`, which also carries `d x1` back through fc1 and the ReLU.
-        let (g_w_ih, g_b_ih, g_w_hh, g_b_hh, d_x1) = tch::no_grad(|| {
-            let x1 = self.x1.detach().view([-1, hd]);
-            (
-                d_gi.tr().mm(&x1),
-                d_gi.sum_dim_intlist(0, false, Kind::Float),
-                d_gh.tr().mm(&h_prev),
-                d_gh.sum_dim_intlist(0, false, Kind::Float),
-                d_gi.mm(&w.w_ih).view(self.x1.size().as_slice()),
-            )
-        });
+        // Handed to autograd as the gradients of `sum(param * g)`, which also carries `d x1`
+        // back through fc1 and the ReLU.
         let surrogate = (&self.x1 * d_x1).sum(Kind::Float)
             + (&w.w_ih * g_w_ih).sum(Kind::Float)
             + (&w.b_ih * g_b_ih).sum(Kind::Float)
