@@ -3,7 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tch::Tensor;
+use tch::{Device, Tensor};
 
 use iie_framework::runner::{sample_available, Policy};
 
@@ -49,16 +49,27 @@ impl QPolicy {
         let n = self.agent.shape.n_agents as i64;
         self.agent
             .write_step_inputs(obs, &self.last_actions, &mut self.input);
+        let device = self.agent.device();
         let (q, h) = tch::no_grad(|| {
-            let x = Tensor::from_slice(&self.input)
-                .view([n, -1])
-                .to_device(self.agent.device());
+            let x = Tensor::from_slice(&self.input).view([n, -1]);
+            // to_device is a dispatched op even when it does nothing; skip it on the CPU.
+            let x = if device == Device::Cpu {
+                x
+            } else {
+                x.to_device(device)
+            };
             self.agent.step(&x, &self.hidden)
         });
         self.hidden = h;
-        let q = q.to_device(tch::Device::Cpu).view([-1]);
-        self.qs.resize(q.numel(), 0.0);
-        q.copy_data(&mut self.qs, q.numel());
+        let q = if device == Device::Cpu {
+            q
+        } else {
+            q.to_device(Device::Cpu)
+        };
+        // fc2's output is contiguous [N, A]: copy it out without a reshape.
+        let numel = q.numel();
+        self.qs.resize(numel, 0.0);
+        q.copy_data(&mut self.qs, numel);
         &self.qs
     }
 
