@@ -3,12 +3,13 @@
 # steps), plus single curves for 8m and 2s3z dense and 3m sparse. Writes runs under
 # results/qmix_learning/runs and the plots and a summary next to them.
 #
-# Usage: scripts/bench_qmix_learning.sh [t_max_3m] [t_max_other]   (defaults 300000 1000000)
+# Usage: scripts/bench_qmix_learning.sh [t_max_3m] [t_max_other]   (defaults 300000 200000)
+# Cost on the 2-core build machine: ~20 min per 3m run of 300k steps, two at a time.
 # Runs two trainings at a time (one libtorch thread each).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 T3=${1:-300000}
-TO=${2:-1000000}
+TO=${2:-200000}
 OUT=results/qmix_learning
 RUNS=$OUT/runs
 mkdir -p "$RUNS"
