@@ -136,6 +136,9 @@ pub(crate) struct Body {
     pub mobile: bool,
 }
 
+// The packing the comment above promises.
+const _: () = assert!(std::mem::size_of::<Body>() == 16);
+
 /// An attack or heal this step, for rendering: (from, to, is_heal).
 pub type Strike = (u16, u16, bool);
 
