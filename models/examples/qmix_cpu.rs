@@ -2,7 +2,8 @@
 //! unreliable there, but the calling thread's CPU time is nearly load-independent (libtorch runs
 //! inline on it with one intra-op thread).
 //!
-//! `cargo run -p iie-models --example qmix_cpu -- [3m|8m] [fused|step] [updates] [act_rounds]`
+//! `cargo run -p iie-models --example qmix_cpu -- [3m|8m] [fused|step] [updates] [act_rounds]`,
+//! or `-- bench` for the `iie bench qmix --quick` rows.
 
 use std::time::Instant;
 
@@ -17,18 +18,18 @@ type Result<T> = std::result::Result<T, Box<dyn std::error::Error>>;
 
 /// This thread's CPU time in seconds (`sum_exec_runtime` from schedstat, nanoseconds).
 fn thread_cpu_s() -> Result<f64> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat")?;
-    let ns: f64 = text
-        .split_whitespace()
-        .next()
-        .ok_or("empty schedstat")?
-        .parse()?;
-    Ok(ns * 1e-9)
+    Ok(iie_models::bench::thread_cpu_s().ok_or("no /proc/thread-self/schedstat")?)
 }
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let map = args.first().map_or("3m", String::as_str);
+    if map == "bench" {
+        // The `iie bench qmix --quick` rows, without building the CLI.
+        let rows = iie_models::bench::qmix_rows(true, Device::Cpu)?;
+        print!("{}", iie_framework::bench::table(&rows));
+        return Ok(());
+    }
     let fused = args.get(1).map_or("fused", String::as_str) != "step";
     let updates: usize = args.get(2).map_or(Ok(20), |s| s.parse())?;
     let act_rounds: usize = args.get(3).map_or(Ok(20), |s| s.parse())?;

@@ -12,9 +12,7 @@ use iie_models::prelude::*;
 type Result<T> = std::result::Result<T, Box<dyn std::error::Error>>;
 
 fn thread_cpu_s() -> Result<f64> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat")?;
-    let ns: f64 = text.split_whitespace().next().ok_or("empty")?.parse()?;
-    Ok(ns * 1e-9)
+    Ok(iie_models::bench::thread_cpu_s().ok_or("no /proc/thread-self/schedstat")?)
 }
 
 fn time(label: &str, reps: usize, mut f: impl FnMut()) -> Result<()> {
@@ -65,6 +63,12 @@ fn main() -> Result<()> {
         let q = agent.forward_seq(&inputs, true);
         zero(&vs);
         q.sum(Kind::Float).backward();
+    })?;
+    time("agent forward_train + tape backward", reps, || {
+        let (q, tape) = agent.forward_train(&inputs);
+        zero(&vs);
+        q.sum(Kind::Float).backward();
+        tape.backward();
     })?;
     time("agent fwd+bwd per-step", reps, || {
         let q = agent.forward_seq(&inputs, false);

@@ -80,18 +80,36 @@ fn median(mut xs: Vec<f64>) -> f64 {
     xs[xs.len() / 2]
 }
 
-/// Times `iters` updates after two warm-ups; median milliseconds.
-fn time_updates(learner: &mut Learner, batch: &EpisodeBatch, iters: usize) -> Result<f64> {
+/// This thread's CPU time in seconds, where the OS reports it (Linux schedstat). On a loaded
+/// machine wall-clock mostly measures the wait for a core; libtorch on one thread runs inline
+/// on the caller, so this thread's CPU time is the work itself.
+pub fn thread_cpu_s() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// Times `iters` updates after two warm-ups: median wall milliseconds and, where available,
+/// mean CPU milliseconds.
+fn time_updates(
+    learner: &mut Learner,
+    batch: &EpisodeBatch,
+    iters: usize,
+) -> Result<(f64, Option<f64>)> {
     for _ in 0..2 {
         learner.train(batch)?;
     }
     let mut ms = Vec::with_capacity(iters);
+    let cpu_start = thread_cpu_s();
     for _ in 0..iters {
         let start = Instant::now();
         learner.train(batch)?;
         ms.push(start.elapsed().as_secs_f64() * 1e3);
     }
-    Ok(median(ms))
+    let cpu = cpu_start
+        .zip(thread_cpu_s())
+        .map(|(a, b)| (b - a) * 1e3 / iters as f64);
+    Ok((median(ms), cpu))
 }
 
 /// The rows; `quick` uses fewer repetitions.
@@ -107,36 +125,50 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
             let mut config = LearnerConfig::new(AlgorithmKind::Qmix);
             config.fused_gru = fused;
             let mut learner = Learner::new(config, shape, device, 0)?;
-            let ms = time_updates(&mut learner, &batch, iters)?;
-            let metric = if fused {
-                "update_ms"
-            } else {
-                "update_ms_per_step_gru"
-            };
-            rows.push(BenchRow::new("qmix", case.0, metric, ms, "ms"));
-            if fused {
+            let (ms, cpu_ms) = time_updates(&mut learner, &batch, iters)?;
+            let suffix = if fused { "" } else { "_per_step_gru" };
+            rows.push(BenchRow::new(
+                "qmix",
+                case.0,
+                &format!("update_ms{suffix}"),
+                ms,
+                "ms",
+            ));
+            if let Some(cpu) = cpu_ms {
                 rows.push(BenchRow::new(
                     "qmix",
                     case.0,
-                    "act_us",
-                    act_us(&mut learner, &episodes[0], quick),
-                    "us",
+                    &format!("update_cpu_ms{suffix}"),
+                    cpu,
+                    "ms",
                 ));
+            }
+            if fused {
+                let (us, cpu_us) = act_us(&mut learner, &episodes[0], quick);
+                rows.push(BenchRow::new("qmix", case.0, "act_us", us, "us"));
+                if let Some(cpu) = cpu_us {
+                    rows.push(BenchRow::new("qmix", case.0, "act_cpu_us", cpu, "us"));
+                }
             }
         }
     }
     Ok(rows)
 }
 
-/// Median microseconds per `act` call (all agents of one step), greedy and exploring mixed.
-fn act_us(learner: &mut Learner, episode: &Episode, quick: bool) -> f64 {
+/// Median wall microseconds per `act` call (all agents of one step), greedy and exploring
+/// mixed, and the mean CPU microseconds where available.
+fn act_us(learner: &mut Learner, episode: &Episode, quick: bool) -> (f64, Option<f64>) {
     let shape = episode.shape;
     let avail = vec![true; shape.n_agents * shape.n_actions];
     let mut actions = vec![0usize; shape.n_agents];
     let policy = &mut learner.policy;
     let rounds = if quick { 2 } else { 10 };
     let mut per_round = Vec::with_capacity(rounds);
+    let mut cpu_start = None;
     for round in 0..=rounds {
+        if round == 1 {
+            cpu_start = thread_cpu_s();
+        }
         policy.begin_episode(shape.n_agents);
         let start = Instant::now();
         for t in 0..episode.len() {
@@ -146,5 +178,9 @@ fn act_us(learner: &mut Learner, episode: &Episode, quick: bool) -> f64 {
             per_round.push(start.elapsed().as_secs_f64() * 1e6 / episode.len() as f64);
         }
     }
-    median(per_round)
+    let steps = (rounds * episode.len()) as f64;
+    let cpu = cpu_start
+        .zip(thread_cpu_s())
+        .map(|(a, b)| (b - a) * 1e6 / steps);
+    (median(per_round), cpu)
 }
