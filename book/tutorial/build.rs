@@ -1,0 +1,12 @@
+// The training test and example link the `iie` crate and with it iie-mujoco, whose
+// libmujoco.so.3.17.0 lives in .mujoco/ (made by scripts/setup.sh); iie-mujoco's own build.rs
+// rpath only reaches its own targets, so this package adds it for its own (as the root does).
+fn main() {
+    println!("cargo:rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
+    if let Some(dir) = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR") {
+        println!(
+            "cargo:rustc-link-arg=-Wl,-rpath,{}",
+            std::path::Path::new(&dir).display()
+        );
+    }
+}
