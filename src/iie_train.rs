@@ -5,6 +5,7 @@
 //! The prompt generator and imagination model train from the store every N s0 episodes.
 
 use std::path::Path;
+use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -79,8 +80,13 @@ impl PromptVariant {
 pub struct IieConfig {
     /// alpha = P(start from s0): 1 while pretraining, then annealed (paper: 50k / 50k, 1 -> 0.5).
     pub alpha: AlphaSchedule,
-    /// K segments per s0 episode and the selection floor lambda.
+    /// K segments per batch of `segment_batch` s0 episodes and the selection floor lambda.
     pub segments: SegmentConfig,
+    /// s0 episodes pooled before segment selection. The paper picks the top-K influence
+    /// states of a sampled batch; picking K of one ~30-step episode made nearly every third
+    /// state a segment end, so segment lengths (and the T the prompt generator learns) spread
+    /// over the whole episode, and the kappa tilt then drew T near the longest of them.
+    pub segment_batch: usize,
     /// Demonstration store capacity (segments).
     pub store_capacity: usize,
     pub imagination: ImaginationConfig,
@@ -108,6 +114,7 @@ impl Default for IieConfig {
         Self {
             alpha: AlphaSchedule::default(),
             segments: SegmentConfig::default(),
+            segment_batch: 16,
             store_capacity: 5000,
             imagination: ImaginationConfig::default(),
             prompt: PromptGeneratorConfig::default(),
@@ -116,8 +123,8 @@ impl Default for IieConfig {
             influence_norm: InfluenceNorm::RunningMax,
             train_every: 40,
             train_batches: 1,
-            train_batch_size: 16,
-            prompt_train_batches: 4,
+            train_batch_size: 8,
+            prompt_train_batches: 1,
             prompt_batch_size: 32,
         }
     }
@@ -140,6 +147,9 @@ impl IieConfig {
         }
         if !(0.0..=1.0).contains(&self.segments.lambda) {
             return Err(("segments.lambda", "must be in [0, 1]".into()));
+        }
+        if self.segment_batch == 0 {
+            return Err(("segment_batch", "must be at least 1".into()));
         }
         if self.store_capacity == 0 {
             return Err(("store_capacity", "must be at least 1".into()));
@@ -206,7 +216,45 @@ pub struct IieState {
     init_stats: InitStats,
     rng: ChaCha8Rng,
     s0_episodes: u64,
+    /// s0 episodes waiting for the next segment selection.
+    pending: Vec<Episode>,
     losses: LossWindow,
+    /// Wall-clock spent in each IIE part (not checkpointed: timing only).
+    pub timers: IieTimers,
+}
+
+/// Seconds spent in each IIE part over the run, to see what dominates its cost.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct IieTimers {
+    /// Whole episodes that started from imagination (rollout + reset_to + exploring).
+    pub imagined_episodes: f64,
+    /// The imagination rollouts alone (prompt sampling, retrieval, GPT).
+    pub imagine: f64,
+    pub imagined_count: u64,
+    pub imagined_steps: u64,
+    /// Influence through the mixer, segment selection, store insertion.
+    pub segments: f64,
+    pub prompt_train: f64,
+    pub gpt_train: f64,
+    pub gpt_steps: u64,
+}
+
+impl std::fmt::Display for IieTimers {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "imagined episodes {:.1} s ({} episodes, {} imagined steps; rollouts {:.1} s), \
+             segments {:.1} s, prompt generator training {:.1} s, GPT training {:.1} s ({} steps)",
+            self.imagined_episodes,
+            self.imagined_count,
+            self.imagined_steps,
+            self.imagine,
+            self.segments,
+            self.prompt_train,
+            self.gpt_train,
+            self.gpt_steps
+        )
+    }
 }
 
 impl IieState {
@@ -239,7 +287,9 @@ impl IieState {
             init_stats: InitStats::default(),
             rng: ChaCha8Rng::seed_from_u64(crate::train::mix_seed(seed, 0x11E)),
             s0_episodes: 0,
+            pending: Vec::new(),
             losses: LossWindow::default(),
+            timers: IieTimers::default(),
             config,
         })
     }
@@ -257,6 +307,8 @@ impl IieState {
         t_env: u64,
         seed: u64,
     ) -> crate::Result<Episode> {
+        let started = Instant::now();
+        let imagine_before = self.imaginer.imagine_secs;
         let z: f64 = self.rng.random();
         let imagine = self.config.alpha.imagine(t_env, z);
         let imaginer: Option<&mut dyn iie_framework::iie::Imagine> = if imagine {
@@ -272,7 +324,12 @@ impl IieState {
             true,
             &mut self.rng,
         )?;
+        self.timers.imagine += self.imaginer.imagine_secs - imagine_before;
         if played.from_imagination {
+            self.timers.imagined_episodes += started.elapsed().as_secs_f64();
+            self.timers.imagined_count += 1;
+            self.timers.imagined_steps +=
+                played.episode.imagined.iter().filter(|&&i| i).count() as u64;
             self.init_stats.observe(&self.layout, &played.episode);
         } else {
             self.feed(&played.episode, learner);
@@ -280,26 +337,35 @@ impl IieState {
         Ok(played.episode)
     }
 
-    /// Segments of an s0 episode into the store; trains on schedule.
+    /// Pools s0 episodes; every `segment_batch` of them, their segments go into the store.
+    /// Trains on schedule.
     fn feed(&mut self, episode: &Episode, learner: &Learner) {
         if episode.is_empty() {
             return;
         }
-        let segments = tch::no_grad(|| {
-            let batch = EpisodeBatch::from_episodes(&[episode]);
-            let q_all = learner.agent_qs(&batch);
-            segments_from_episodes(
-                &[episode],
-                &q_all,
-                &learner.mixer,
-                &mut self.scale,
-                &self.imaginer.model.space,
-                &self.config.segments,
-                &mut self.rng,
-            )
-        });
-        self.imaginer.ingest(&segments);
+        let started = Instant::now();
+        self.pending.push(episode.clone());
+        if self.pending.len() >= self.config.segment_batch {
+            let pending = std::mem::take(&mut self.pending);
+            let refs: Vec<&Episode> = pending.iter().collect();
+            let segments = tch::no_grad(|| {
+                let batch = EpisodeBatch::from_episodes(&refs);
+                let q_all = learner.agent_qs(&batch);
+                segments_from_episodes(
+                    &refs,
+                    &q_all,
+                    &learner.mixer,
+                    &mut self.scale,
+                    &self.imaginer.model.space,
+                    &self.config.segments,
+                    &mut self.rng,
+                )
+            });
+            self.imaginer.ingest(&segments);
+        }
+        self.timers.segments += started.elapsed().as_secs_f64();
         self.s0_episodes += 1;
+        let started = Instant::now();
         let c = &self.config;
         let prompt_loss = self.imaginer.train_prompt_from_store(
             c.prompt_train_batches,
@@ -310,6 +376,8 @@ impl IieState {
             self.losses.prompt_steps += 1;
             self.losses.prompt += prompt_loss;
         }
+        self.timers.prompt_train += started.elapsed().as_secs_f64();
+        let started = Instant::now();
         if self.s0_episodes % self.config.train_every == 0 {
             for _ in 0..self.config.train_batches {
                 let Some(l) = self.imaginer.train_imagination_from_store(
@@ -326,8 +394,10 @@ impl IieState {
                 w.reward += l.reward;
                 w.action += l.action;
                 w.obs += l.obs;
+                self.timers.gpt_steps += 1;
             }
         }
+        self.timers.gpt_train += started.elapsed().as_secs_f64();
     }
 
     /// The interval's diagnostics and mean losses as named metrics (NaN: nothing measured),
@@ -361,6 +431,7 @@ struct SavedIie {
     init_stats: InitStats,
     rng: ChaCha8Rng,
     s0_episodes: u64,
+    pending: Vec<Episode>,
     losses: LossWindow,
 }
 
@@ -382,6 +453,7 @@ impl IieState {
             init_stats: self.init_stats,
             rng: self.rng.clone(),
             s0_episodes: self.s0_episodes,
+            pending: self.pending.clone(),
             losses: self.losses,
         };
         let path = dir.join(STATE_FILE);
@@ -417,6 +489,7 @@ impl IieState {
         self.init_stats = saved.init_stats;
         self.rng = saved.rng;
         self.s0_episodes = saved.s0_episodes;
+        self.pending = saved.pending;
         self.losses = saved.losses;
         Ok(())
     }

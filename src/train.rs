@@ -257,6 +257,9 @@ impl Trainer {
         progress.row(&self.snapshot());
         self.checkpoint()?;
         progress.finish();
+        if let (Some(iie), Some(_)) = (&self.iie, std::env::var_os("IIE_TIMERS")) {
+            eprintln!("IIE timers: {}", iie.timers);
+        }
         Ok(self.dir)
     }
 

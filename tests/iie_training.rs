@@ -25,6 +25,7 @@ epsilon = { start = 1.0, finish = 0.05, anneal_steps = 500 }
 [iie]
 alpha = { pretrain_steps = 100, anneal_steps = 0, start = 1.0, end = 0.3 }
 segments = { k = 2, lambda = 0.1 }
+segment_batch = 2
 store_capacity = 200
 imagination = { layers = 1, heads = 2, embed = 16, obs_hidden = 16 }
 prompt = { hidden = [16] }
@@ -142,23 +143,79 @@ fn iie_knobs_are_validated_and_paired_recipes_match() {
     assert!(!iie.prompt_variant.ablation().influence);
 
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes");
-    let load = |n: &str| Recipe::load(&root.join(n), &[]).expect(n).1;
-    let (iie_text, qmix_text) = (
-        load("combat_3m_sparse_iie.toml"),
-        load("combat_3m_sparse_qmix.toml"),
-    );
-    let (iie_r, _) = Recipe::parse("iie", &iie_text, &[]).expect("iie");
-    let (qmix_r, _) = Recipe::parse("qmix", &qmix_text, &[]).expect("qmix");
-    assert!(iie_r.iie.is_some() && qmix_r.iie.is_none());
-    assert_eq!(iie_r.algorithm, qmix_r.algorithm);
-    assert_eq!(
-        (iie_r.run.t_max, iie_r.run.seed),
-        (qmix_r.run.t_max, qmix_r.run.seed)
-    );
-    let env_of = |t: &str| t.split("[algorithm]").next().map(str::to_string);
-    assert_eq!(env_of(&iie_text), env_of(&qmix_text), "same [env]");
     for n in ["combat_3m_sparse_iie.toml", "predator_prey_iie.toml"] {
         let summary = commands::check(&root.join(n), &[]).expect(n);
         assert!(summary.contains("+ IIE"), "{summary}");
     }
+}
+
+/// A recipe file's TOML table.
+fn table(path: &std::path::Path) -> toml::Table {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.parse()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Removes `run.name` (and returns the table for chaining).
+fn without_name(mut t: toml::Table) -> toml::Table {
+    if let Some(toml::Value::Table(run)) = t.get_mut("run") {
+        run.remove("name");
+    }
+    t
+}
+
+#[test]
+fn every_iie_recipe_has_a_qmix_twin_and_ablations_change_only_the_prompt() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes");
+    let mut names: Vec<String> = std::fs::read_dir(&root)
+        .expect("recipes/")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    let (mut pairs, mut ablations) = (0, 0);
+    for name in &names {
+        if let Some(stem) = name.strip_suffix("_iie.toml") {
+            let twin = format!("{stem}_qmix.toml");
+            assert!(names.contains(&twin), "{name} has no QMIX twin {twin}");
+            let mut iie = without_name(table(&root.join(name)));
+            assert!(iie.remove("iie").is_some(), "{name} has an [iie] table");
+            let qmix = without_name(table(&root.join(&twin)));
+            assert_eq!(
+                iie, qmix,
+                "{name} and {twin} differ outside [iie] and run.name"
+            );
+            let (a, _) = Recipe::load(&root.join(name), &[]).expect(name);
+            let (b, _) = Recipe::load(&root.join(&twin), &[]).expect(&twin);
+            assert!(a.iie.is_some() && b.iie.is_none());
+            assert_eq!(a.algorithm, b.algorithm);
+            assert_eq!((a.run.t_max, a.run.seed), (b.run.t_max, b.run.seed));
+            pairs += 1;
+        } else if let Some((stem, variant)) = name
+            .strip_suffix(".toml")
+            .and_then(|n| n.split_once("_iie_"))
+        {
+            let base = format!("{stem}_iie.toml");
+            assert!(names.contains(&base), "ablation {name} has no {base}");
+            let strip = |mut t: toml::Table| {
+                let v = match t.get_mut("iie") {
+                    Some(toml::Value::Table(iie)) => iie.remove("prompt_variant"),
+                    _ => None,
+                };
+                (without_name(t), v)
+            };
+            let (a, v) = strip(table(&root.join(name)));
+            let (b, _) = strip(table(&root.join(&base)));
+            assert_eq!(a, b, "{name} differs from {base} beyond the prompt variant");
+            assert_eq!(
+                v.and_then(|v| v.as_str().map(str::to_string)).as_deref(),
+                Some(variant),
+                "{name}: prompt_variant matches the file name"
+            );
+            Recipe::load(&root.join(name), &[]).expect(name);
+            ablations += 1;
+        }
+    }
+    // 2m_vs_1z, 3m, 8m, 2s3z sparse; 5m_vs_6m, MMM2 dense; predator-prey.
+    assert!(pairs >= 7, "{pairs} pairs");
+    assert!(ablations >= 5, "{ablations} ablations");
 }

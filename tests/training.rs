@@ -134,6 +134,7 @@ fn iie_trainer(runs: &Path) -> Trainer {
         "iie.imagination={ layers = 1, heads = 2, embed = 16, obs_hidden = 16 }".into(),
         "iie.initialize={ max_projection_rms = 10.0 }".into(),
         "iie.train_every=2".into(),
+        "iie.segment_batch=2".into(),
         "iie.train_batch_size=4".into(),
     ]
     .into();

@@ -17,6 +17,8 @@ pub struct Imaginer {
     pub store: DemoStore,
     /// The prompt of the latest imagination (for logging).
     pub last_prompt: Option<Prompt>,
+    /// Wall-clock seconds spent in [`Imagine::imagine`] (for profiling).
+    pub imagine_secs: f64,
 }
 
 impl Imaginer {
@@ -26,6 +28,7 @@ impl Imaginer {
             model,
             store: DemoStore::new(store_capacity),
             last_prompt: None,
+            imagine_secs: 0.0,
         }
     }
 
@@ -140,6 +143,7 @@ impl Imagine for Imaginer {
         avail0: &[bool],
         rng: &mut dyn RngCore,
     ) -> Result<Episode> {
+        let started = std::time::Instant::now();
         let prompt = self.generator.sample(s0, rng);
         self.last_prompt = Some(prompt);
         let ablation = self.model.ablation;
@@ -148,9 +152,11 @@ impl Imagine for Imaginer {
         } else {
             None
         };
-        Ok(self
+        let episode = self
             .model
             .imagine(s0, obs0, avail0, &prompt, demo, rng)
-            .episode)
+            .episode;
+        self.imagine_secs += started.elapsed().as_secs_f64();
+        Ok(episode)
     }
 }

@@ -1,0 +1,17 @@
+#!/bin/bash
+# Wall-clock of QMIX vs IIE, combat 3m sparse, 20k env steps, release binary (nice off).
+cd /work/main
+B=target-iie/release/iie; export IIE_TIMERS=1
+run() { # label recipe extra-sets...
+  local label=$1 recipe=$2; shift 2
+  local s=$(date +%s.%N)
+  $B train $recipe --quiet --set run.t_max=20000 --set run.runs_dir=\"/work/iie_tmp/measure\" "$@" > /work/iie_tmp/measure_$label.log 2>&1
+  local rc=$?
+  local e=$(date +%s.%N)
+  echo "$label rc=$rc $(echo "$e - $s" | bc) s"
+}
+uptime
+run qmix recipes/combat_3m_sparse_qmix.toml
+run iie_pretrain recipes/combat_3m_sparse_iie.toml
+run iie_imagine recipes/combat_3m_sparse_iie.toml --set 'iie.alpha={ pretrain_steps = 5000, anneal_steps = 5000, start = 1.0, end = 0.5 }' --set run.name=\"3m_sparse_iie_imagine\"
+uptime
