@@ -171,10 +171,26 @@ fn resumed_iie_run_matches_an_uninterrupted_one() {
         .filter(|v| v.is_finite())
         .sum();
     assert!(imagined > 0.0, "some episodes started from imagination");
-    assert_eq!(
-        a, b,
-        "resumed IIE metrics differ from the uninterrupted run"
-    );
+    assert_eq!(a.len(), b.len(), "same number of rows");
+    // Equal up to the last bits of a float reduction (libtorch's summation order can differ
+    // between thread pools: one q_taken_mean differed by 3e-17 in one run).
+    let close = |x: &str, y: &str| -> bool {
+        let (kx, vx) = x.split_once('=').unwrap_or((x, ""));
+        let (ky, vy) = y.split_once('=').unwrap_or((y, ""));
+        kx == ky
+            && match (vx.parse::<f64>(), vy.parse::<f64>()) {
+                (Ok(p), Ok(q)) => {
+                    (p.is_nan() && q.is_nan()) || (p - q).abs() <= 1e-12 * p.abs().max(1.0)
+                }
+                _ => vx == vy,
+            }
+    };
+    for (ra, rb) in a.iter().zip(&b) {
+        assert!(
+            ra.len() == rb.len() && ra.iter().zip(rb).all(|(x, y)| close(x, y)),
+            "resumed IIE metrics differ from the uninterrupted run:\n{ra:?}\n{rb:?}"
+        );
+    }
 }
 
 #[test]
