@@ -5,8 +5,9 @@
 
 use anyhow::Context;
 use iie_framework::prelude::*;
-// Linked so the `particles` kind is registered with typetag.
-use iie_particles::ParticlesConfig as _;
+
+// Linked only so that the `particles` kind is registered with typetag.
+extern crate iie_particles as _;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
