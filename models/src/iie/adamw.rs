@@ -201,8 +201,20 @@ impl AdamW {
     }
 }
 
+/// Writes a network's weights (`<name>.ot`) and its optimiser state (`<name>_opt.ot`) into `dir`.
+pub fn save_network(vs: &nn::VarStore, opt: &AdamW, dir: &Path, name: &str) -> Result<()> {
+    vs.save(dir.join(format!("{name}.ot")))?;
+    opt.save(&dir.join(format!("{name}_opt.ot")))
+}
+
+/// Restores what [`save_network`] wrote.
+pub fn load_network(vs: &mut nn::VarStore, opt: &mut AdamW, dir: &Path, name: &str) -> Result<()> {
+    load_var_store(vs, &dir.join(format!("{name}.ot")))?;
+    opt.load(&dir.join(format!("{name}_opt.ot")))
+}
+
 /// Loads `path` into `vs`, naming the file in the error.
-pub fn load_var_store(vs: &mut nn::VarStore, path: &Path) -> Result<()> {
+fn load_var_store(vs: &mut nn::VarStore, path: &Path) -> Result<()> {
     vs.load(path).map_err(|e| ModelError::Checkpoint {
         path: path.display().to_string(),
         reason: e.to_string(),

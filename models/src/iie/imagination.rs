@@ -21,7 +21,7 @@ use std::path::Path;
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
-use crate::iie::adamw::{load_var_store, AdamW, AdamWConfig};
+use crate::iie::adamw::{load_network, save_network, AdamW, AdamWConfig};
 use crate::iie::config::ImaginationConfig;
 use crate::iie::gpt::Gpt;
 use crate::iie::layers::{Embed, Linear, NO_DECAY};
@@ -405,14 +405,12 @@ impl ImaginationModel {
 
     /// Writes weights (`<name>.ot`) and AdamW state (`<name>_opt.ot`) into `dir`.
     pub fn save(&self, dir: &Path, name: &str) -> crate::error::Result<()> {
-        self.vs.save(dir.join(format!("{name}.ot")))?;
-        self.opt.save(&dir.join(format!("{name}_opt.ot")))
+        save_network(&self.vs, &self.opt, dir, name)
     }
 
     /// Restores what [`save`](Self::save) wrote.
     pub fn load(&mut self, dir: &Path, name: &str) -> crate::error::Result<()> {
-        load_var_store(&mut self.vs, &dir.join(format!("{name}.ot")))?;
-        self.opt.load(&dir.join(format!("{name}_opt.ot")))
+        load_network(&mut self.vs, &mut self.opt, dir, name)
     }
 
     /// The losses without training (dropout off, no gradients).

@@ -11,7 +11,7 @@ use std::path::Path;
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
-use crate::iie::adamw::{load_var_store, AdamW, AdamWConfig};
+use crate::iie::adamw::{load_network, save_network, AdamW, AdamWConfig};
 use crate::iie::config::PromptGeneratorConfig;
 
 pub struct PromptGenerator {
@@ -158,14 +158,12 @@ impl PromptGenerator {
 
     /// Writes weights (`<name>.ot`) and Adam state (`<name>_opt.ot`) into `dir`.
     pub fn save(&self, dir: &Path, name: &str) -> crate::error::Result<()> {
-        self.vs.save(dir.join(format!("{name}.ot")))?;
-        self.opt.save(&dir.join(format!("{name}_opt.ot")))
+        save_network(&self.vs, &self.opt, dir, name)
     }
 
     /// Restores what [`save`](Self::save) wrote.
     pub fn load(&mut self, dir: &Path, name: &str) -> crate::error::Result<()> {
-        load_var_store(&mut self.vs, &dir.join(format!("{name}.ot")))?;
-        self.opt.load(&dir.join(format!("{name}_opt.ot")))
+        load_network(&mut self.vs, &mut self.opt, dir, name)
     }
 
     fn row(t: &Tensor) -> Vec<f32> {
