@@ -1,5 +1,6 @@
 // The `iie` binary and tests (and the book tutorial crate, which uses this script too) link
-// iie-mujoco, whose libmujoco.so.3.17.0 lives in .mujoco/ (made by scripts/setup.sh); iie-mujoco's own build.rs rpath only reaches its own targets.
+// iie-mujoco, whose libmujoco.so.3.17.0 lives in .mujoco/ (made by scripts/setup.sh);
+// iie-mujoco's own build.rs rpath only reaches its own targets.
 fn main() {
     println!("cargo:rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
     if let Some(dir) = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR") {
