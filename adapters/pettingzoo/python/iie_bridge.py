@@ -88,8 +88,16 @@ class Bridge(ParallelEnv):
         self.full_masks = [
             np.arange(self.n_actions) < n_i for n_i, _ in self.act_kinds
         ]
+        self.full_avail = np.array(self.full_masks, np.uint8).reshape(n, self.n_actions)
+        # The per-step fast path (see `_refresh`) applies when every row is plain and actions
+        # need no offset.
+        self.all_plain = all(self.plain)
+        self.zero_starts = all(start == 0 for _, start in self.act_kinds)
         self.avail = np.zeros((n, self.n_actions), np.uint8)
         self.alive = np.zeros(n, np.uint8)
+        # True while `avail` holds `full_avail` and `alive` is all ones, so the fast path
+        # need not rewrite them.
+        self.views_full = False
         self.t = 0
         self.last_obs, self.last_infos = env.reset(seed=0)
         self.agents = list(env.agents)
@@ -148,6 +156,30 @@ class Bridge(ParallelEnv):
     def _refresh(self, obs, infos):
         live = self.env.agents
         everyone = len(live) == self.n_agents
+        if everyone and self.all_plain and not any(infos.values()):
+            # The common step: everyone is here, rows are full-width Boxes and no info carries
+            # a mask, so only the obs rows (and the state) change.
+            try:
+                rows = self.obs
+                for i, a in enumerate(self.possible_agents):
+                    rows[i] = obs[a]
+            except KeyError:
+                pass  # an agent without an observation: the general path pads it
+            else:
+                if not self.views_full:
+                    self.avail[...] = self.full_avail
+                    self.alive[...] = 1
+                    self.views_full = True
+                self._refresh_state()
+                return
+        self._refresh_rows(obs, infos)
+        self._refresh_state()
+
+    def _refresh_rows(self, obs, infos):
+        """The general path: padding, Dict observations, one-hot rows, masks from obs or infos."""
+        live = self.env.agents
+        everyone = len(live) == self.n_agents
+        self.views_full = False
         for i, a in enumerate(self.possible_agents):
             row, mask = self.obs[i], self.avail[i]
             if not (everyone or a in live) or a not in obs:
@@ -185,6 +217,8 @@ class Bridge(ParallelEnv):
                 n_i = self.act_kinds[i][0]
                 mask[:n_i] = np.asarray(m).ravel()[:n_i] != 0
                 mask[n_i:] = 0
+
+    def _refresh_state(self):
         if self.state_source == "hook":
             self.hook.get_state(self.state_buf)
         elif self.state_source == "state":
@@ -220,18 +254,24 @@ class Bridge(ParallelEnv):
     def step_indices(self, action_ids):
         """Steps with one action index per possible agent; dead agents' entries are ignored.
         Returns (team reward, terminated, truncated, won)."""
-        index, kinds = self.index, self.act_kinds
-        actions = {a: action_ids[index[a]] + kinds[index[a]][1] for a in self.env.agents}
+        env = self.env
+        live = env.agents
+        if self.zero_starts and len(live) == self.n_agents:
+            actions = dict(zip(self.possible_agents, action_ids))
+        else:
+            index, kinds = self.index, self.act_kinds
+            actions = {a: action_ids[index[a]] + kinds[index[a]][1] for a in live}
         _, rewards, terms, truncs, infos = self.step(actions)
         reward = float(sum(rewards.values()))
         won = False
-        for v in infos.values():
-            if v and (v.get("won") or v.get("battle_won")):
-                won = True
-        ended = not self.env.agents
-        terminated = ended and any(bool(v) for v in terms.values())
-        truncated = ended and not terminated
-        return reward, terminated, truncated, won
+        if any(infos.values()):
+            for v in infos.values():
+                if v and (v.get("won") or v.get("battle_won")):
+                    won = True
+        if env.agents:
+            return reward, False, False, won
+        terminated = any(terms.values())
+        return reward, terminated, not terminated, won
 
     def reset_to(self, values, timestep, seed):
         if self.hook is None:

@@ -153,6 +153,16 @@ class MpeHook:
                     }
                 )
         self._layout = layout
+        # What get_state reads each step: (state object, attribute). mpe2 keeps each field in
+        # `_<name>` behind a property that only asserts it is set; reading the field directly
+        # saves two Python calls per slot. Checked here, else the property is used.
+        self.fields = []
+        for entity, attr, _ in self.slots:
+            state = entity.state
+            private = "_" + attr
+            if getattr(state, private, None) is not getattr(state, attr):
+                private = attr
+            self.fields.append((state, private))
 
     def _slot(self, layout, name, entity, attr, length, kind):
         self.slots.append((entity, attr, length))
@@ -168,10 +178,8 @@ class MpeHook:
         return None
 
     def get_state(self, out):
-        k = 0
-        for entity, attr, length in self.slots:
-            out[k : k + length] = getattr(entity.state, attr)
-            k += length
+        k = self.goal_start
+        np.concatenate([getattr(s, name) for s, name in self.fields], out=out[:k])
         if self.goals is not None:
             n = len(self.world.landmarks)
             for g in self.goals[1](self.world):

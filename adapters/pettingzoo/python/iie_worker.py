@@ -35,21 +35,16 @@ import traceback
 PROTOCOL_FD = os.dup(1)
 os.dup2(2, 1)
 MAX_FRAME = 64 << 20
+HEADER = struct.Struct("<IB")
+STEP = ord("S")
 
 
 class ProtocolError(Exception):
     pass
 
 
-def read_exact(stream, n):
-    data = stream.read(n)
-    if data is None or len(data) != n:
-        raise EOFError
-    return data
-
-
 def send(tag, body=b""):
-    frame = struct.pack("<IB", len(body) + 1, tag) + body
+    frame = HEADER.pack(len(body) + 1, tag) + body
     view = memoryview(frame)
     while view:
         written = os.write(PROTOCOL_FD, view)
@@ -125,22 +120,28 @@ class Session:
         )
 
     def send_obs(self, reward=0.0, terminated=False, truncated=False, won=False):
-        b = self.bridge
-        flags = int(terminated) | (int(truncated) << 1) | (int(won) << 2)
-        self.header.pack_into(self.frame, 5, flags, reward, b.t)
-        view = memoryview(self.frame)
-        while view:
-            view = view[os.write(PROTOCOL_FD, view):]
+        frame = self.frame
+        flags = terminated | (truncated << 1) | (won << 2)
+        self.header.pack_into(frame, 5, flags, reward, self.bridge.t)
+        # One write: the bridge filled the frame's arrays in place.
+        written = os.write(PROTOCOL_FD, frame)
+        if written < len(frame):
+            view = memoryview(frame)[written:]
+            while view:
+                view = view[os.write(PROTOCOL_FD, view):]
+
+    def step(self, body):
+        if len(body) != self.step_fmt.size:
+            raise ProtocolError(f"step with {len(body)} bytes, expected {self.step_fmt.size}")
+        self.send_obs(*self.bridge.step_indices(self.step_fmt.unpack(body)))
 
     def handle(self, tag, body):
-        if tag == ord("R"):
+        if tag == STEP:
+            self.step(body)
+        elif tag == ord("R"):
             (seed,) = struct.unpack("<Q", body)
             self.bridge.reset(seed=seed)
             self.send_obs()
-        elif tag == ord("S"):
-            if len(body) != self.step_fmt.size:
-                raise ProtocolError(f"step with {len(body)} bytes, expected {self.step_fmt.size}")
-            self.send_obs(*self.bridge.step_indices(self.step_fmt.unpack(body)))
         elif tag == ord("T"):
             timestep, seed = struct.unpack_from("<IQ", body)
             values = self.np.frombuffer(body, "<f4", offset=12)
@@ -208,23 +209,57 @@ class Session:
         return {"steps": steps, "seconds": elapsed, "cpu_seconds": cpu, "episodes": episodes}
 
 
+class Requests:
+    """Request frames from fd 0, read unbuffered: a request usually arrives in one `os.read`."""
+
+    def __init__(self, fd=0):
+        self.fd = fd
+        self.pending = b""
+
+    def _fill(self, need):
+        while len(self.pending) < need:
+            chunk = os.read(self.fd, max(need - len(self.pending), 1 << 16))
+            if not chunk:
+                raise EOFError
+            self.pending += chunk
+
+    def next(self):
+        """(tag, body), or raises EOFError at the end of input and ProtocolError on a length
+        outside 1..=MAX_FRAME (then nothing after it can be trusted)."""
+        if len(self.pending) < 5:
+            self._fill(5)
+        length, tag = HEADER.unpack_from(self.pending)
+        if length < 1 or length > MAX_FRAME:
+            raise ProtocolError(f"frame length {length}")
+        end = 4 + length
+        if len(self.pending) < end:
+            self._fill(end)
+        body = self.pending[5:end]
+        self.pending = self.pending[end:]
+        return tag, body
+
+
 def main():
-    stdin = sys.stdin.buffer
+    requests = Requests()
     session = None
     while True:
         try:
-            header = read_exact(stdin, 5)
+            tag, body = requests.next()
         except EOFError:
-            return 0
-        (length,) = struct.unpack_from("<I", header)
-        tag = header[4]
-        if length < 1 or length > MAX_FRAME:
-            send(ord("E"), json.dumps({"type": "ProtocolError", "message": f"frame length {length}", "traceback": ""}).encode())
+            # a clean end between frames is a normal shutdown; one inside a frame is not
+            return 2 if requests.pending else 0
+        except ProtocolError as exc:
+            send(ord("E"), json.dumps({"type": "ProtocolError", "message": str(exc), "traceback": ""}).encode())
             return 2
-        try:
-            body = read_exact(stdin, length - 1)
-        except EOFError:
-            return 2
+        if tag == STEP and session is not None:
+            try:
+                session.step(body)
+            except ProtocolError as exc:
+                send_error(exc)
+                return 2
+            except Exception as exc:  # the env raised: forward and carry on
+                send_error(exc)
+            continue
         if tag == ord("Q"):
             return 0
         try:

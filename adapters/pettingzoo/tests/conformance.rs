@@ -111,6 +111,30 @@ fn mpe_scenarios_with_setters_round_trip_in_python() {
 }
 
 #[test]
+fn the_bridges_fast_paths_match_its_general_path() {
+    // The per-step shortcuts (plain rows, direct mpe2 field reads) against the general code.
+    let python = common::simple_spread().resolve_python().unwrap();
+    let out = std::process::Command::new(python)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/python/bridge_fast_path.py"
+        ))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("simple_spread_v3 ok (96 of 100 steps on the fast path)")
+            && text.contains("iie_fault_env {'info_mask': True} ok"),
+        "{text}"
+    );
+}
+
+#[test]
 fn the_bridge_shows_what_pettingzoo_itself_returns() {
     // The same seed and actions straight through PettingZoo in a Python one-off.
     let script = r#"
