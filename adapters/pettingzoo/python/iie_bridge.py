@@ -4,6 +4,8 @@ the layer the worker drives."""
 
 from __future__ import annotations
 
+from operator import itemgetter
+
 import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
@@ -17,7 +19,8 @@ class BridgeError(Exception):
 
 
 def _obs_kind(agent, space):
-    """(flat size, one-hot start or None, has action_mask) of an observation space."""
+    """(flat size, one-hot start or None, has action_mask, is a 1-D Box) of an observation
+    space."""
     mask = False
     if isinstance(space, spaces.Dict):
         if "observation" not in space.spaces:
@@ -28,9 +31,9 @@ def _obs_kind(agent, space):
         mask = "action_mask" in space.spaces
         space = space.spaces["observation"]
     if isinstance(space, spaces.Box):
-        return int(np.prod(space.shape)), None, mask
+        return int(np.prod(space.shape)), None, mask, len(space.shape) == 1
     if isinstance(space, spaces.Discrete):
-        return int(space.n), int(space.start), mask
+        return int(space.n), int(space.start), mask, False
     raise BridgeError(
         f"agent {agent}: observation space {space} is not supported "
         "(supported: Box, Discrete, Dict with 'observation' and 'action_mask')"
@@ -79,11 +82,10 @@ class Bridge(ParallelEnv):
             raise BridgeError(
                 "the env has no `max_cycles`; set `episode_limit` in the [env] table"
             )
-        self.obs = np.zeros((n, self.obs_dim), np.float32)
-        # rows that need no conversion: Box of the padded width, no action mask
+        # rows that need no conversion: 1-D Box of the padded width, no action mask
         self.plain = [
-            onehot is None and not has_mask and size == self.obs_dim
-            for size, onehot, has_mask in self.obs_kinds
+            flat and not has_mask and size == self.obs_dim
+            for size, _, has_mask, flat in self.obs_kinds
         ]
         self.full_masks = [
             np.arange(self.n_actions) < n_i for n_i, _ in self.act_kinds
@@ -93,8 +95,9 @@ class Bridge(ParallelEnv):
         # need no offset.
         self.all_plain = all(self.plain)
         self.zero_starts = all(start == 0 for _, start in self.act_kinds)
-        self.avail = np.zeros((n, self.n_actions), np.uint8)
-        self.alive = np.zeros(n, np.uint8)
+        # the rows in agent order, as a tuple
+        pick = itemgetter(*self.possible_agents)
+        self.take_rows = pick if n > 1 else (lambda obs: (pick(obs),))
         # True while `avail` holds `full_avail` and `alive` is all ones, so the fast path
         # need not rewrite them.
         self.views_full = False
@@ -102,8 +105,34 @@ class Bridge(ParallelEnv):
         self.last_obs, self.last_infos = env.reset(seed=0)
         self.agents = list(env.agents)
         self.state_source, self.layout = self._state_layout()
-        self.state_buf = np.zeros(sum(g["len"] for g in self.layout), np.float32)
+        state_dim = sum(g["len"] for g in self.layout)
+        self.use_buffers(
+            np.zeros(n * self.obs_dim + state_dim, np.float32),
+            np.zeros(n, np.uint8),
+            np.zeros(n * self.n_actions, np.uint8),
+        )
         self._refresh(self.last_obs, self.last_infos)
+
+    def use_buffers(self, rows_and_state, alive, avail):
+        """Keeps the views in the given flat arrays (the worker passes its reply frame): obs
+        rows then the state in one float32 array, so the fast path fills both with one copy.
+        The current contents are carried over."""
+        n, width = self.n_agents, self.obs_dim
+        obs = rows_and_state[: n * width].reshape(n, width)
+        state = rows_and_state[n * width :]
+        avail = avail.reshape(n, self.n_actions)
+        if hasattr(self, "obs"):
+            obs[...], state[...], alive[...], avail[...] = (
+                self.obs, self.state_buf, self.alive, self.avail
+            )
+        self.obs, self.state_buf, self.alive, self.avail = obs, state, alive, avail
+        self.obs_flat = rows_and_state[: n * width]
+        # With a hook, rows and the hook's physical fields are one contiguous run.
+        self.hook_fields = None
+        if self.state_source == "hook" and getattr(self.hook, "fields_len", 0) > 0:
+            self.hook_fields = self.hook.fields
+            self.rows_and_fields = rows_and_state[: n * width + self.hook.fields_len]
+            self.state_tail = state[self.hook.fields_len :]
 
     # -- spaces and layout -------------------------------------------------------------
 
@@ -128,7 +157,7 @@ class Bridge(ParallelEnv):
             kind = {"type": "continuous", "low": low, "high": high}
             return "state", [{"name": "state", "len": int(probe.size), "kind": kind}]
         groups = []
-        for a, (size, onehot, _) in zip(self.possible_agents, self.obs_kinds):
+        for a, (size, onehot, _, _) in zip(self.possible_agents, self.obs_kinds):
             space = self.env.observation_space(a)
             if isinstance(space, spaces.Dict):
                 space = space.spaces["observation"]
@@ -160,17 +189,20 @@ class Bridge(ParallelEnv):
             # The common step: everyone is here, rows are full-width Boxes and no info carries
             # a mask, so only the obs rows (and the state) change.
             try:
-                rows = self.obs
-                for i, a in enumerate(self.possible_agents):
-                    rows[i] = obs[a]
+                rows = self.take_rows(obs)
             except KeyError:
-                pass  # an agent without an observation: the general path pads it
-            else:
+                rows = None  # an agent without an observation: the general path pads it
+            if rows is not None:
+                if self.hook_fields is not None:
+                    np.concatenate(rows + self.hook_fields(), out=self.rows_and_fields)
+                    self.hook.get_tail(self.state_tail)
+                else:
+                    np.concatenate(rows, out=self.obs_flat)
+                    self._refresh_state()
                 if not self.views_full:
                     self.avail[...] = self.full_avail
                     self.alive[...] = 1
                     self.views_full = True
-                self._refresh_state()
                 return
         self._refresh_rows(obs, infos)
         self._refresh_state()
@@ -195,7 +227,7 @@ class Bridge(ParallelEnv):
                 # the common case: a full-width Box observation, no mask in it
                 row[:] = o
             else:
-                size, onehot, has_mask = self.obs_kinds[i]
+                size, onehot, has_mask, _ = self.obs_kinds[i]
                 if has_mask:
                     m = o["action_mask"]
                 if isinstance(o, dict):

@@ -153,16 +153,20 @@ class MpeHook:
                     }
                 )
         self._layout = layout
-        # What get_state reads each step: (state object, attribute). mpe2 keeps each field in
-        # `_<name>` behind a property that only asserts it is set; reading the field directly
-        # saves two Python calls per slot. Checked here, else the property is used.
-        self.fields = []
-        for entity, attr, _ in self.slots:
+        # `fields()`: the current arrays of every slot, as a tuple, from a generated lambda
+        # (no loop; this runs every step). mpe2 keeps each field in `_<name>` behind a
+        # property that only asserts it is set, so the field is read directly where that
+        # holds (checked here), else through the property.
+        names, scope = [], {}
+        for i, (entity, attr, _) in enumerate(self.slots):
             state = entity.state
             private = "_" + attr
             if getattr(state, private, None) is not getattr(state, attr):
                 private = attr
-            self.fields.append((state, private))
+            scope[f"s{i}"] = state
+            names.append(f"s{i}.{private}")
+        self.fields = eval(f"lambda: ({', '.join(names)},)", scope)  # noqa: S307 (names above)
+        self.fields_len = self.goal_start
 
     def _slot(self, layout, name, entity, attr, length, kind):
         self.slots.append((entity, attr, length))
@@ -178,10 +182,15 @@ class MpeHook:
         return None
 
     def get_state(self, out):
-        k = self.goal_start
-        np.concatenate([getattr(s, name) for s, name in self.fields], out=out[:k])
+        k = self.fields_len
+        np.concatenate(self.fields(), out=out[:k])
+        self.get_tail(out[k:])
+
+    def get_tail(self, out):
+        """The goal one-hots, which follow the physical fields."""
         if self.goals is not None:
             n = len(self.world.landmarks)
+            k = 0
             for g in self.goals[1](self.world):
                 out[k : k + n] = 0.0
                 out[k + g] = 1.0

@@ -92,25 +92,18 @@ class Session:
         self.bridge = self.new_bridge()
         b = self.bridge
         self.n = b.n_agents
-        obs_bytes = 4 * b.obs.size
-        state_bytes = 4 * b.state_buf.size
-        self.frame = bytearray(4 + 1 + 12 + obs_bytes + state_bytes + b.alive.size + b.avail.size)
+        floats = b.obs.size + b.state_buf.size
+        self.frame = bytearray(4 + 1 + 12 + 4 * floats + b.alive.size + b.avail.size)
         struct.pack_into("<IB", self.frame, 0, len(self.frame) - 4, ord("O"))
         np = self.np
         off = 17
-        self.f_obs = np.frombuffer(self.frame, np.float32, b.obs.size, off).reshape(b.obs.shape)
-        off += obs_bytes
-        self.f_state = np.frombuffer(self.frame, np.float32, b.state_buf.size, off)
-        off += state_bytes
-        self.f_alive = np.frombuffer(self.frame, np.uint8, b.alive.size, off)
-        off += b.alive.size
-        self.f_avail = np.frombuffer(self.frame, np.uint8, b.avail.size, off).reshape(b.avail.shape)
-        self.step_fmt = struct.Struct(f"<{self.n}I")
+        rows_and_state = np.frombuffer(self.frame, np.float32, floats, off)
+        off += 4 * floats
+        alive = np.frombuffer(self.frame, np.uint8, b.alive.size, off)
+        avail = np.frombuffer(self.frame, np.uint8, b.avail.size, off + b.alive.size)
         # The bridge writes straight into the frame: a reply is a header and one write.
-        for name, view in (("obs", self.f_obs), ("state_buf", self.f_state),
-                           ("alive", self.f_alive), ("avail", self.f_avail)):
-            view[...] = getattr(b, name)
-            setattr(b, name, view)
+        b.use_buffers(rows_and_state, alive, avail)
+        self.step_fmt = struct.Struct(f"<{self.n}I")
         self.header = struct.Struct("<BxxxfI")
 
     def new_bridge(self):
@@ -228,15 +221,19 @@ class Requests:
         outside 1..=MAX_FRAME (then nothing after it can be trusted)."""
         if len(self.pending) < 5:
             self._fill(5)
-        length, tag = HEADER.unpack_from(self.pending)
+        data = self.pending
+        length, tag = HEADER.unpack_from(data)
         if length < 1 or length > MAX_FRAME:
             raise ProtocolError(f"frame length {length}")
         end = 4 + length
-        if len(self.pending) < end:
+        if len(data) == end:  # the usual case: exactly one request was waiting
+            self.pending = b""
+            return tag, data[5:]
+        if len(data) < end:
             self._fill(end)
-        body = self.pending[5:end]
-        self.pending = self.pending[end:]
-        return tag, body
+            data = self.pending
+        self.pending = data[end:]
+        return tag, data[5:end]
 
 
 def main():

@@ -20,6 +20,9 @@ import iie_mpe  # noqa: E402
 
 def reference_state(hook):
     fields = [getattr(e.state, attr) for e, attr, _ in hook.slots]
+    if hook.goals is not None:
+        n = len(hook.world.landmarks)
+        fields += [np.eye(n)[g] for g in hook.goals[1](hook.world)]
     return np.concatenate(fields).astype(np.float32)
 
 
@@ -31,7 +34,7 @@ def check_views(bridge, obs, infos):
         assert (g == w).all(), (what, g, w)
     if bridge.hook is not None:
         ref = reference_state(bridge.hook)
-        assert (got[3][: ref.size] == ref).all(), (got[3], ref)
+        assert (got[3] == ref).all(), (got[3], ref)
 
 
 def run(bridge, seeds, rng):
