@@ -132,7 +132,9 @@ class Bridge(ParallelEnv):
         if self.state_source == "hook" and getattr(self.hook, "fields_len", 0) > 0:
             self.hook_fields = self.hook.fields
             self.rows_and_fields = rows_and_state[: n * width + self.hook.fields_len]
-            self.state_tail = state[self.hook.fields_len :]
+            # goal one-hots after the fields, if the scenario has goals
+            tail = state[self.hook.fields_len :]
+            self.state_tail = tail if tail.size else None
 
     # -- spaces and layout -------------------------------------------------------------
 
@@ -185,7 +187,9 @@ class Bridge(ParallelEnv):
     def _refresh(self, obs, infos):
         live = self.env.agents
         everyone = len(live) == self.n_agents
-        if everyone and self.all_plain and not any(infos.values()):
+        # no info carries anything (masks, won flags): `step_indices` reads this too
+        self.infos_empty = not any(infos.values())
+        if everyone and self.all_plain and self.infos_empty:
             # The common step: everyone is here, rows are full-width Boxes and no info carries
             # a mask, so only the obs rows (and the state) change.
             try:
@@ -195,7 +199,8 @@ class Bridge(ParallelEnv):
             if rows is not None:
                 if self.hook_fields is not None:
                     np.concatenate(rows + self.hook_fields(), out=self.rows_and_fields)
-                    self.hook.get_tail(self.state_tail)
+                    if self.state_tail is not None:
+                        self.hook.get_tail(self.state_tail)
                 else:
                     np.concatenate(rows, out=self.obs_flat)
                     self._refresh_state()
@@ -296,7 +301,7 @@ class Bridge(ParallelEnv):
         _, rewards, terms, truncs, infos = self.step(actions)
         reward = float(sum(rewards.values()))
         won = False
-        if any(infos.values()):
+        if not self.infos_empty:
             for v in infos.values():
                 if v and (v.get("won") or v.get("battle_won")):
                     won = True
