@@ -9,8 +9,10 @@ use iie_framework::iie::{Prompt, PromptAblation, PromptSpace, Segment};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::bench::thread_cpu_s;
 use crate::iie::config::ImaginationConfig;
 use crate::iie::imagination::ImaginationModel;
+use crate::iie::rollout::{RolloutEngine, RolloutStart};
 
 /// Sizes of the benchmark.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,7 +46,8 @@ impl IieBenchCase {
     }
 }
 
-fn synthetic_segment(shape: EpisodeShape, steps: usize, rng: &mut ChaCha8Rng) -> Segment {
+/// A segment of uniform random observations and states with fixed actions, zero rewards.
+pub fn synthetic_segment(shape: EpisodeShape, steps: usize, rng: &mut ChaCha8Rng) -> Segment {
     let mut v = |n: usize| (0..n).map(|_| rng.random::<f32>()).collect::<Vec<f32>>();
     let avail = vec![true; shape.n_agents * shape.n_actions];
     let mut e = Episode::new(
@@ -73,7 +76,9 @@ fn synthetic_segment(shape: EpisodeShape, steps: usize, rng: &mut ChaCha8Rng) ->
 }
 
 /// Median wall-clock of a training step and of a rollout (with a prepended demonstration of
-/// half the length). Call `tch::set_num_threads(1)` first for the documented numbers.
+/// half the length), and CPU time per imagined step, for both rollout engines (`_libtorch`
+/// rows: the tch reference path). Call `tch::set_num_threads(1)` first for the documented
+/// numbers.
 pub fn bench_iie(case: IieBenchCase) -> Vec<BenchRow> {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let space = PromptSpace {
@@ -106,42 +111,200 @@ pub fn bench_iie(case: IieBenchCase) -> Vec<BenchRow> {
             t.elapsed().as_secs_f64()
         })
         .collect();
+    let tokens = (2 * case.shape.n_agents + 3) * case.steps;
     let demo = synthetic_segment(case.shape, case.steps / 2, &mut rng);
     let s = &segs[0].episode;
     let avail = vec![true; case.shape.n_agents * case.shape.n_actions];
-    let prompt = segs[0].prompt;
-    let rollout: Vec<f64> = (0..case.repeats)
+    let start = RolloutStart {
+        s0: s.state_at(0),
+        obs0: s.obs_at(0),
+        avail0: &avail,
+        prompt: &segs[0].prompt,
+        demo: Some(&demo),
+        reward_range: None,
+    };
+    let mut rows = vec![BenchRow::new(
+        "iie",
+        format!("{} B={} tokens={tokens}", case.name, case.batch),
+        "gpt_train_step",
+        median(train) * 1e3,
+        "ms",
+    )];
+    let rollout_case = format!("{} T={} demo={}", case.name, case.steps, case.steps / 2);
+    for (engine, suffix) in [
+        (RolloutEngine::Host, ""),
+        (RolloutEngine::Libtorch, "_libtorch"),
+    ] {
+        let (wall, cpu) = time_rollouts(&model, engine, start, case.repeats, &rng);
+        let per_step = |v: f64| v * 1e3 / case.steps as f64;
+        rows.push(BenchRow::new(
+            "iie",
+            &rollout_case,
+            &format!("imagination_rollout{suffix}"),
+            wall * 1e3,
+            "ms",
+        ));
+        rows.push(BenchRow::new(
+            "iie",
+            &rollout_case,
+            &format!("imagined_step_cpu{suffix}"),
+            per_step(cpu),
+            "ms",
+        ));
+    }
+    rows
+}
+
+/// Median wall seconds and mean CPU seconds of `repeats` rollouts (after one warm-up), each
+/// with the same random draws.
+fn time_rollouts(
+    model: &ImaginationModel,
+    engine: RolloutEngine,
+    start: RolloutStart<'_>,
+    repeats: usize,
+    rng: &ChaCha8Rng,
+) -> (f64, f64) {
+    let run = || model.imagine_using(engine, start, &mut rng.clone());
+    let _ = run();
+    let mut cpu = 0.0;
+    let mut wall: Vec<f64> = (0..repeats)
         .map(|_| {
+            let c0 = thread_cpu_s().unwrap_or(0.0);
             let t = Instant::now();
-            let r = model.imagine(
-                s.state_at(0),
-                s.obs_at(0),
-                &avail,
-                &prompt,
-                Some(&demo),
-                &mut rng,
-            );
-            debug_assert_eq!(r.episode.len(), case.steps);
+            let r = run();
+            debug_assert_eq!(r.episode.len(), start.prompt.timestep_to_go);
+            cpu += thread_cpu_s().unwrap_or(0.0) - c0;
             t.elapsed().as_secs_f64()
         })
         .collect();
-    let tokens = (2 * case.shape.n_agents + 3) * case.steps;
-    vec![
-        BenchRow::new(
-            "iie",
-            format!("{} B={} tokens={tokens}", case.name, case.batch),
-            "gpt_train_step",
-            median(train) * 1e3,
+    wall.sort_by(|a, b| a.total_cmp(b));
+    (wall[wall.len() / 2], cpu / repeats.max(1) as f64)
+}
+
+/// CPU milliseconds per call of the pieces of one imagined step (profiling aid; the context
+/// holds `context` tokens).
+pub fn rollout_op_profile(case: IieBenchCase, context: usize, reps: usize) -> Vec<BenchRow> {
+    use crate::iie::gpt::KvCache;
+    use crate::iie::host_rollout::HostSteps;
+    use tch::{Kind, Tensor};
+    let space = PromptSpace {
+        max_timestep: case.shape.max_len - 1,
+        return_low: 0.0,
+        return_high: 20.0,
+    };
+    let Ok(model) = ImaginationModel::new(
+        case.shape,
+        space,
+        PromptAblation::default(),
+        case.config,
+        tch::Device::Cpu,
+    ) else {
+        return Vec::new();
+    };
+    let d = case.config.embed as i64;
+    let mut rows = Vec::new();
+    let mut time = |label: &str, f: &mut dyn FnMut()| {
+        f();
+        let c0 = thread_cpu_s().unwrap_or(0.0);
+        for _ in 0..reps {
+            f();
+        }
+        let ms = (thread_cpu_s().unwrap_or(0.0) - c0) * 1e3 / reps as f64;
+        rows.push(BenchRow::new(
+            "iie_ops",
+            format!("ctx={context}"),
+            label,
+            ms,
             "ms",
-        ),
-        BenchRow::new(
-            "iie",
-            format!("{} T={} demo={}", case.name, case.steps, case.steps / 2),
-            "imagination_rollout",
-            median(rollout) * 1e3,
-            "ms",
-        ),
-    ]
+        ));
+    };
+    tch::no_grad(|| {
+        let ctx = Tensor::randn([1, context as i64, d], (Kind::Float, tch::Device::Cpu));
+        let tok = Tensor::randn([1, 1, d], (Kind::Float, tch::Device::Cpu));
+        let head = Tensor::randn(
+            [1, case.shape.n_agents as i64 + 2, d],
+            (Kind::Float, tch::Device::Cpu),
+        );
+        let fresh = || {
+            let mut c = KvCache::default();
+            let _ = model.gpt().forward_cached(&ctx, &mut c);
+            c
+        };
+        let mut cache = fresh();
+        time("gpt forward_cached 1 token", &mut || {
+            let _ = model.gpt().forward_cached(&tok, &mut cache);
+        });
+        let mut cache = fresh();
+        time("gpt forward_cached n+2 tokens", &mut || {
+            let _ = model.gpt().forward_cached(&head, &mut cache);
+        });
+        time("gpt prefill context", &mut || {
+            let _ = fresh();
+        });
+        if let (Some(mut host), Some(mut hc)) = (model.gpt().to_host(), fresh().to_host()) {
+            let x = vec![0.1f32; d as usize];
+            let mut out = vec![0f32; d as usize];
+            time("host gpt step 1 token", &mut || {
+                host.step(&x, &mut hc, &mut out)
+            });
+        }
+        let empty = KvCache::default();
+        time("host copies of the weights (once per rollout)", &mut || {
+            let _ = HostSteps::new(&model, &empty);
+        });
+        let (h, hd) = (case.config.heads as i64, d / case.config.heads as i64);
+        let k = Tensor::randn([1, h, context as i64, hd], (Kind::Float, tch::Device::Cpu));
+        let q = Tensor::randn([1, h, 1, hd], (Kind::Float, tch::Device::Cpu));
+        time("cat kv (one of 2 per layer)", &mut || {
+            let _ = Tensor::cat(&[&k, &q], 2);
+        });
+        time("sdpa 1 query (per layer)", &mut || {
+            let _ = Tensor::scaled_dot_product_attention::<Tensor>(
+                &q, &k, &k, None, 0.0, false, None, false,
+            );
+        });
+        let w = Tensor::randn([3 * d, d], (Kind::Float, tch::Device::Cpu));
+        time("linear 64->192 (per layer)", &mut || {
+            let _ = tok.linear::<Tensor>(&w, None);
+        });
+        time("layer_norm (2 per layer)", &mut || {
+            let _ = tok.layer_norm([d], None::<Tensor>, None::<Tensor>, 1e-5, false);
+        });
+        time("add (2 per layer)", &mut || {
+            let _ = &tok + &tok;
+        });
+        let s = Tensor::zeros(
+            [case.shape.state_dim as i64],
+            (Kind::Float, tch::Device::Cpu),
+        );
+        let o = Tensor::zeros(
+            [(case.shape.n_agents * case.shape.obs_dim) as i64],
+            (Kind::Float, tch::Device::Cpu),
+        );
+        let p = Tensor::zeros([3], (Kind::Float, tch::Device::Cpu));
+        time("head_tokens", &mut || {
+            let _ = model.head_tokens(&s, &o, &p, 3);
+        });
+        time("single_action_token", &mut || {
+            let _ = model.single_action_token(2, 1, 3);
+        });
+        time("single_reward_token", &mut || {
+            let _ = model.single_reward_token(0.5, 3);
+        });
+        let hv = tok.select(1, -1);
+        time("action_logits + copy out", &mut || {
+            let l = model.action_logits(&hv);
+            let mut out = vec![0f32; l.numel()];
+            l.copy_data(&mut out, l.numel());
+        });
+        time("next_state_of", &mut || {
+            let _ = model.next_state_of(&hv).reshape([-1]);
+        });
+        time("observe", &mut || {
+            let _ = model.observe(&s.reshape([1, -1]));
+        });
+    });
+    rows
 }
 
 #[cfg(test)]
@@ -163,7 +326,7 @@ mod tests {
             case.config.dropout = d;
         }
         let rows = bench_iie(case);
-        assert_eq!(rows.len(), 2);
+        assert_eq!(rows.len(), 5);
         assert!(rows.iter().all(|r| r.value.is_finite() && r.value > 0.0));
         print!("{}", iie_framework::bench::table(&rows));
     }

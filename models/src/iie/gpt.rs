@@ -4,6 +4,7 @@
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
+use crate::iie::host::{host_values, HostBlock, HostCache, HostGpt, HostNorm};
 use crate::iie::layers::{layer_norm, Linear};
 
 #[derive(Debug)]
@@ -36,6 +37,21 @@ impl KvCache {
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// The same keys and values on the host (feature-major), for [`HostGpt::step`].
+    pub fn to_host(&self) -> Option<HostCache> {
+        // [1, H, L, hd] -> [H, hd, L]: row h * hd + j holds feature j of head h
+        let rows = |t: &Tensor| host_values(&t.select(0, 0).transpose(1, 2));
+        let mut layers = Vec::with_capacity(self.layers.len());
+        for layer in &self.layers {
+            let (k, v) = layer.as_ref()?;
+            if k.size()[0] != 1 {
+                return None;
+            }
+            layers.push((rows(k)?, rows(v)?));
+        }
+        Some(HostCache::from_rows(layers, self.len() as usize))
     }
 }
 
@@ -99,6 +115,19 @@ impl Block {
     }
 }
 
+impl Block {
+    fn to_host(&self) -> Option<HostBlock> {
+        Some(HostBlock {
+            ln1: HostNorm::new(&self.ln1)?,
+            qkv: self.qkv.to_host()?,
+            proj: self.proj.to_host()?,
+            ln2: HostNorm::new(&self.ln2)?,
+            fc: self.fc.to_host()?,
+            out: self.out.to_host()?,
+        })
+    }
+}
+
 /// The transformer trunk: blocks, then a final LayerNorm.
 #[derive(Debug)]
 pub struct Gpt {
@@ -130,6 +159,23 @@ impl Gpt {
             h = b.forward(&h, None, train);
         }
         self.ln_f.forward(&h)
+    }
+
+    /// A host copy of the weights for one-token-at-a-time inference without libtorch ops.
+    pub fn to_host(&self) -> Option<HostGpt> {
+        let first = self.blocks.first()?;
+        let embed = first.proj.to_host()?.output();
+        let blocks = self
+            .blocks
+            .iter()
+            .map(Block::to_host)
+            .collect::<Option<_>>()?;
+        Some(HostGpt::new(
+            blocks,
+            HostNorm::new(&self.ln_f)?,
+            first.heads as usize,
+            embed,
+        ))
     }
 
     /// Appends `x` (`[B, l, D]`) to the cached context and returns its outputs (eval mode).
@@ -170,6 +216,39 @@ mod tests {
         let stepped = Tensor::cat(&outs, 1);
         let diff = f64::try_from((full - stepped).abs().max()).unwrap();
         assert!(diff < 1e-5, "{diff}");
+    }
+
+    #[test]
+    fn host_steps_match_the_whole_sequence_pass_from_a_prefilled_cache() {
+        tch::manual_seed(3);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let gpt = Gpt::new(&vs.root(), 3, 32, 4, (0.1, 0.1));
+        let x = Tensor::randn([1, 40, 32], (Kind::Float, Device::Cpu));
+        let full = tch::no_grad(|| gpt.forward(&x, false));
+        let mut cache = KvCache::default();
+        let prefix = tch::no_grad(|| gpt.forward_cached(&x.narrow(1, 0, 25), &mut cache));
+        let mut host_cache = cache.to_host().unwrap();
+        assert_eq!(host_cache.len(), 25);
+        let mut host = gpt.to_host().unwrap();
+        let xs = Vec::<f32>::try_from(&x.view([-1])).unwrap();
+        let want = Vec::<f32>::try_from(&full.view([-1])).unwrap();
+        let mut out = vec![0f32; 32];
+        for i in 25..40 {
+            host.step(&xs[i * 32..(i + 1) * 32], &mut host_cache, &mut out);
+            for (g, w) in out.iter().zip(&want[i * 32..(i + 1) * 32]) {
+                assert!((g - w).abs() < 1e-5, "token {i}: {g} vs {w}");
+            }
+        }
+        assert_eq!(host_cache.len(), 40);
+        // and from an empty cache, token by token from the start
+        let mut host_cache = KvCache::default().to_host().unwrap();
+        for i in 0..25 {
+            host.step(&xs[i * 32..(i + 1) * 32], &mut host_cache, &mut out);
+        }
+        let want = Vec::<f32>::try_from(&prefix.select(1, 24).view([-1])).unwrap();
+        for (g, w) in out.iter().zip(&want) {
+            assert!((g - w).abs() < 1e-5, "{g} vs {w}");
+        }
     }
 
     #[test]

@@ -11,6 +11,7 @@ use super::*;
 use crate::iie::config::{ActionChoice, PromptGeneratorConfig};
 use crate::iie::imaginer::Imaginer;
 use crate::iie::prompt_generator::PromptGenerator;
+use crate::iie::rollout::{RolloutEngine, RolloutStart};
 
 fn small() -> ImaginationConfig {
     ImaginationConfig {
@@ -275,4 +276,174 @@ fn explorer_with_the_imaginer_resets_the_reference_env_and_stitches() {
     let batch = EpisodeBatch::from_episodes(&refs);
     assert!(batch.imagined.iter().any(|&v| v > 0.5));
     assert!(stitched.iter().all(|s| s.len() <= 12 && s.imagined[0]));
+}
+
+fn start<'a>(
+    e: &'a PredatorPrey,
+    prompt: &'a Prompt,
+    demo: Option<&'a Segment>,
+) -> RolloutStart<'a> {
+    RolloutStart {
+        s0: e.state(),
+        obs0: e.obs(),
+        avail0: e.avail_actions(),
+        prompt,
+        demo,
+        reward_range: None,
+    }
+}
+
+fn assert_close(a: &[f32], b: &[f32], tol: f32, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}");
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!((x - y).abs() <= tol, "{what}[{i}]: {x} vs {y}");
+    }
+}
+
+/// A briefly trained model (so logits, rewards and states are not all near zero).
+fn trained(config: ImaginationConfig) -> (ImaginationModel, Vec<Segment>, PromptSpace) {
+    let (shape, space, segs) = segments(6, 11);
+    let refs: Vec<&Segment> = segs.iter().collect();
+    let mut m = model(shape, space, config);
+    for _ in 0..10 {
+        m.train_step(&refs);
+    }
+    (m, segs, space)
+}
+
+#[test]
+fn host_engine_gives_the_libtorch_rollout() {
+    use crate::iie::gpt::KvCache;
+    use crate::iie::host_rollout::HostSteps;
+    tch::set_num_threads(1);
+    tch::manual_seed(7);
+    for config in [
+        small(),
+        ImaginationConfig {
+            dropout: 0.0,
+            ..Default::default()
+        },
+    ] {
+        let (m, segs, _) = trained(config);
+        // the host engine really runs (no silent fallback to libtorch)
+        assert!(HostSteps::new(&m, &KvCache::default()).is_some());
+        let mut e = env();
+        e.reset(3).unwrap();
+        let prompt = Prompt {
+            timestep_to_go: 9,
+            return_to_go: 12,
+            influence: 6,
+        };
+        for (demo, range) in [(None, None), (Some(&segs[1]), Some((0.0, 0.5)))] {
+            let s = RolloutStart {
+                reward_range: range,
+                ..start(&e, &prompt, demo)
+            };
+            let host = m.imagine_using(RolloutEngine::Host, s, &mut ChaCha8Rng::seed_from_u64(5));
+            let reference = m.imagine_using(
+                RolloutEngine::Libtorch,
+                s,
+                &mut ChaCha8Rng::seed_from_u64(5),
+            );
+            let (h, r) = (&host.episode, &reference.episode);
+            assert_eq!(h.len(), 9);
+            // same sampled actions and masks (the same rng draws in the same order)
+            assert_eq!(h.actions, r.actions);
+            assert_eq!(h.avail, r.avail);
+            assert_close(&h.rewards, &r.rewards, 1e-4, "rewards");
+            assert_close(&h.state, &r.state, 1e-4, "states");
+            assert_close(&h.obs, &r.obs, 1e-4, "obs");
+            let flat = |p: &[[f32; 3]]| p.iter().flatten().copied().collect::<Vec<f32>>();
+            assert_close(
+                &flat(&host.prompts),
+                &flat(&reference.prompts),
+                1e-5,
+                "prompts",
+            );
+            // imagine() takes the host path
+            let default = m.imagine_within(
+                s.s0,
+                s.obs0,
+                s.avail0,
+                &prompt,
+                demo,
+                range,
+                &mut ChaCha8Rng::seed_from_u64(5),
+            );
+            assert_eq!(default, host);
+        }
+    }
+}
+
+/// Every step of a host rollout, re-read by the uncached whole-sequence forward over
+/// [demonstration, imagined steps]: the greedy actions, rewards and next states it produced
+/// are what the full pass predicts at each position.
+#[test]
+fn host_rollout_matches_the_uncached_full_sequence_forward() {
+    tch::set_num_threads(1);
+    tch::manual_seed(8);
+    let (m, segs, space) = trained(ImaginationConfig {
+        action_choice: ActionChoice::Greedy,
+        ..small()
+    });
+    let shape = m.shape;
+    let (n, na) = (shape.n_agents as i64, shape.n_actions);
+    let mut e = env();
+    e.reset(4).unwrap();
+    let prompt = Prompt {
+        timestep_to_go: 8,
+        return_to_go: 10,
+        influence: 7,
+    };
+    let demo = &segs[2];
+    let r = m.imagine_using(
+        RolloutEngine::Host,
+        start(&e, &prompt, Some(demo)),
+        &mut ChaCha8Rng::seed_from_u64(1),
+    );
+    let ep = &r.episode;
+    let imagined = Segment {
+        episode: ep.clone(),
+        prompt,
+        end_influence: 0.0,
+    };
+    let k = m.tokens_per_step();
+    let (head, tail) = tch::no_grad(|| {
+        let d = m.segment_tokens(demo).unwrap();
+        let x = m.segment_tokens(&imagined).unwrap();
+        let h = m.gpt().forward(&Tensor::cat(&[&d, &x], 1), false);
+        (d.size()[1], h)
+    });
+    assert_eq!(tail.size()[1], head + k * ep.len() as i64);
+    let row = |i: i64, f: &dyn Fn(&Tensor) -> Tensor| {
+        Vec::<f32>::try_from(&tch::no_grad(|| f(&tail.select(1, i))).reshape([-1])).unwrap()
+    };
+    for t in 0..ep.len() {
+        let base = head + k * t as i64;
+        for a in 0..n {
+            // the output at P_t (a = 0) or u^a predicts u^{a+1}
+            let logits = row(base + n + 1 + a, &|h| m.action_logits(h));
+            let w = shape.n_agents * na;
+            let mask = &ep.avail[t * w + a as usize * na..t * w + (a as usize + 1) * na];
+            let best = (0..na)
+                .filter(|&u| mask[u] > 0.5)
+                .max_by(|&x, &y| logits[x].total_cmp(&logits[y]))
+                .unwrap();
+            assert_eq!(
+                ep.actions_at(t)[a as usize] as usize,
+                best,
+                "step {t} agent {a}"
+            );
+        }
+        let reward = row(base + 2 * n + 1, &|h| m.reward_of(h))[0];
+        assert!(
+            (space.to_level_units(ep.rewards[t]) - reward).abs() < 1e-4,
+            "reward at {t}"
+        );
+        let next = row(base + 2 * n + 2, &|h| m.next_state_of(h));
+        assert_close(ep.state_at(t + 1), &next, 1e-4, &format!("state {}", t + 1));
+        let (obs, _) = tch::no_grad(|| m.observe(&Tensor::from_slice(&next).view([1, -1])));
+        let obs = Vec::<f32>::try_from(&obs.reshape([-1])).unwrap();
+        assert_close(ep.obs_at(t + 1), &obs, 1e-4, &format!("obs {}", t + 1));
+    }
 }

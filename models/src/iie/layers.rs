@@ -4,10 +4,14 @@
 use tch::nn::{self, Module};
 use tch::Tensor;
 
+use crate::iie::host::HostLinear;
+
 /// Optimiser group of decayed parameters.
 pub const DECAY: usize = 0;
 /// Optimiser group of parameters without weight decay.
 pub const NO_DECAY: usize = 1;
+/// Every LayerNorm's eps (torch's default); the host inference path (`iie::host`) uses it too.
+pub const LAYER_NORM_EPS: f64 = 1e-5;
 
 #[derive(Debug)]
 pub struct Linear {
@@ -39,6 +43,13 @@ impl Linear {
     }
 }
 
+impl Linear {
+    /// A host copy for the plain-Rust inference path.
+    pub(crate) fn to_host(&self) -> Option<HostLinear> {
+        HostLinear::new(&self.weight, Some(&self.bias))
+    }
+}
+
 impl Module for Linear {
     fn forward(&self, xs: &Tensor) -> Tensor {
         xs.linear(&self.weight, Some(&self.bias))
@@ -46,7 +57,11 @@ impl Module for Linear {
 }
 
 pub fn layer_norm(p: &nn::Path, dim: usize) -> nn::LayerNorm {
-    nn::layer_norm(p.set_group(NO_DECAY), vec![dim as i64], Default::default())
+    let config = nn::LayerNormConfig {
+        eps: LAYER_NORM_EPS,
+        ..Default::default()
+    };
+    nn::layer_norm(p.set_group(NO_DECAY), vec![dim as i64], config)
 }
 
 /// Linear followed by LayerNorm: how every modality is embedded.
