@@ -211,7 +211,7 @@ class Requests:
 
     def _fill(self, need):
         while len(self.pending) < need:
-            chunk = os.read(self.fd, max(need - len(self.pending), 1 << 16))
+            chunk = os.read(self.fd, max(need - len(self.pending), 4096))
             if not chunk:
                 raise EOFError
             self.pending += chunk
