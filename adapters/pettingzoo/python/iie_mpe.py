@@ -161,7 +161,11 @@ class MpeHook:
         for i, (entity, attr, _) in enumerate(self.slots):
             state = entity.state
             private = "_" + attr
-            if getattr(state, private, None) is not getattr(state, attr):
+            try:
+                direct = getattr(state, private, None) is getattr(state, attr)
+            except AssertionError:  # not set yet: no way to check, use the property
+                direct = False
+            if not direct:
                 private = attr
             scope[f"s{i}"] = state
             names.append(f"s{i}.{private}")
