@@ -286,14 +286,25 @@ fn attend(q: &[f32], kv: &KvRows<'_>, heads: usize, scores: &mut Vec<f32>, out: 
     scores.clear();
     scores.resize(heads * kv.len, 0.0);
     for (h, row) in scores.chunks_exact_mut(kv.len).enumerate() {
-        for f in h * hd..(h + 1) * hd {
+        let features = h * hd..(h + 1) * hd;
+        // four key rows per pass over the scores: fewer loads and stores of `row`
+        let mut f = features.start;
+        while f + 4 <= features.end {
+            let [q0, q1, q2, q3] = [0, 1, 2, 3].map(|i| q[f + i] * scale);
+            let [k0, k1, k2, k3] = [0, 1, 2, 3].map(|i| kv.key(f + i));
+            for ((((s, a), b), c), d) in row.iter_mut().zip(k0).zip(k1).zip(k2).zip(k3) {
+                *s += q0 * a + q1 * b + q2 * c + q3 * d;
+            }
+            f += 4;
+        }
+        for f in f..features.end {
             let qf = q[f] * scale;
             for (s, k) in row.iter_mut().zip(kv.key(f)) {
                 *s += qf * k;
             }
         }
         softmax(row);
-        for f in h * hd..(h + 1) * hd {
+        for f in features {
             out[f] = dot(row, kv.value(f));
         }
     }

@@ -2,7 +2,7 @@
 //! generate actions (agent by agent), the reward, the next state and, through the observation
 //! model, the next observations and masks, until the timestep-to-go reaches 0.
 //!
-//! The loop is written once over [`StepModel`]; two engines run it. `Host` (the default) does
+//! The loop is written once over `StepModel`; two engines run it. `Host` (the default) does
 //! the per-token maths in plain Rust on host copies of the weights (`iie::host_rollout`):
 //! one token at a time through a 64-dim GPT, libtorch's per-op overhead was most of a rollout.
 //! `Libtorch` is the original tch path, kept as the reference the tests compare against.
