@@ -181,7 +181,7 @@ fn time_rollouts(
     (wall[wall.len() / 2], cpu / repeats.max(1) as f64)
 }
 
-/// CPU milliseconds per call of the pieces of one imagined step (profiling aid; the context
+/// CPU microseconds per call of the pieces of one imagined step (profiling aid; the context
 /// holds `context` tokens).
 pub fn rollout_op_profile(case: IieBenchCase, context: usize, reps: usize) -> Vec<BenchRow> {
     use crate::iie::gpt::KvCache;
@@ -209,13 +209,13 @@ pub fn rollout_op_profile(case: IieBenchCase, context: usize, reps: usize) -> Ve
         for _ in 0..reps {
             f();
         }
-        let ms = (thread_cpu_s().unwrap_or(0.0) - c0) * 1e3 / reps as f64;
+        let us = (thread_cpu_s().unwrap_or(0.0) - c0) * 1e6 / reps as f64;
         rows.push(BenchRow::new(
             "iie_ops",
             format!("ctx={context}"),
             label,
-            ms,
-            "ms",
+            us,
+            "us",
         ));
     };
     tch::no_grad(|| {
