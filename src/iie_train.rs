@@ -107,6 +107,15 @@ pub struct IieConfig {
     /// far beyond the segment lengths it should imitate.
     pub prompt_train_batches: usize,
     pub prompt_batch_size: usize,
+    /// Share of the episode limit kept for exploring after `reset_to`: prompts ask for at
+    /// most `E_max - ceil(min_explore_fraction * E_max)` imagined steps. `reset_to` continues
+    /// the episode's clock (the stitched episode must fit the limit), so Algorithm 1's tilt
+    /// towards long T, left alone, starts episodes a few steps before the limit (52 of 60 on
+    /// 3m), with no time left to reach a reward. In SMAC the paper's reset restarts the
+    /// clock instead. 0 disables the cap (T is then bounded by the longest stored segment).
+    pub min_explore_fraction: f64,
+    /// Clamp imagined rewards to the range of rewards in the stored segments.
+    pub clamp_imagined_rewards: bool,
 }
 
 impl Default for IieConfig {
@@ -126,6 +135,8 @@ impl Default for IieConfig {
             train_batch_size: 8,
             prompt_train_batches: 1,
             prompt_batch_size: 32,
+            min_explore_fraction: 0.5,
+            clamp_imagined_rewards: true,
         }
     }
 }
@@ -162,6 +173,13 @@ impl IieConfig {
         }
         if self.prompt_batch_size == 0 {
             return Err(("prompt_batch_size", "must be at least 1".into()));
+        }
+        let f = self.min_explore_fraction;
+        if !(0.0..1.0).contains(&f) {
+            return Err((
+                "min_explore_fraction",
+                format!("{f} must be in [0, 1): the share of the episode limit left to explore"),
+            ));
         }
         let m = self.initialize.max_projection_rms;
         if !(m.is_finite() && m >= 0.0) {
@@ -279,8 +297,12 @@ impl IieState {
                     ImaginationModel::new(shape, space, ablation, config.imagination, device)?;
                 Ok((generator, model))
             })?;
+        let mut imaginer = Imaginer::new(generator, model, config.store_capacity);
+        let kept = (config.min_explore_fraction * space.max_timestep as f64).ceil() as usize;
+        imaginer.timestep_cap = space.max_timestep.saturating_sub(kept);
+        imaginer.clamp_rewards = config.clamp_imagined_rewards;
         Ok(Self {
-            imaginer: Imaginer::new(generator, model, config.store_capacity),
+            imaginer,
             explorer: IieExplorer::new(config.initialize),
             scale: InfluenceScale::new(config.influence_norm),
             layout: spec.state_layout.clone(),

@@ -33,6 +33,9 @@ initialize = { max_projection_rms = 10.0 }
 train_every = 2
 train_batches = 1
 train_batch_size = 4
+# With a 10-step limit the default (half the limit kept for exploring) leaves prefixes of at most
+# 5 steps, where this tiny GPT's imagined states mostly decode as already terminal.
+min_explore_fraction = 0.0
 
 [run]
 name = "iie_e2e"

@@ -21,7 +21,9 @@ pub use explorer::{
 pub use influence::{InfluenceNorm, InfluenceScale, INFLUENCE_LEVELS};
 pub use prompt::{Prompt, PromptAblation, PromptSpace, RETURN_LEVELS};
 pub use rollout::{segment_prompt_features, PromptCursor};
-pub use sampling::{sample_categorical, sample_prompt, tilt, KAPPA};
+pub use sampling::{
+    sample_categorical, sample_prompt, sample_prompt_below, tilt, tilt_below, KAPPA,
+};
 pub use schedule::AlphaSchedule;
 pub use segments::{
     build_segments, select_segment_ends, selection_probabilities, truncate_episode, Segment,

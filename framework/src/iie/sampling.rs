@@ -3,7 +3,8 @@
 //! Each categorical's log-probability is tilted towards high values,
 //! `log P*(v) = log p(v) + kappa * (v - low) / (high - low)`, with `low = 0` and `high` the
 //! largest class (10 for I, E_max for T, 20 for R), and sampled in the order I, then T given I,
-//! then R given (I, T).
+//! then R given (I, T). The timestep's `high` can be lowered (Algorithm 1's `T_max = E_t^M`,
+//! the longest segment in memory): classes above it are never drawn.
 
 use rand::Rng;
 
@@ -22,6 +23,18 @@ pub fn tilt(logits: &[f32], kappa: f32) -> Vec<f32> {
         .enumerate()
         .map(|(v, &l)| l - log_z + kappa * v as f32 / span)
         .collect()
+}
+
+/// [`tilt`] over the classes `0..=high` only: the tilt spans `0..=high` and classes above
+/// `high` get -inf, so a class the data never reached cannot win on the tilt alone.
+pub fn tilt_below(logits: &[f32], kappa: f32, high: usize) -> Vec<f32> {
+    if logits.is_empty() {
+        return Vec::new();
+    }
+    let high = high.min(logits.len() - 1);
+    let mut t = tilt(&logits[..=high], kappa);
+    t.resize(logits.len(), f32::NEG_INFINITY);
+    t
 }
 
 /// Samples a class from unnormalised log-probabilities (NaN and -inf entries are never drawn;
@@ -70,8 +83,35 @@ where
     FT: FnOnce(usize) -> Vec<f32>,
     FR: FnOnce(usize, usize) -> Vec<f32>,
 {
+    sample_prompt_below(
+        influence_logits,
+        timestep_logits,
+        return_logits,
+        kappa,
+        usize::MAX,
+        rng,
+    )
+}
+
+/// [`sample_prompt`] with T drawn from `0..=timestep_high` (see [`tilt_below`]).
+pub fn sample_prompt_below<R, FT, FR>(
+    influence_logits: &[f32],
+    timestep_logits: FT,
+    return_logits: FR,
+    kappa: f32,
+    timestep_high: usize,
+    rng: &mut R,
+) -> Prompt
+where
+    R: Rng + ?Sized,
+    FT: FnOnce(usize) -> Vec<f32>,
+    FR: FnOnce(usize, usize) -> Vec<f32>,
+{
     let influence = sample_categorical(&tilt(influence_logits, kappa), rng);
-    let timestep_to_go = sample_categorical(&tilt(&timestep_logits(influence), kappa), rng);
+    let timestep_to_go = sample_categorical(
+        &tilt_below(&timestep_logits(influence), kappa, timestep_high),
+        rng,
+    );
     let return_to_go =
         sample_categorical(&tilt(&return_logits(influence, timestep_to_go), kappa), rng);
     Prompt {
@@ -158,6 +198,46 @@ mod tests {
                 return_to_go: 16
             }
         );
+    }
+
+    #[test]
+    fn tilt_below_spans_the_allowed_classes_and_excludes_the_rest() {
+        let uniform = vec![0.0f32; 61];
+        let t = tilt_below(&uniform, KAPPA, 20);
+        assert_eq!(t.len(), 61);
+        assert!(t[21..].iter().all(|&x| x == f32::NEG_INFINITY));
+        // the full kappa spans 0..=20: class 20 is e^10 times likelier than class 0
+        assert!(((t[20] - t[0]) - KAPPA).abs() < 1e-5);
+        assert!(((t[10] - t[0]) - KAPPA / 2.0).abs() < 1e-5);
+        // a high beyond the classes is the plain tilt
+        assert_eq!(tilt_below(&uniform, KAPPA, 1000), tilt(&uniform, KAPPA));
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let draws: Vec<usize> = (0..2000)
+            .map(|_| sample_categorical(&tilt_below(&uniform, KAPPA, 20), &mut rng))
+            .collect();
+        assert!(draws.iter().all(|&v| v <= 20));
+        // untilted-by-the-cap sampling would put ~90% above 20 (the tilt's mass near 60)
+        let top = draws.iter().filter(|&&v| v >= 15).count() as f64 / 2000.0;
+        assert!(
+            top > 0.8,
+            "mass moves to the top of the allowed range: {top}"
+        );
+    }
+
+    #[test]
+    fn sample_prompt_below_never_draws_t_above_the_cap() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..300 {
+            let p = sample_prompt_below(
+                &[0.0; 11],
+                |_| vec![0.0; 61],
+                |_, _| vec![0.0; 21],
+                KAPPA,
+                12,
+                &mut rng,
+            );
+            assert!(p.timestep_to_go <= 12, "{p:?}");
+        }
     }
 
     #[test]

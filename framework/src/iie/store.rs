@@ -69,6 +69,27 @@ impl DemoStore {
             })
             .map(|(_, s)| s)
     }
+
+    /// The longest stored segment's timestep-to-go: Algorithm 1's `T_max = E_t^M` (`None`
+    /// when empty).
+    pub fn longest_timestep(&self) -> Option<usize> {
+        self.segments.iter().map(|s| s.prompt.timestep_to_go).max()
+    }
+
+    /// `(lowest, highest)` per-step reward in the stored segments (`None` when empty): the
+    /// range imagined rewards are held to, since the reward head's regression noise would
+    /// otherwise put rewards into replay that the env never gives (negative ones on a sparse
+    /// map).
+    pub fn reward_range(&self) -> Option<(f32, f32)> {
+        self.segments
+            .iter()
+            .flat_map(|s| s.episode.rewards.iter().copied())
+            .filter(|r| r.is_finite())
+            .fold(None, |acc, r| match acc {
+                None => Some((r, r)),
+                Some((lo, hi)) => Some((lo.min(r), hi.max(r))),
+            })
+    }
 }
 
 #[cfg(test)]
@@ -77,6 +98,10 @@ mod tests {
     use crate::episode::{Episode, EpisodeShape};
 
     fn segment(t: usize, r: usize, i: usize) -> Segment {
+        segment_with_reward(t, r, i, 0.0)
+    }
+
+    fn segment_with_reward(t: usize, r: usize, i: usize, reward: f32) -> Segment {
         let shape = EpisodeShape {
             n_agents: 1,
             obs_dim: 1,
@@ -85,7 +110,7 @@ mod tests {
             max_len: 50,
         };
         let mut e = Episode::new(shape, &[0.0], &[0.0], &[true]);
-        e.push(&[0], 0.0, false, false, &[1.0], &[t as f32], &[true]);
+        e.push(&[0], reward, false, false, &[1.0], &[t as f32], &[true]);
         Segment {
             episode: e,
             prompt: Prompt {
@@ -175,5 +200,20 @@ mod tests {
                 .timestep_to_go,
             6
         );
+    }
+
+    #[test]
+    fn longest_timestep_and_reward_range_follow_the_stored_segments() {
+        let mut store = DemoStore::new(2);
+        assert_eq!(store.longest_timestep(), None);
+        assert_eq!(store.reward_range(), None);
+        store.insert(segment_with_reward(30, 0, 0, -1.5));
+        store.insert(segment_with_reward(12, 0, 0, 4.0));
+        assert_eq!(store.longest_timestep(), Some(30));
+        assert_eq!(store.reward_range(), Some((-1.5, 4.0)));
+        // the 30-step segment (and its -1.5) is evicted: the bounds are of memory, not history
+        store.insert(segment_with_reward(7, 0, 0, 0.5));
+        assert_eq!(store.longest_timestep(), Some(12));
+        assert_eq!(store.reward_range(), Some((0.5, 4.0)));
     }
 }

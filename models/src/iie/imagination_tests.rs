@@ -278,6 +278,51 @@ fn explorer_with_the_imaginer_resets_the_reference_env_and_stitches() {
     assert!(stitched.iter().all(|s| s.len() <= 12 && s.imagined[0]));
 }
 
+#[test]
+fn imagined_prefixes_stay_within_the_timestep_cap_and_the_stored_reward_range() {
+    use iie_framework::iie::Imagine;
+    tch::set_num_threads(1);
+    tch::manual_seed(6);
+    let (shape, space, segs) = segments(16, 7);
+    let generator =
+        PromptGenerator::new(shape.state_dim, space, Default::default(), tch::Device::Cpu).unwrap();
+    let mut imaginer = Imaginer::new(generator, model(shape, space, small()), 64);
+    imaginer.ingest(&segs);
+    let longest = imaginer.store.longest_timestep().unwrap();
+    let (lo, hi) = imaginer.store.reward_range().unwrap();
+    assert!(
+        longest > 3,
+        "the fixture has segments longer than the cap ({longest})"
+    );
+    // Untrained, the generator is near uniform and the tilt would draw T near E_max.
+    assert_eq!(imaginer.timestep_high(), longest);
+    imaginer.timestep_cap = 3;
+    assert_eq!(imaginer.timestep_high(), 3);
+    let mut e = env();
+    e.reset(0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let mut lens = Vec::new();
+    for _ in 0..20 {
+        let prefix = imaginer
+            .imagine(e.state(), e.obs(), e.avail_actions(), &mut rng)
+            .unwrap();
+        lens.push(prefix.len());
+        assert!(
+            prefix
+                .rewards
+                .iter()
+                .all(|&r| r >= lo - 1e-5 && r <= hi + 1e-5),
+            "imagined rewards {:?} outside the stored range [{lo}, {hi}]",
+            prefix.rewards
+        );
+    }
+    assert!(lens.iter().all(|&l| l <= 3), "prefix lengths {lens:?}");
+    assert!(
+        lens.contains(&3),
+        "the tilt still reaches the cap: {lens:?}"
+    );
+}
+
 fn start<'a>(
     e: &'a PredatorPrey,
     prompt: &'a Prompt,

@@ -19,6 +19,12 @@ pub struct Imaginer {
     pub last_prompt: Option<Prompt>,
     /// Wall-clock seconds spent in [`Imagine::imagine`] (for profiling).
     pub imagine_secs: f64,
+    /// The largest timestep-to-go a prompt may ask for, whatever the store holds: keeps
+    /// time to explore after `reset_to`, which continues the episode's clock (see
+    /// `IieConfig::min_explore_fraction`).
+    pub timestep_cap: usize,
+    /// Hold imagined rewards to the range the stored segments saw.
+    pub clamp_rewards: bool,
 }
 
 impl Imaginer {
@@ -29,7 +35,19 @@ impl Imaginer {
             store: DemoStore::new(store_capacity),
             last_prompt: None,
             imagine_secs: 0.0,
+            timestep_cap: usize::MAX,
+            clamp_rewards: true,
         }
+    }
+
+    /// Algorithm 1's `T_max`: the longest segment in memory (`E_t^M`), at most
+    /// `timestep_cap`. With the kappa tilt spanning `0..=E_max` instead, an undertrained
+    /// generator drew T near E_max, past every real segment.
+    pub fn timestep_high(&self) -> usize {
+        self.store
+            .longest_timestep()
+            .unwrap_or(usize::MAX)
+            .min(self.timestep_cap)
     }
 
     /// Stores segments as demonstrations.
@@ -144,7 +162,7 @@ impl Imagine for Imaginer {
         rng: &mut dyn RngCore,
     ) -> Result<Episode> {
         let started = std::time::Instant::now();
-        let prompt = self.generator.sample(s0, rng);
+        let prompt = self.generator.sample_below(s0, self.timestep_high(), rng);
         self.last_prompt = Some(prompt);
         let ablation = self.model.ablation;
         let demo = if ablation.demonstration {
@@ -152,9 +170,14 @@ impl Imagine for Imaginer {
         } else {
             None
         };
+        let reward_range = if self.clamp_rewards {
+            self.store.reward_range()
+        } else {
+            None
+        };
         let episode = self
             .model
-            .imagine(s0, obs0, avail0, &prompt, demo, rng)
+            .imagine_within(s0, obs0, avail0, &prompt, demo, reward_range, rng)
             .episode;
         self.imagine_secs += started.elapsed().as_secs_f64();
         Ok(episode)

@@ -3,7 +3,7 @@
 //! conditions fed as one-hots. Trained by cross-entropy on segment prompts (teacher forcing).
 
 use iie_framework::iie::{
-    sample_prompt, Prompt, PromptSpace, Segment, INFLUENCE_LEVELS, RETURN_LEVELS,
+    sample_prompt_below, Prompt, PromptSpace, Segment, INFLUENCE_LEVELS, RETURN_LEVELS,
 };
 use rand::RngCore;
 use std::path::Path;
@@ -176,6 +176,12 @@ impl PromptGenerator {
     /// Algorithm 1 on one initial state: I, then T given I, then R given (I, T), each tilted by
     /// kappa.
     pub fn sample(&self, s0: &[f32], rng: &mut dyn RngCore) -> Prompt {
+        self.sample_below(s0, self.space.max_timestep, rng)
+    }
+
+    /// [`sample`](Self::sample) with T drawn from `0..=timestep_high` only (Algorithm 1's
+    /// `T_max`; the tilt spans that range).
+    pub fn sample_below(&self, s0: &[f32], timestep_high: usize, rng: &mut dyn RngCore) -> Prompt {
         tch::no_grad(|| {
             let dev = self.device();
             let s = Tensor::from_slice(s0).to_device(dev).view([1, -1]);
@@ -188,7 +194,7 @@ impl PromptGenerator {
                     .to_kind(Kind::Float)
             };
             let nt = self.space.timestep_classes();
-            sample_prompt(
+            sample_prompt_below(
                 &i_logits,
                 |i| {
                     let x = Tensor::cat(&[&h, &onehot(i, INFLUENCE_LEVELS)], -1);
@@ -199,6 +205,7 @@ impl PromptGenerator {
                     Self::row(&self.return_head.forward(&x))
                 },
                 self.config.kappa,
+                timestep_high,
                 rng,
             )
         })
