@@ -38,6 +38,9 @@ enum Command {
         run_dir: PathBuf,
         #[arg(long)]
         quiet: bool,
+        /// Extend the run's budget to this many env steps (recorded in its recipe.toml).
+        #[arg(long)]
+        t_max: Option<u64>,
     },
     /// Play greedy episodes with a run's latest checkpoint.
     Eval {
@@ -94,8 +97,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             })?;
             println!("{}", dir.display());
         }
-        Command::Resume { run_dir, quiet } => {
-            let trainer = Trainer::resume(&run_dir)
+        Command::Resume {
+            run_dir,
+            quiet,
+            t_max,
+        } => {
+            let trainer = Trainer::resume_with(&run_dir, t_max)
                 .with_context(|| format!("resuming {}", run_dir.display()))?;
             eprintln!(
                 "resuming {} at t_env {}",

@@ -182,7 +182,16 @@ impl Trainer {
 
     /// Reopens `dir` at its latest checkpoint.
     pub fn resume(dir: &Path) -> Result<Self> {
-        let (recipe, _) = Recipe::load(&dir.join("recipe.toml"), &[])?;
+        Self::resume_with(dir, None)
+    }
+
+    /// [`resume`](Self::resume), optionally with a new budget: `run.t_max` becomes `t_max`
+    /// (it must exceed the checkpoint's step count), and the run's `recipe.toml` records it
+    /// once the checkpoint has loaded, so a finished run can be extended in place.
+    pub fn resume_with(dir: &Path, t_max: Option<u64>) -> Result<Self> {
+        let path = dir.join("recipe.toml");
+        let overrides: Vec<String> = t_max.iter().map(|n| format!("run.t_max={n}")).collect();
+        let (recipe, resolved) = Recipe::load(&path, &overrides)?;
         let ckpt = checkpoint::latest(dir)?.ok_or_else(|| {
             IieError::Run(format!("{}: no checkpoint to resume from", dir.display()))
         })?;
@@ -191,6 +200,22 @@ impl Trainer {
         checkpoint::restore(&ckpt, &mut t.learner, &mut t.buffer, t.iie.as_mut())?;
         t.learner.counters = state.learner;
         t.learner.policy.rng = state.policy_rng.clone();
+        if let Some(n) = t_max {
+            if n <= state.t_env {
+                return Err(IieError::Run(format!(
+                    "{}: --t-max {n} must exceed the checkpoint's t_env {}",
+                    dir.display(),
+                    state.t_env
+                )));
+            }
+            let tmp = dir.join("recipe.toml.tmp");
+            std::fs::write(&tmp, &resolved)
+                .and_then(|()| std::fs::rename(&tmp, &path))
+                .map_err(|source| IieError::Io {
+                    path: path.display().to_string(),
+                    source,
+                })?;
+        }
         t.state = state;
         Ok(t)
     }

@@ -118,6 +118,48 @@ fn resumed_run_matches_an_uninterrupted_one() {
     assert_eq!(a, b, "resumed metrics differ from the uninterrupted run");
 }
 
+#[test]
+fn a_finished_run_extends_to_a_larger_t_max() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = trainer(tmp.path(), &["run.t_max=1200"])
+        .run(&quiet(None))
+        .expect("short run");
+    let rows_before = seeded_metrics(&dir).len();
+    let recipe_before = std::fs::read_to_string(dir.join("recipe.toml")).expect("recipe");
+    // A budget the run has already reached is refused, and the recipe is left as it was.
+    let err = Trainer::resume_with(&dir, Some(1000))
+        .err()
+        .expect("t_max below t_env is refused")
+        .to_string();
+    assert!(
+        err.contains("--t-max 1000") && err.contains("t_env"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("recipe.toml")).expect("recipe"),
+        recipe_before
+    );
+    // Plain resume of a finished run has nothing to do.
+    let again = Trainer::resume(&dir).expect("resume");
+    assert!(again.state.t_env >= 1200);
+    let extended = Trainer::resume_with(&dir, Some(2400)).expect("extend");
+    assert_eq!(extended.recipe.run.t_max, 2400);
+    extended.run(&quiet(None)).expect("extended run");
+    let (recipe, _) = Recipe::load(&dir.join("recipe.toml"), &[]).expect("recipe reloads");
+    assert_eq!(recipe.run.t_max, 2400, "the new budget is recorded");
+    let (header, rows) = read_csv(&dir.join("metrics.csv")).expect("csv");
+    let t = header
+        .iter()
+        .position(|h| h == "t_env")
+        .expect("t_env column");
+    assert!(rows.len() > rows_before, "the extension logs new rows");
+    assert!(rows.last().expect("a row")[t] >= 2400.0);
+    assert!(
+        rows.windows(2).all(|w| w[0][t] <= w[1][t]),
+        "t_env keeps increasing across the extension"
+    );
+}
+
 /// The shipped predator-prey IIE recipe, shrunk: imagination starts at 200 steps, the GPT trains
 /// every other s0 episode, checkpoints every 400 steps.
 fn iie_trainer(runs: &Path) -> Trainer {
