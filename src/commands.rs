@@ -180,8 +180,15 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             .map_err(|e| IieError::Run(format!("bench pettingzoo: {e}"))),
         "mujoco" => iie_mujoco::bench::bench_rows(quick)
             .map_err(|e| IieError::Run(format!("bench mujoco: {e}"))),
+        "iie" => {
+            let mut case = iie_models::iie::bench::IieBenchCase::three_m();
+            if quick {
+                case.repeats = 1;
+            }
+            Ok(iie_models::iie::bench::bench_iie(case))
+        }
         other => Err(IieError::Run(format!(
-            "unknown bench `{other}`; valid: qmix, combat, particles, pettingzoo, mujoco"
+            "unknown bench `{other}`; valid: qmix, iie, combat, particles, pettingzoo, mujoco"
         ))),
     }
 }

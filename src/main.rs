@@ -73,7 +73,8 @@ enum Command {
     },
     /// Run the adapter conformance suite on a recipe's env.
     Conformance { recipe: PathBuf },
-    /// Benchmarks: `qmix` (learner update and action selection), `combat` (simulator).
+    /// Benchmarks: `qmix` (learner update and action selection), `iie` (imagination model
+    /// training and rollouts, 3m-sized), `combat`, `particles`, `pettingzoo`, `mujoco`.
     Bench {
         what: String,
         /// One JSON object per line.

@@ -128,8 +128,7 @@ fn a_finished_run_extends_to_a_larger_t_max() {
     let recipe_before = std::fs::read_to_string(dir.join("recipe.toml")).expect("recipe");
     // A budget the run has already reached is refused, and the recipe is left as it was.
     let err = Trainer::resume_with(&dir, Some(1000))
-        .err()
-        .expect("t_max below t_env is refused")
+        .expect_err("t_max below t_env is refused")
         .to_string();
     assert!(
         err.contains("--t-max 1000") && err.contains("t_env"),
