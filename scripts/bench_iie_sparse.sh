@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
-# IIE against QMIX on the sparse combat maps (seed 0 of each pair; the result bar asks for 3 seeds
-# per map, pass SEEDS="0 1 2"). Writes each run's metrics.csv + recipe.toml under
-# results/iie_vs_qmix/runs/<recipe name>/seed<s>/ and plots next to them.
+# IIE against QMIX on the sparse combat maps, seeds 0 1 2 (SEEDS="0" for one). Writes each run's
+# metrics.csv + recipe.toml under results/iie_vs_qmix/runs/<recipe name>/seed<s>/ and plots next
+# to them (mean and min-max band over seeds, up to the shortest run).
 #
 # Usage: scripts/bench_iie_sparse.sh [t_max]   (default: each recipe's own t_max)
-# Cost on the 2-core build machine: QMIX ~15-25 min per run; IIE several times that once
-# imagination starts (results/iie_sparse/WALLCLOCK.md). Runs two trainings at a time.
+# MAPS="3m" for one map. Cost on the 2-core build machine (results/iie_vs_qmix/NOTE.md): QMIX
+# 3m 500k ~30 min; IIE 3m 500k ~40 min while it loses, and much slower per env step once it
+# wins (short real parts after each imagined prefix: ~1k env steps / min). Runs two trainings
+# at a time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=results/iie_vs_qmix
-SEEDS=${SEEDS:-0}
+SEEDS=${SEEDS:-0 1 2}
+MAPS=${MAPS:-3m 2m_vs_1z}
 sets=()
 [ -n "${1:-}" ] && sets=(--set "run.t_max=$1")
 cargo build --release --bin iie
@@ -27,13 +30,13 @@ run() {
 }
 mkdir -p "$OUT"
 for seed in $SEEDS; do
-  for map in 3m 2m_vs_1z; do
+  for map in $MAPS; do
     run "recipes/combat_${map}_sparse_qmix.toml" "$seed" &
     run "recipes/combat_${map}_sparse_iie.toml" "$seed" &
     wait
   done
 done
-for map in 3m 2m_vs_1z; do
+for map in $MAPS; do
   "$IIE" plot "$OUT/runs/${map}_sparse_qmix" "$OUT/runs/${map}_sparse_iie" \
     -o "$OUT/${map}_sparse_test_win_rate.png"
 done
