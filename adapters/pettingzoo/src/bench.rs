@@ -42,16 +42,35 @@ impl Sample {
     }
 }
 
-/// Rows for simple_spread (N = 3): bridge and plain-loop steps/s, `overhead_us` (bridge
-/// per-step wall time minus the plain loop's; target at most 50 us), `overhead_cpu_us`, and
-/// the bare pipe round trip.
+/// Rows for simple_spread (N = 3), with each request's hand-offs on one CPU (the default,
+/// `colocate = true`; case `simple_spread_v3/N3`) and left to the scheduler
+/// (`colocate = false`; case `simple_spread_v3/N3/not_colocated`): bridge and plain-loop steps/s, `overhead_us` (bridge per-step wall time
+/// minus the plain loop's; target at most 50 us), `overhead_cpu_us`, and the bare pipe round
+/// trip.
 pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, PettingZooError> {
-    let config = PettingZooConfig::new("mpe2.simple_spread_v3").kwarg("N", 3);
-    let case = "simple_spread_v3/N3";
+    let colocated = PettingZooConfig::new("mpe2.simple_spread_v3").kwarg("N", 3);
+    let scheduled = PettingZooConfig {
+        colocate: false,
+        ..colocated.clone()
+    };
+    let mut rows = case_rows(&colocated, "simple_spread_v3/N3", quick)?;
+    rows.extend(case_rows(
+        &scheduled,
+        "simple_spread_v3/N3/not_colocated",
+        quick,
+    )?);
+    Ok(rows)
+}
+
+fn case_rows(
+    config: &PettingZooConfig,
+    case: &str,
+    quick: bool,
+) -> Result<Vec<BenchRow>, PettingZooError> {
     // Many short interleaved rounds, keeping each path's fastest: on a shared machine the
     // minimum is the figure least disturbed by other processes.
     let (rounds, per_round): (u32, u32) = if quick { (10, 100) } else { (40, 250) };
-    let mut env = PettingZooEnv::new(&config)?;
+    let mut env = PettingZooEnv::new(config)?;
     // Warm both paths (imports, numpy caches) before timing.
     bridge_loop(&mut env, 100)?;
     env.plain_python_loop(100, 1)?;

@@ -17,6 +17,7 @@ use crate::error::PettingZooError;
 /// kwargs = { N = 3, max_cycles = 25 } # keyword arguments for the constructor
 /// # python = ".venv/bin/python"       # default: IIE_PYTHON, else the nearest .venv/bin/python
 /// # timeout_s = 30.0                  # per request, including the first import
+/// # colocate = true                   # run each step's hand-offs on one CPU
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -32,6 +33,13 @@ pub struct PettingZooConfig {
     /// Seconds the worker may take to answer any one request.
     #[serde(default = "default_timeout")]
     pub timeout_s: f64,
+    /// Run each request with the worker and the waiting thread on one CPU, the one the
+    /// thread is on: the two never compute at once, and a wake-up on another CPU costs tens
+    /// of microseconds per hand-off on virtual machines (`iie bench pettingzoo` measures
+    /// both ways). The worker is pinned and follows the thread; the thread is held only while
+    /// it waits.
+    #[serde(default = "default_colocate")]
+    pub colocate: bool,
     /// Episode length, for envs without `max_cycles`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub episode_limit: Option<usize>,
@@ -50,6 +58,10 @@ fn default_timeout() -> f64 {
     30.0
 }
 
+fn default_colocate() -> bool {
+    true
+}
+
 impl PettingZooConfig {
     /// A config for `env` with default everything else.
     pub fn new(env: impl Into<String>) -> Self {
@@ -58,6 +70,7 @@ impl PettingZooConfig {
             kwargs: serde_json::Map::new(),
             python: None,
             timeout_s: default_timeout(),
+            colocate: default_colocate(),
             episode_limit: None,
             return_bounds: None,
             sys_path: Vec::new(),

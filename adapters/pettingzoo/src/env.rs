@@ -100,6 +100,9 @@ impl PettingZooEnv {
         let script = config.resolve_worker()?;
         let mut worker =
             Worker::spawn(&python, &script, Duration::from_secs_f64(config.timeout_s))?;
+        if config.colocate {
+            worker.colocate();
+        }
         let init = serde_json::json!({
             "env": config.env,
             "kwargs": config.kwargs,
@@ -205,6 +208,11 @@ impl PettingZooEnv {
     /// The worker's process id.
     pub fn worker_pid(&self) -> u32 {
         self.worker.pid()
+    }
+
+    /// The CPU the worker is pinned to (`colocate`), if the kernel allowed it.
+    pub fn worker_cpu(&self) -> Option<usize> {
+        self.worker.pinned_cpu()
     }
 
     /// Whether a fault stopped (and reaped) the worker.

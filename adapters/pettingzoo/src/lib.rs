@@ -13,6 +13,7 @@
 //! [`ResettableMultiAgentEnv`]: iie_framework::env::ResettableMultiAgentEnv
 
 pub mod bench;
+mod colocate;
 pub mod config;
 pub mod env;
 pub mod error;

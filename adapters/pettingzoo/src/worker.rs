@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use rustix::event::{poll, PollFd, PollFlags, Timespec};
 use serde::Deserialize;
 
+use crate::colocate::Colocation;
 use crate::error::PettingZooError;
 use crate::protocol::{self, tag};
 
@@ -31,6 +32,8 @@ pub struct Worker {
     stderr_tail: Arc<Mutex<VecDeque<u8>>>,
     stderr_thread: Option<JoinHandle<()>>,
     timeout: Duration,
+    /// Set when requests run on one CPU (`colocate`).
+    colocation: Option<Colocation>,
     /// Set once a fatal fault stopped the worker.
     stopped: Option<String>,
     /// The outgoing frame, reused.
@@ -98,6 +101,7 @@ impl Worker {
             stderr_tail,
             stderr_thread: Some(stderr_thread),
             timeout,
+            colocation: None,
             stopped: None,
             tx: Vec::with_capacity(256),
             inbuf: vec![0; 64 * 1024],
@@ -105,6 +109,18 @@ impl Worker {
             in_hi: 0,
             frame: 0..0,
         })
+    }
+
+    /// Runs each request with the worker and this thread on one CPU (see [`Colocation`]);
+    /// returns whether the kernel allowed it.
+    pub fn colocate(&mut self) -> bool {
+        self.colocation = Colocation::new(self.child.id());
+        self.colocation.is_some()
+    }
+
+    /// The CPU the worker is pinned to while colocated.
+    pub fn pinned_cpu(&self) -> Option<usize> {
+        self.colocation.as_ref().and_then(Colocation::worker_cpu)
     }
 
     /// The child's process id (tests use it to check the child was reaped).
@@ -126,7 +142,14 @@ impl Worker {
             });
         }
         protocol::finish(&mut self.tx);
-        if let Err(e) = self.send_and_receive(op) {
+        if let Some(c) = &mut self.colocation {
+            c.hold();
+        }
+        let exchanged = self.send_and_receive(op);
+        if let Some(c) = &self.colocation {
+            c.release();
+        }
+        if let Err(e) = exchanged {
             return Err(self.stop(e));
         }
         let frame = self.frame.clone();

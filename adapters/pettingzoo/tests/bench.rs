@@ -7,24 +7,26 @@
 fn bench_rows_have_the_documented_metrics() {
     let rows = iie_pettingzoo::bench_rows(true).unwrap();
     let metrics: Vec<&str> = rows.iter().map(|r| r.metric.as_str()).collect();
-    assert_eq!(
-        metrics,
-        [
-            "bridge_steps_per_s",
-            "plain_python_steps_per_s",
-            "overhead_us",
-            "overhead_cpu_us",
-            "round_trip_us"
-        ]
-    );
-    for r in &rows {
-        assert_eq!(
-            (r.bench.as_str(), r.case.as_str()),
-            ("pettingzoo", "simple_spread_v3/N3")
-        );
+    let per_case = [
+        "bridge_steps_per_s",
+        "plain_python_steps_per_s",
+        "overhead_us",
+        "overhead_cpu_us",
+        "round_trip_us",
+    ];
+    assert_eq!(metrics, [per_case, per_case].concat());
+    for (i, r) in rows.iter().enumerate() {
+        let case = if i < 5 {
+            "simple_spread_v3/N3"
+        } else {
+            "simple_spread_v3/N3/not_colocated"
+        };
+        assert_eq!((r.bench.as_str(), r.case.as_str()), ("pettingzoo", case));
         assert!(r.value.is_finite(), "{r:?}");
     }
-    assert!(rows[0].value > 0.0 && rows[1].value > 0.0 && rows[4].value > 0.0);
+    for case in rows.chunks(5) {
+        assert!(case[0].value > 0.0 && case[1].value > 0.0 && case[4].value > 0.0);
+    }
     let json = rows[2].to_json();
     assert!(
         json.contains(r#""metric":"overhead_us""#) && json.contains(r#""unit":"us""#),

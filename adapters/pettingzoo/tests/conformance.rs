@@ -181,3 +181,37 @@ print(json.dumps({"obs": out, "rewards": rewards}))
         );
     }
 }
+
+/// The CPUs a process (or, with `None`, this thread) may run on, from /proc
+/// (`Cpus_allowed_list`, e.g. "0-1" or "1").
+fn allowed_cpus(pid: Option<u32>) -> String {
+    let path = pid.map_or("/proc/thread-self/status".into(), |p| {
+        format!("/proc/{p}/status")
+    });
+    let status = std::fs::read_to_string(path).unwrap();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .unwrap()
+        .trim()
+        .to_string()
+}
+
+#[test]
+fn the_worker_is_pinned_to_the_callers_cpu_unless_the_recipe_says_not_to() {
+    let before = allowed_cpus(None);
+    let mut pinned = PettingZooEnv::new(&common::simple_spread()).unwrap();
+    pinned.reset(0).unwrap();
+    let cpu = pinned.worker_cpu().expect("pinning is allowed here");
+    assert_eq!(allowed_cpus(Some(pinned.worker_pid())), cpu.to_string());
+    // the caller is held on that CPU only while it waits
+    assert_eq!(allowed_cpus(None), before);
+
+    let config = PettingZooConfig {
+        colocate: false,
+        ..common::simple_spread()
+    };
+    let free = PettingZooEnv::new(&config).unwrap();
+    assert_eq!(free.worker_cpu(), None);
+    assert_eq!(allowed_cpus(Some(free.worker_pid())), allowed_cpus(None));
+}
