@@ -54,6 +54,7 @@ impl HostLinear {
         self.bias.len()
     }
 
+    #[inline(always)]
     pub fn apply(&self, x: &[f32], y: &mut [f32]) {
         debug_assert_eq!(x.len(), self.input);
         for ((row, b), out) in self.weight.chunks_exact(self.input).zip(&self.bias).zip(y) {
@@ -99,6 +100,7 @@ impl HostNorm {
         })
     }
 
+    #[inline(always)]
     pub fn apply(&self, x: &[f32], y: &mut [f32]) {
         layer_norm(x, &self.weight, &self.bias, LAYER_NORM_EPS as f32, y);
     }
@@ -211,7 +213,32 @@ impl HostGpt {
 
     /// Appends the token `x` (`[D]`) to `cache` and writes its output (after the final
     /// LayerNorm) into `out`.
+    ///
+    /// On x86-64 CPUs with AVX2 the same code runs compiled for 256-bit vectors (every kernel
+    /// is inlined into [`Self::step_avx2`]); without FMA contraction the sums are formed in
+    /// the same order, so both paths give the same bits (tested below).
     pub fn step(&mut self, x: &[f32], cache: &mut HostCache, out: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked on the line above.
+            #[allow(unsafe_code)]
+            unsafe {
+                self.step_avx2(x, cache, out)
+            };
+            return;
+        }
+        self.step_portable(x, cache, out);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn step_avx2(&mut self, x: &[f32], cache: &mut HostCache, out: &mut [f32]) {
+        self.step_portable(x, cache, out);
+    }
+
+    /// [`Self::step`] for the baseline target (SSE2 on x86-64).
+    #[inline(always)]
+    pub(crate) fn step_portable(&mut self, x: &[f32], cache: &mut HostCache, out: &mut [f32]) {
         let d = self.embed;
         cache.make_room(self.blocks.len(), d);
         let (pos, cap) = (cache.len, cache.cap);
@@ -269,10 +296,12 @@ struct KvRows<'a> {
 }
 
 impl KvRows<'_> {
+    #[inline(always)]
     fn key(&self, f: usize) -> &[f32] {
         &self.keys[f * self.cap..f * self.cap + self.len]
     }
 
+    #[inline(always)]
     fn value(&self, f: usize) -> &[f32] {
         &self.values[f * self.cap..f * self.cap + self.len]
     }
@@ -280,6 +309,7 @@ impl KvRows<'_> {
 
 /// One query against every cached key: per head `softmax(q k^T / sqrt(hd)) v`, along the
 /// feature rows. `scores` is scratch (`[heads, len]`).
+#[inline(always)]
 fn attend(q: &[f32], kv: &KvRows<'_>, heads: usize, scores: &mut Vec<f32>, out: &mut [f32]) {
     let hd = q.len() / heads;
     let scale = 1.0 / (hd as f32).sqrt();
@@ -313,6 +343,50 @@ fn attend(q: &[f32], kv: &KvRows<'_>, heads: usize, scores: &mut Vec<f32>, out: 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn random_gpt(layers: usize, embed: usize, heads: usize) -> HostGpt {
+        let lin = |o: i64, i: i64| {
+            let w = Tensor::randn([o, i], (Kind::Float, Device::Cpu)) * 0.2;
+            let b = Tensor::randn([o], (Kind::Float, Device::Cpu)) * 0.1;
+            HostLinear::new(&w, Some(&b)).unwrap()
+        };
+        let norm = || {
+            let w = Tensor::rand([embed as i64], (Kind::Float, Device::Cpu)) + 0.5;
+            let b = Tensor::randn([embed as i64], (Kind::Float, Device::Cpu)) * 0.1;
+            HostNorm::from_tensors(&w, &b).unwrap()
+        };
+        let d = embed as i64;
+        let blocks = (0..layers)
+            .map(|_| HostBlock {
+                ln1: norm(),
+                qkv: lin(3 * d, d),
+                proj: lin(d, d),
+                ln2: norm(),
+                fc: lin(4 * d, d),
+                out: lin(d, 4 * d),
+            })
+            .collect();
+        HostGpt::new(blocks, norm(), heads, embed)
+    }
+
+    #[test]
+    fn the_dispatched_step_gives_the_portable_steps_bits() {
+        tch::manual_seed(3);
+        let (embed, tokens) = (64, 150);
+        let mut gpt = random_gpt(2, embed, 8);
+        let (mut fast, mut portable) = (HostCache::default(), HostCache::default());
+        let (mut a, mut b) = (vec![0f32; embed], vec![0f32; embed]);
+        for t in 0..tokens {
+            let x: Vec<f32> = (0..embed)
+                .map(|i| ((i * 7 + t * 13) % 17) as f32 / 9.0 - 0.9)
+                .collect();
+            gpt.step(&x, &mut fast, &mut a);
+            gpt.step_portable(&x, &mut portable, &mut b);
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&b), "token {t}");
+        }
+        assert_eq!(fast, portable);
+    }
 
     #[test]
     #[ignore]

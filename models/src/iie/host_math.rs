@@ -6,6 +6,7 @@
 
 /// `a . b` with 16 independent partial sums (the adds vectorise; a single running sum would
 /// be one long dependency chain).
+#[inline(always)]
 pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     const LANES: usize = 16;
     debug_assert_eq!(a.len(), b.len());
@@ -28,6 +29,7 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
 /// e^x for the shifted softmax scores (x <= 0, clamped below at -87 where e^x underflows):
 /// Cephes' `expf` range reduction and polynomial, within 2 ulp of `f32::exp`, and without a
 /// libm call so that a row of scores vectorises.
+#[inline(always)]
 pub(crate) fn exp_nonpositive(x: f32) -> f32 {
     const LOG2_E: f32 = std::f32::consts::LOG2_E;
     // 1.5 * 2^23: adding and subtracting it rounds to the nearest integer
@@ -53,6 +55,7 @@ pub(crate) fn exp_nonpositive(x: f32) -> f32 {
 }
 
 /// Sum with 16 independent partial sums (see [`dot`]).
+#[inline(always)]
 pub(crate) fn sum(a: &[f32]) -> f32 {
     const LANES: usize = 16;
     let chunks = a.chunks_exact(LANES);
@@ -67,6 +70,7 @@ pub(crate) fn sum(a: &[f32]) -> f32 {
 }
 
 /// In place: `row <- softmax(row)`. Separate passes, so the max and the exps vectorise.
+#[inline(always)]
 pub(crate) fn softmax(row: &mut [f32]) {
     const LANES: usize = 16;
     let chunks = row.chunks_exact(LANES);
@@ -92,6 +96,7 @@ pub(crate) fn softmax(row: &mut [f32]) {
 }
 
 /// LayerNorm over `x` (biased variance, as torch), then `* weight + bias`.
+#[inline(always)]
 pub(crate) fn layer_norm(x: &[f32], weight: &[f32], bias: &[f32], eps: f32, y: &mut [f32]) {
     let inv_n = 1.0 / x.len() as f32;
     let mean = x.iter().sum::<f32>() * inv_n;
@@ -103,6 +108,7 @@ pub(crate) fn layer_norm(x: &[f32], weight: &[f32], bias: &[f32], eps: f32, y: &
 }
 
 /// Exact (erf) GELU, torch's `gelu(approximate = "none")`.
+#[inline(always)]
 pub(crate) fn gelu(x: f32) -> f32 {
     0.5 * x * (1.0 + erf(x * std::f32::consts::FRAC_1_SQRT_2))
 }
@@ -185,16 +191,19 @@ const SB: [f32; 7] = [
 ];
 
 /// `c[0] + s (c[1] + s (...))`
+#[inline(always)]
 fn horner(c: &[f32], s: f32) -> f32 {
     c.iter().rev().fold(0.0, |acc, &k| acc * s + k)
 }
 
 /// `1 + s (c[0] + s (c[1] + ...))`
+#[inline(always)]
 fn horner1(c: &[f32], s: f32) -> f32 {
     1.0 + s * horner(c, s)
 }
 
 /// erfc(|x|) for 0.84375 <= |x| < 6.
+#[inline(always)]
 fn erfc_tail(ix: u32, x: f32) -> f32 {
     if ix < 0x3fa0_0000 {
         // |x| < 1.25
@@ -214,6 +223,7 @@ fn erfc_tail(ix: u32, x: f32) -> f32 {
 }
 
 /// The error function, within 1 ulp (FreeBSD's `erff`).
+#[inline(always)]
 pub(crate) fn erf(x: f32) -> f32 {
     let bits = x.to_bits();
     let negative = bits >> 31 != 0;
