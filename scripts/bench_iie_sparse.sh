@@ -4,10 +4,11 @@
 # to them (mean and min-max band over seeds, up to the shortest run).
 #
 # Usage: scripts/bench_iie_sparse.sh [t_max]   (default: each recipe's own t_max)
-# MAPS="3m" for one map. Cost on the 2-core build machine (results/iie_vs_qmix/NOTE.md): QMIX
-# 3m 500k ~30 min; IIE 3m 500k ~40 min while it loses, and much slower per env step once it
-# wins (short real parts after each imagined prefix: ~1k env steps / min). Runs two trainings
-# at a time.
+# MAPS="3m" for one map, SEEDS="3 4" for more seeds. Cost on the 2-core build machine
+# (results/iie_vs_qmix/NOTE.md, two or three trainings at once): QMIX 3m 500k 20-32 min; IIE 3m
+# 500k ~56 min (seed 3, winning from 120k: ~8.5k env steps / min once it wins, since each imagined
+# prefix leaves a short real part); 2m_vs_1z 200k: QMIX 3-7 min, IIE 9-11 min. Runs two
+# trainings at a time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=results/iie_vs_qmix
