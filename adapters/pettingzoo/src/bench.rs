@@ -44,9 +44,9 @@ impl Sample {
 
 /// Rows for simple_spread (N = 3), with each request's hand-offs on one CPU (the default,
 /// `colocate = true`; case `simple_spread_v3/N3`) and left to the scheduler
-/// (`colocate = false`; case `simple_spread_v3/N3/not_colocated`): bridge and plain-loop steps/s, `overhead_us` (bridge per-step wall time
-/// minus the plain loop's; target at most 50 us), `overhead_cpu_us`, and the bare pipe round
-/// trip.
+/// (`colocate = false`; case `simple_spread_v3/N3/not_colocated`): bridge and plain-loop
+/// steps/s, `overhead_us` (bridge per-step wall time minus the plain loop's; target at most
+/// 50 us), `overhead_cpu_us`, and the bare pipe round trip.
 pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, PettingZooError> {
     let colocated = PettingZooConfig::new("mpe2.simple_spread_v3").kwarg("N", 3);
     let scheduled = PettingZooConfig {

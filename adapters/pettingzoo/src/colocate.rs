@@ -39,9 +39,7 @@ impl Colocation {
     }
 
     fn pin_worker(&mut self, cpu: usize) -> bool {
-        let mut one = CpuSet::new();
-        one.set(cpu);
-        let ok = sched_setaffinity(Some(self.worker), &one).is_ok();
+        let ok = sched_setaffinity(Some(self.worker), &only(cpu)).is_ok();
         self.worker_cpu = ok.then_some(cpu);
         ok
     }
@@ -50,16 +48,19 @@ impl Colocation {
     /// the caller moved), and the caller stays there until [`Self::release`].
     pub fn hold(&mut self) {
         let cpu = sched_getcpu();
-        if self.worker_cpu != Some(cpu) && !self.pin_worker(cpu) {
-            return;
+        if self.worker_cpu == Some(cpu) || self.pin_worker(cpu) {
+            let _ = sched_setaffinity(None, &only(cpu));
         }
-        let mut one = CpuSet::new();
-        one.set(cpu);
-        let _ = sched_setaffinity(None, &one);
     }
 
     /// After a request: the caller may run anywhere it could before.
     pub fn release(&self) {
         let _ = sched_setaffinity(None, &self.caller_mask);
     }
+}
+
+fn only(cpu: usize) -> CpuSet {
+    let mut set = CpuSet::new();
+    set.set(cpu);
+    set
 }

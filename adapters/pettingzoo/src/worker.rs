@@ -112,10 +112,9 @@ impl Worker {
     }
 
     /// Runs each request with the worker and this thread on one CPU (see [`Colocation`]);
-    /// returns whether the kernel allowed it.
-    pub fn colocate(&mut self) -> bool {
+    /// where the kernel refuses, requests run unpinned ([`Self::pinned_cpu`] says which).
+    pub fn colocate(&mut self) {
         self.colocation = Colocation::new(self.child.id());
-        self.colocation.is_some()
     }
 
     /// The CPU the worker is pinned to while colocated.
