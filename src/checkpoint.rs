@@ -29,7 +29,7 @@ pub fn write(
     state: &RunState,
     learner: &Learner,
     replay: Option<&ReplayBuffer>,
-    iie: Option<&IieState>,
+    iie: Option<&mut IieState>,
 ) -> Result<()> {
     let root = run_dir.join("checkpoints");
     std::fs::create_dir_all(&root).map_err(io(&root))?;

@@ -7,13 +7,17 @@ use iie_framework::episode::Episode;
 use iie_framework::spec::StateLayout;
 
 /// Sums over one logging interval.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InitStats {
     count: u64,
     ally_health: f64,
     enemy_health: f64,
     distance: f64,
     distance_count: u64,
+    /// Per timestep t of the interval's s0 episodes: (ally health sum, enemy health sum, n).
+    real_by_t: Vec<(f64, f64, u64)>,
+    /// How many initialised states came after an imagined prefix of length t.
+    started_at_t: Vec<u64>,
 }
 
 /// (health, x, y) of every unit of `side` the layout names, in order.
@@ -39,6 +43,28 @@ fn mean(v: impl Iterator<Item = f32>) -> Option<f64> {
 }
 
 impl InitStats {
+    /// Records every state of an episode played from s0: the reference "real episodes at the
+    /// same timestep" that initialised states are compared with.
+    pub fn observe_real(&mut self, layout: &StateLayout, episode: &Episode) {
+        for t in 0..=episode.len() {
+            let state = episode.state_at(t);
+            let (allies, enemies) = (units(layout, state, "ally"), units(layout, state, "enemy"));
+            let (Some(ah), Some(eh)) = (
+                mean(allies.iter().map(|u| u.0)),
+                mean(enemies.iter().map(|u| u.0)),
+            ) else {
+                return;
+            };
+            if self.real_by_t.len() <= t {
+                self.real_by_t.resize(t + 1, (0.0, 0.0, 0));
+            }
+            let r = &mut self.real_by_t[t];
+            r.0 += ah;
+            r.1 += eh;
+            r.2 += 1;
+        }
+    }
+
     /// Records the real state a stitched episode continued from (after its imagined prefix).
     pub fn observe(&mut self, layout: &StateLayout, episode: &Episode) {
         let t = episode.imagined.iter().take_while(|&&i| i).count();
@@ -50,6 +76,10 @@ impl InitStats {
         ) else {
             return;
         };
+        if self.started_at_t.len() <= t {
+            self.started_at_t.resize(t + 1, 0);
+        }
+        self.started_at_t[t] += 1;
         self.count += 1;
         self.ally_health += ah;
         self.enemy_health += eh;
@@ -66,10 +96,30 @@ impl InitStats {
         }
     }
 
+    /// Mean (ally, enemy) health of the interval's s0 episodes at the timesteps where
+    /// initialised states were (weighted like them; timesteps no s0 episode reached are
+    /// skipped). NaN: nothing to compare.
+    fn real_at_same_timesteps(&self) -> (f64, f64) {
+        let (mut a, mut e, mut w) = (0.0, 0.0, 0.0);
+        for (t, &n) in self.started_at_t.iter().enumerate() {
+            if let Some(&(sa, se, c)) = self.real_by_t.get(t).filter(|r| r.2 > 0) {
+                a += n as f64 * sa / c as f64;
+                e += n as f64 * se / c as f64;
+                w += n as f64;
+            }
+        }
+        if w == 0.0 {
+            (f64::NAN, f64::NAN)
+        } else {
+            (a / w, e / w)
+        }
+    }
+
     /// Named means for a log row (NaN: nothing observed); starts a new interval.
-    pub fn take_row(&mut self) -> [(&'static str, f64); 3] {
+    pub fn take_row(&mut self) -> [(&'static str, f64); 5] {
         let s = std::mem::take(self);
         let per = |v: f64, n: u64| if n == 0 { f64::NAN } else { v / n as f64 };
+        let (real_ally, real_enemy) = s.real_at_same_timesteps();
         [
             ("iie_init_ally_health", per(s.ally_health, s.count)),
             ("iie_init_enemy_health", per(s.enemy_health, s.count)),
@@ -77,6 +127,8 @@ impl InitStats {
                 "iie_init_ally_enemy_distance",
                 per(s.distance, s.distance_count),
             ),
+            ("iie_real_ally_health_same_t", real_ally),
+            ("iie_real_enemy_health_same_t", real_enemy),
         ]
     }
 }
@@ -128,5 +180,21 @@ mod tests {
         let mut none = InitStats::default();
         none.observe(&StateLayout::new(), &e);
         assert!(none.take_row()[0].1.is_nan(), "no ally groups, no values");
+        // the reference: real episodes at the initialised states' timestep (t = 1 here)
+        let mut real = e.clone();
+        real.imagined[0] = false;
+        real.state[..6].copy_from_slice(&[0.9, 0.0, 0.0, 0.2, 0.0, 0.0]);
+        s.observe_real(&layout, &real);
+        let mut later = real.clone();
+        later.state[6..].copy_from_slice(&[0.1, 0.0, 0.0, 0.7, 0.0, 0.0]);
+        s.observe_real(&layout, &later);
+        s.observe(&layout, &e);
+        let row = s.take_row();
+        assert_eq!(row[3].0, "iie_real_ally_health_same_t");
+        assert!(
+            (row[3].1 - 0.3).abs() < 1e-6,
+            "mean of 0.5 and 0.1 at t = 1: {row:?}"
+        );
+        assert!((row[4].1 - 0.85).abs() < 1e-6, "{row:?}");
     }
 }

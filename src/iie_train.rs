@@ -1,8 +1,9 @@
 //! IIE on top of the QMIX runner (Algorithm 2): each training episode draws z ~ U(0, 1); when
 //! z > alpha(t_env) it imagines a prefix from s0, `reset_to`s its last state and explores from
-//! there (the stitched episode goes to replay); otherwise it explores from s0 and the episode's
-//! segments (top-K influence ends, through the learner's mixer) feed the demonstration store.
-//! The prompt generator and imagination model train from the store every N s0 episodes.
+//! there (the stitched episode goes to replay); otherwise it explores from s0, the episode's
+//! segments (top-K influence ends, through the learner's mixer) feed the demonstration store,
+//! and both networks train on them plus a sample of the store (the GPT on a second thread,
+//! handed over deterministically: `iie_models::iie::trainer`).
 
 use std::path::Path;
 use std::time::Instant;
@@ -14,13 +15,13 @@ use serde::{Deserialize, Serialize};
 use iie_framework::env::{ResetToSupport, ResettableMultiAgentEnv};
 use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::iie::{
-    AlphaSchedule, DemoStore, IieDiagnostics, IieExplorer, InfluenceNorm, InfluenceScale,
-    InitializeConfig, PromptAblation, PromptSpace, SegmentConfig,
+    AlphaSchedule, DemoStore, ExploreClock, IieDiagnostics, IieExplorer, InfluenceNorm,
+    InfluenceScale, InitializeConfig, InitializeSource, PromptAblation, PromptSpace, SegmentConfig,
 };
 use iie_framework::spec::StateLayout;
 use iie_models::iie::{
-    segments_from_episodes, ImaginationConfig, ImaginationModel, Imaginer, PromptGenerator,
-    PromptGeneratorConfig,
+    segments_from_episodes, ImaginationConfig, ImaginationModel, ImagineStats, Imaginer,
+    PromptGenerator, PromptGeneratorConfig, TrainReport, TrainSchedule,
 };
 use iie_models::learner::Learner;
 
@@ -74,45 +75,45 @@ impl PromptVariant {
 }
 
 /// `[iie]`: present in a recipe, the run trains QMIX with imagine, initialize and explore.
-/// Defaults follow the paper where it gives a value; the training schedule is sized for CPU.
+/// Defaults follow the paper where it gives a value (Algorithm 2's schedule: both networks
+/// train after every s0 episode, 5 epochs; K segments per s0 episode).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct IieConfig {
     /// alpha = P(start from s0): 1 while pretraining, then annealed (paper: 50k / 50k, 1 -> 0.5).
     pub alpha: AlphaSchedule,
-    /// K segments per batch of `segment_batch` s0 episodes and the selection floor lambda.
+    /// K segments per `segment_batch` s0 episodes and the selection floor lambda.
     pub segments: SegmentConfig,
-    /// s0 episodes pooled before segment selection. The paper picks the top-K influence
-    /// states of a sampled batch; picking K of one ~30-step episode made nearly every third
-    /// state a segment end, so segment lengths (and the T the prompt generator learns) spread
-    /// over the whole episode, and the kappa tilt then drew T near the longest of them.
+    /// s0 episodes pooled before segment selection (1: Algorithm 2's K per s0 episode).
     pub segment_batch: usize,
     /// Demonstration store capacity (segments).
     pub store_capacity: usize,
+    /// Half-life, in stored segments, of the recency weighting of training draws (0: uniform).
+    pub store_half_life: f64,
     pub imagination: ImaginationConfig,
     pub prompt: PromptGeneratorConfig,
-    /// Largest accepted per-feature RMS of the decode projection (`max_projection_rms`).
-    pub initialize: InitializeConfig,
+    /// `imagined` (IIE) or `restore` (the control: start at a real stored segment's end).
+    pub initialize: InitializeSource,
+    /// `restart` (the paper: the real part gets the whole episode limit) or `continue`.
+    pub explore_clock: ExploreClock,
+    /// Largest accepted per-feature RMS of the decode projection; beyond it, start at s0.
+    pub max_projection_rms: f32,
+    /// Imagined steps enter the TD loss (the paper's stitched training data); false keeps
+    /// them only to warm the GRU.
+    pub imagined_in_loss: bool,
     pub prompt_variant: PromptVariant,
     pub influence_norm: InfluenceNorm,
-    /// Train the imagination model (GPT) after every `train_every` s0 episodes ...
-    pub train_every: u64,
-    /// ... for `train_batches` steps of `train_batch_size` segments from the store.
-    pub train_batches: usize,
+    /// Passes of both networks over each round's training set (the appendix's 5 epochs).
+    pub epochs: usize,
+    /// Stored segments drawn to join the segments just cut in each round's training set.
+    pub replay_segments: usize,
+    /// Segments per optimizer step (minibatches are grouped by length).
     pub train_batch_size: usize,
-    /// The prompt generator trains after every s0 episode (Algorithm 2, line 16): it is a
-    /// small MLP, so `prompt_train_batches` steps of `prompt_batch_size` stored segments cost
-    /// well under a millisecond each. Undertrained, its logits stay near uniform and
-    /// Algorithm 1's tilt (kappa = 10 over 0..E_max) then draws T near E_max - E_max / kappa,
-    /// far beyond the segment lengths it should imitate.
-    pub prompt_train_batches: usize,
-    pub prompt_batch_size: usize,
-    /// Share of the episode limit kept for exploring after `reset_to`: prompts ask for at
-    /// most `E_max - ceil(min_explore_fraction * E_max)` imagined steps. `reset_to` continues
-    /// the episode's clock (the stitched episode must fit the limit), so Algorithm 1's tilt
-    /// towards long T, left alone, starts episodes a few steps before the limit (52 of 60 on
-    /// 3m), with no time left to reach a reward. In SMAC the paper's reset restarts the
-    /// clock instead. 0 disables the cap (T is then bounded by the longest stored segment).
+    /// Train the imagination model on a second thread (same results as inline).
+    pub background_training: bool,
+    /// With `explore_clock = "continue"` only: share of the episode limit kept for exploring
+    /// after `reset_to` (prompts ask for at most `E_max - ceil(f * E_max)` imagined steps,
+    /// and at most the longest stored segment).
     pub min_explore_fraction: f64,
     /// Clamp imagined rewards to the range of rewards in the stored segments.
     pub clamp_imagined_rewards: bool,
@@ -123,18 +124,21 @@ impl Default for IieConfig {
         Self {
             alpha: AlphaSchedule::default(),
             segments: SegmentConfig::default(),
-            segment_batch: 16,
+            segment_batch: 1,
             store_capacity: 5000,
+            store_half_life: 1000.0,
             imagination: ImaginationConfig::default(),
             prompt: PromptGeneratorConfig::default(),
-            initialize: InitializeConfig::default(),
+            initialize: InitializeSource::Imagined,
+            explore_clock: ExploreClock::Restart,
+            max_projection_rms: InitializeConfig::default().max_projection_rms,
+            imagined_in_loss: true,
             prompt_variant: PromptVariant::Full,
-            influence_norm: InfluenceNorm::RunningMax,
-            train_every: 40,
-            train_batches: 1,
-            train_batch_size: 8,
-            prompt_train_batches: 1,
-            prompt_batch_size: 32,
+            influence_norm: InfluenceNorm::StoreQuantile,
+            epochs: 5,
+            replay_segments: 8,
+            train_batch_size: 16,
+            background_training: true,
             min_explore_fraction: 0.5,
             clamp_imagined_rewards: true,
         }
@@ -159,20 +163,22 @@ impl IieConfig {
         if !(0.0..=1.0).contains(&self.segments.lambda) {
             return Err(("segments.lambda", "must be in [0, 1]".into()));
         }
-        if self.segment_batch == 0 {
-            return Err(("segment_batch", "must be at least 1".into()));
+        for (name, v) in [
+            ("segment_batch", self.segment_batch),
+            ("store_capacity", self.store_capacity),
+            ("epochs", self.epochs),
+            ("train_batch_size", self.train_batch_size),
+        ] {
+            if v == 0 {
+                return Err((name, "must be at least 1".into()));
+            }
         }
-        if self.store_capacity == 0 {
-            return Err(("store_capacity", "must be at least 1".into()));
-        }
-        if self.train_every == 0 {
-            return Err(("train_every", "must be at least 1".into()));
-        }
-        if self.train_batch_size == 0 {
-            return Err(("train_batch_size", "must be at least 1".into()));
-        }
-        if self.prompt_batch_size == 0 {
-            return Err(("prompt_batch_size", "must be at least 1".into()));
+        let h = self.store_half_life;
+        if !(h.is_finite() && h >= 0.0) {
+            return Err((
+                "store_half_life",
+                format!("{h} must be finite and >= 0 (0: uniform draws)"),
+            ));
         }
         let f = self.min_explore_fraction;
         if !(0.0..1.0).contains(&f) {
@@ -181,14 +187,20 @@ impl IieConfig {
                 format!("{f} must be in [0, 1): the share of the episode limit left to explore"),
             ));
         }
-        let m = self.initialize.max_projection_rms;
+        let m = self.max_projection_rms;
         if !(m.is_finite() && m >= 0.0) {
-            return Err((
-                "initialize.max_projection_rms",
-                format!("{m} must be finite and >= 0"),
-            ));
+            return Err(("max_projection_rms", format!("{m} must be finite and >= 0")));
         }
         Ok(())
+    }
+
+    /// The networks' training schedule.
+    pub fn schedule(&self) -> TrainSchedule {
+        TrainSchedule {
+            epochs: self.epochs,
+            replay_segments: self.replay_segments,
+            batch_size: self.train_batch_size,
+        }
     }
 }
 
@@ -213,7 +225,7 @@ pub fn unsupported_reason(env: &dyn ResettableMultiAgentEnv) -> Option<String> {
 /// Sums over one logging interval of the networks' training losses.
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 struct LossWindow {
-    prompt_steps: u64,
+    prompt_rounds: u64,
     prompt: f64,
     steps: u64,
     total: f64,
@@ -221,6 +233,37 @@ struct LossWindow {
     reward: f64,
     action: f64,
     obs: f64,
+    held_out_rounds: u64,
+    held_out_action: f64,
+    held_out_state: f64,
+    /// Real steps played after imagined starts, and how many such starts.
+    explore_steps: u64,
+    explore_starts: u64,
+}
+
+impl LossWindow {
+    fn add(&mut self, r: &TrainReport) {
+        self.steps += r.steps;
+        let l = &r.loss_sums;
+        self.total += l.total;
+        self.state += l.state;
+        self.reward += l.reward;
+        self.action += l.action;
+        self.obs += l.obs;
+        if let Some(h) = r.held_out {
+            self.held_out_rounds += 1;
+            self.held_out_action += h.action;
+            self.held_out_state += h.state;
+        }
+    }
+}
+
+/// Totals over the run (checkpointed).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+struct Counters {
+    s0_episodes: u64,
+    gpt_steps: u64,
+    segment_passes: u64,
 }
 
 /// The IIE half of a run: networks, store, explorer and its diagnostics.
@@ -229,11 +272,10 @@ pub struct IieState {
     pub config: IieConfig,
     pub imaginer: Imaginer,
     pub explorer: IieExplorer,
-    pub scale: InfluenceScale,
     layout: StateLayout,
     init_stats: InitStats,
     rng: ChaCha8Rng,
-    s0_episodes: u64,
+    counters: Counters,
     /// s0 episodes waiting for the next segment selection.
     pending: Vec<Episode>,
     losses: LossWindow,
@@ -253,7 +295,8 @@ pub struct IieTimers {
     /// Influence through the mixer, segment selection, store insertion.
     pub segments: f64,
     pub prompt_train: f64,
-    pub gpt_train: f64,
+    /// Time the main loop waited for (or, inline, spent in) the GPT's training.
+    pub gpt_wait: f64,
     pub gpt_steps: u64,
 }
 
@@ -262,14 +305,15 @@ impl std::fmt::Display for IieTimers {
         write!(
             f,
             "imagined episodes {:.1} s ({} episodes, {} imagined steps; rollouts {:.1} s), \
-             segments {:.1} s, prompt generator training {:.1} s, GPT training {:.1} s ({} steps)",
+             segments {:.1} s, prompt generator training {:.1} s, waiting for GPT training \
+             {:.1} s ({} steps)",
             self.imagined_episodes,
             self.imagined_count,
             self.imagined_steps,
             self.imagine,
             self.segments,
             self.prompt_train,
-            self.gpt_train,
+            self.gpt_wait,
             self.gpt_steps
         )
     }
@@ -297,18 +341,36 @@ impl IieState {
                     ImaginationModel::new(shape, space, ablation, config.imagination, device)?;
                 Ok((generator, model))
             })?;
-        let mut imaginer = Imaginer::new(generator, model, config.store_capacity);
-        let kept = (config.min_explore_fraction * space.max_timestep as f64).ceil() as usize;
-        imaginer.timestep_cap = space.max_timestep.saturating_sub(kept);
+        let mut imaginer = Imaginer::new(
+            generator,
+            model,
+            config.store_capacity,
+            config.background_training,
+        )?;
+        imaginer.source = config.initialize;
+        imaginer.scale = InfluenceScale::new(config.influence_norm);
+        imaginer.half_life = config.store_half_life;
         imaginer.clamp_rewards = config.clamp_imagined_rewards;
+        match config.explore_clock {
+            // Algorithm 1: T over 0..=E_max; the real part has its own full episode.
+            ExploreClock::Restart => imaginer.timestep_cap = space.max_timestep,
+            ExploreClock::Continue => {
+                let kept = (config.min_explore_fraction * space.max_timestep as f64).ceil();
+                imaginer.timestep_cap = space.max_timestep.saturating_sub(kept as usize);
+                imaginer.cap_to_longest = true;
+            }
+        }
+        let explorer = IieExplorer::new(InitializeConfig {
+            max_projection_rms: config.max_projection_rms,
+            clock: config.explore_clock,
+        });
         Ok(Self {
             imaginer,
-            explorer: IieExplorer::new(config.initialize),
-            scale: InfluenceScale::new(config.influence_norm),
+            explorer,
             layout: spec.state_layout.clone(),
             init_stats: InitStats::default(),
             rng: ChaCha8Rng::seed_from_u64(crate::train::mix_seed(seed, 0x11E)),
-            s0_episodes: 0,
+            counters: Counters::default(),
             pending: Vec::new(),
             losses: LossWindow::default(),
             timers: IieTimers::default(),
@@ -329,6 +391,7 @@ impl IieState {
         t_env: u64,
         seed: u64,
     ) -> crate::Result<Episode> {
+        learner.mask_imagined = !self.config.imagined_in_loss;
         let started = Instant::now();
         let imagine_before = self.imaginer.imagine_secs;
         let z: f64 = self.rng.random();
@@ -353,98 +416,122 @@ impl IieState {
             self.timers.imagined_steps +=
                 played.episode.imagined.iter().filter(|&&i| i).count() as u64;
             self.init_stats.observe(&self.layout, &played.episode);
+            self.losses.explore_steps += played.episode.real_steps() as u64;
+            self.losses.explore_starts += 1;
         } else {
-            self.feed(&played.episode, learner);
+            self.init_stats.observe_real(&self.layout, &played.episode);
+            self.feed(&played.episode, learner)?;
         }
         Ok(played.episode)
     }
 
-    /// Pools s0 episodes; every `segment_batch` of them, their segments go into the store.
-    /// Trains on schedule.
-    fn feed(&mut self, episode: &Episode, learner: &Learner) {
+    /// After an s0 episode: its segments (pooled over `segment_batch` episodes) go into the
+    /// store and both networks train on them (Algorithm 2, lines 14-16).
+    fn feed(&mut self, episode: &Episode, learner: &Learner) -> crate::Result<()> {
         if episode.is_empty() {
-            return;
+            return Ok(());
         }
         let started = Instant::now();
         self.pending.push(episode.clone());
-        if self.pending.len() >= self.config.segment_batch {
-            let pending = std::mem::take(&mut self.pending);
-            let refs: Vec<&Episode> = pending.iter().collect();
-            let segments = tch::no_grad(|| {
-                let batch = EpisodeBatch::from_episodes(&refs);
-                let q_all = learner.agent_qs(&batch);
-                segments_from_episodes(
-                    &refs,
-                    &q_all,
-                    &learner.mixer,
-                    &mut self.scale,
-                    &self.imaginer.model.space,
-                    &self.config.segments,
-                    &mut self.rng,
-                )
-            });
-            self.imaginer.ingest(&segments);
+        self.counters.s0_episodes += 1;
+        if self.pending.len() < self.config.segment_batch {
+            self.timers.segments += started.elapsed().as_secs_f64();
+            return Ok(());
         }
+        let pending = std::mem::take(&mut self.pending);
+        let refs: Vec<&Episode> = pending.iter().collect();
+        let segments = tch::no_grad(|| {
+            let batch = EpisodeBatch::from_episodes(&refs);
+            let q_all = learner.agent_qs(&batch);
+            segments_from_episodes(
+                &refs,
+                &q_all,
+                &learner.mixer,
+                &mut self.imaginer.scale,
+                &self.imaginer.model.space,
+                &self.config.segments,
+                &mut self.rng,
+            )
+        });
         self.timers.segments += started.elapsed().as_secs_f64();
-        self.s0_episodes += 1;
         let started = Instant::now();
-        let c = &self.config;
-        let prompt_loss = self.imaginer.train_prompt_from_store(
-            c.prompt_train_batches,
-            c.prompt_batch_size,
-            &mut self.rng,
-        );
+        let schedule = self.config.schedule();
+        let (prompt_loss, handed) = self
+            .imaginer
+            .train_after_episode(&segments, &schedule, &mut self.rng)
+            .map_err(|e| IieError::Run(format!("IIE training: {e}")))?;
+        let elapsed = started.elapsed().as_secs_f64();
         if prompt_loss.is_finite() {
-            self.losses.prompt_steps += 1;
+            self.losses.prompt_rounds += 1;
             self.losses.prompt += prompt_loss;
         }
-        self.timers.prompt_train += started.elapsed().as_secs_f64();
-        let started = Instant::now();
-        if self.s0_episodes % self.config.train_every == 0 {
-            for _ in 0..self.config.train_batches {
-                let Some(l) = self.imaginer.train_imagination_from_store(
-                    1,
-                    self.config.train_batch_size,
-                    &mut self.rng,
-                ) else {
-                    break;
-                };
-                let w = &mut self.losses;
-                w.steps += 1;
-                w.total += l.total;
-                w.state += l.state;
-                w.reward += l.reward;
-                w.action += l.action;
-                w.obs += l.obs;
-                self.timers.gpt_steps += 1;
-            }
+        if let Some(report) = handed {
+            self.losses.add(&report);
+            self.counters.gpt_steps += report.steps;
+            self.counters.segment_passes += report.segment_passes;
+            self.timers.gpt_steps += report.steps;
         }
-        self.timers.gpt_train += started.elapsed().as_secs_f64();
+        self.timers.gpt_wait += elapsed;
+        Ok(())
     }
 
     /// The interval's diagnostics and mean losses as named metrics (NaN: nothing measured),
     /// then a new interval starts.
     pub fn take_row(&mut self, t_env: u64) -> Vec<(&'static str, f64)> {
-        let mut row = self.explorer.diagnostics.take().row();
+        let d = self.explorer.diagnostics.take();
+        let mut row = d.row();
         let w = std::mem::take(&mut self.losses);
         let per = |v: f64, n: u64| if n == 0 { f64::NAN } else { v / n as f64 };
         let mean = |v: f64| per(v, w.steps);
+        let st: ImagineStats = self.imaginer.take_stats();
+        let c = self.counters;
+        let inserted = self.imaginer.store.inserted();
         row.extend([
             ("iie_alpha", self.alpha(t_env)),
             ("iie_store_size", self.imaginer.store.len() as f64),
-            ("iie_prompt_loss", per(w.prompt, w.prompt_steps)),
+            ("iie_prompt_loss", per(w.prompt, w.prompt_rounds)),
             ("iie_imagination_loss", mean(w.total)),
             ("iie_imagination_state_loss", mean(w.state)),
             ("iie_imagination_reward_loss", mean(w.reward)),
             ("iie_imagination_action_loss", mean(w.action)),
             ("iie_imagination_obs_loss", mean(w.obs)),
+            (
+                "iie_heldout_action_nll",
+                per(w.held_out_action, w.held_out_rounds),
+            ),
+            (
+                "iie_heldout_state_error",
+                per(w.held_out_state, w.held_out_rounds),
+            ),
+            ("iie_gpt_steps", c.gpt_steps as f64),
+            ("iie_segment_passes", c.segment_passes as f64),
+            (
+                "iie_passes_per_segment",
+                if inserted == 0 {
+                    f64::NAN
+                } else {
+                    c.segment_passes as f64 / inserted as f64
+                },
+            ),
+            ("iie_demo_age", per(st.demo_age_sum, st.retrievals)),
+            ("iie_prompt_timestep", per(st.timestep_sum, st.prompts)),
+            ("iie_prompt_return", per(st.return_sum, st.prompts)),
+            ("iie_prompt_influence", per(st.influence_sum, st.prompts)),
         ]);
         row.extend(self.init_stats.take_row());
+        row.extend([
+            ("iie_store_inserted", inserted as f64),
+            ("iie_fallback_empty", d.fallback_empty as f64),
+            (
+                "iie_explore_len",
+                per(w.explore_steps as f64, w.explore_starts),
+            ),
+        ]);
         row
     }
 }
 
-/// What a checkpoint holds of an IIE run besides the two networks' `.ot` files.
+/// What a checkpoint holds of an IIE run besides the networks' `.ot` files.
 #[derive(Debug, Serialize, Deserialize)]
 struct SavedIie {
     store: DemoStore,
@@ -452,31 +539,42 @@ struct SavedIie {
     diagnostics: IieDiagnostics,
     init_stats: InitStats,
     rng: ChaCha8Rng,
-    s0_episodes: u64,
+    counters: Counters,
     pending: Vec<Episode>,
     losses: LossWindow,
+    /// A GPT job finished but not yet handed over to the rollout copy.
+    awaiting_hand_over: Option<TrainReport>,
+    stats: ImagineStats,
 }
 
-const PROMPT_FILE: &str = "iie_prompt_generator";
 const MODEL_FILE: &str = "iie_imagination";
 const STATE_FILE: &str = "iie_state.bin";
 
 impl IieState {
-    /// Writes the prompt generator and imagination model (weights and optimiser state), the
-    /// demonstration store, influence scale, rng, counters and the open logging window into
-    /// `dir` (a checkpoint's temporary directory, renamed into place by the caller).
-    pub fn save(&self, dir: &Path) -> crate::Result<()> {
-        self.imaginer.generator.save(dir, PROMPT_FILE)?;
-        self.imaginer.model.save(dir, MODEL_FILE)?;
+    /// Writes the prompt generator, both copies of the imagination model (the trainer's with
+    /// its optimiser state), the demonstration store, rng, counters and the open logging
+    /// window into `dir` (a checkpoint's temporary directory, renamed into place by the
+    /// caller). Waits for a running GPT job; its hand-over still happens where it would have.
+    pub fn save(&mut self, dir: &Path) -> crate::Result<()> {
+        let awaiting = self
+            .imaginer
+            .save(dir, MODEL_FILE)
+            .map_err(|e| IieError::Run(format!("{}: {e}", dir.display())))?;
         let saved = SavedIie {
             store: self.imaginer.store.clone(),
-            scale: self.scale,
+            scale: self.imaginer.scale,
             diagnostics: self.explorer.diagnostics,
-            init_stats: self.init_stats,
+            init_stats: self.init_stats.clone(),
             rng: self.rng.clone(),
-            s0_episodes: self.s0_episodes,
+            counters: self.counters,
             pending: self.pending.clone(),
             losses: self.losses,
+            awaiting_hand_over: if self.imaginer.trainer.pending() {
+                awaiting
+            } else {
+                None
+            },
+            stats: self.imaginer.stats,
         };
         let path = dir.join(STATE_FILE);
         let file = std::fs::File::create(&path).map_err(|source| IieError::Io {
@@ -497,20 +595,22 @@ impl IieState {
                 path.display()
             )));
         }
-        self.imaginer.generator.load(dir, PROMPT_FILE)?;
-        self.imaginer.model.load(dir, MODEL_FILE)?;
         let file = std::fs::File::open(&path).map_err(|source| IieError::Io {
             path: path.display().to_string(),
             source,
         })?;
         let saved: SavedIie = bincode::deserialize_from(std::io::BufReader::new(file))
             .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
+        self.imaginer
+            .load(dir, MODEL_FILE, saved.awaiting_hand_over)
+            .map_err(|e| IieError::Run(format!("{}: {e}", dir.display())))?;
         self.imaginer.store = saved.store;
-        self.scale = saved.scale;
+        self.imaginer.scale = saved.scale;
+        self.imaginer.stats = saved.stats;
         self.explorer.diagnostics = saved.diagnostics;
         self.init_stats = saved.init_stats;
         self.rng = saved.rng;
-        self.s0_episodes = saved.s0_episodes;
+        self.counters = saved.counters;
         self.pending = saved.pending;
         self.losses = saved.losses;
         Ok(())
@@ -518,7 +618,7 @@ impl IieState {
 }
 
 /// Metric columns an IIE run adds (see [`IieState::take_row`]).
-pub const IIE_COLUMNS: [&str; 21] = [
+pub const IIE_COLUMNS: [&str; 35] = [
     "iie_episodes",
     "iie_imagined_share",
     "iie_imagined_len",
@@ -537,9 +637,23 @@ pub const IIE_COLUMNS: [&str; 21] = [
     "iie_imagination_reward_loss",
     "iie_imagination_action_loss",
     "iie_imagination_obs_loss",
+    "iie_heldout_action_nll",
+    "iie_heldout_state_error",
+    "iie_gpt_steps",
+    "iie_segment_passes",
+    "iie_passes_per_segment",
+    "iie_demo_age",
+    "iie_prompt_timestep",
+    "iie_prompt_return",
+    "iie_prompt_influence",
     "iie_init_ally_health",
     "iie_init_enemy_health",
     "iie_init_ally_enemy_distance",
+    "iie_real_ally_health_same_t",
+    "iie_real_enemy_health_same_t",
+    "iie_store_inserted",
+    "iie_fallback_empty",
+    "iie_explore_len",
 ];
 
 #[cfg(test)]

@@ -10,7 +10,7 @@ use crate::tfevents::EventWriter;
 
 /// Column order of the CSV; every row has every column (NaN where nothing was measured).
 /// The `iie_*` columns are NaN for runs without an `[iie]` table.
-pub const COLUMNS: [&str; 38] = concat(QMIX_COLUMNS, crate::iie_train::IIE_COLUMNS);
+pub const COLUMNS: [&str; 52] = concat(QMIX_COLUMNS, crate::iie_train::IIE_COLUMNS);
 
 /// The learner's columns; IIE runs fill [`crate::iie_train::IIE_COLUMNS`] after them.
 const QMIX_COLUMNS: [&str; 17] = [

@@ -371,7 +371,7 @@ impl Trainer {
             &self.state,
             &self.learner,
             replay,
-            self.iie.as_ref(),
+            self.iie.as_mut(),
         )
     }
 }

@@ -29,13 +29,10 @@ segment_batch = 2
 store_capacity = 200
 imagination = { layers = 1, heads = 2, embed = 16, obs_hidden = 16 }
 prompt = { hidden = [16] }
-initialize = { max_projection_rms = 10.0 }
-train_every = 2
-train_batches = 1
+max_projection_rms = 10.0
+epochs = 2
+replay_segments = 2
 train_batch_size = 4
-# With a 10-step limit the default (half the limit kept for exploring) leaves prefixes of at most
-# 5 steps, where this tiny GPT's imagined states mostly decode as already terminal.
-min_explore_fraction = 0.0
 
 [run]
 name = "iie_e2e"
@@ -199,21 +196,28 @@ fn every_iie_recipe_has_a_qmix_twin_and_ablations_change_only_the_prompt() {
         {
             let base = format!("{stem}_iie.toml");
             assert!(names.contains(&base), "ablation {name} has no {base}");
+            // a variant changes one knob: the prompt (the paper's ablations) or where
+            // episodes start (`initialize = "restore"`, the control)
             let strip = |mut t: toml::Table| {
                 let v = match t.get_mut("iie") {
-                    Some(toml::Value::Table(iie)) => iie.remove("prompt_variant"),
-                    _ => None,
+                    Some(toml::Value::Table(iie)) => ["prompt_variant", "initialize"]
+                        .map(|k| iie.remove(k).and_then(|v| v.as_str().map(str::to_string))),
+                    _ => [None, None],
                 };
                 (without_name(t), v)
             };
-            let (a, v) = strip(table(&root.join(name)));
-            let (b, _) = strip(table(&root.join(&base)));
-            assert_eq!(a, b, "{name} differs from {base} beyond the prompt variant");
-            assert_eq!(
-                v.and_then(|v| v.as_str().map(str::to_string)).as_deref(),
-                Some(variant),
-                "{name}: prompt_variant matches the file name"
-            );
+            let (a, [prompt, init]) = strip(table(&root.join(name)));
+            let (b, [base_prompt, _]) = strip(table(&root.join(&base)));
+            assert_eq!(a, b, "{name} differs from {base} beyond its variant");
+            if init.as_deref() == Some(variant) {
+                assert_eq!(prompt, base_prompt, "{name}: only `initialize` changes");
+            } else {
+                assert_eq!(
+                    prompt.as_deref(),
+                    Some(variant),
+                    "{name}: prompt_variant (or initialize) matches the file name"
+                );
+            }
             Recipe::load(&root.join(name), &[]).expect(name);
             ablations += 1;
         }

@@ -173,8 +173,8 @@ fn iie_trainer(runs: &Path) -> Trainer {
         "algorithm.batch_size=8".into(),
         "iie.alpha={ pretrain_steps = 200, anneal_steps = 200, start = 1.0, end = 0.3 }".into(),
         "iie.imagination={ layers = 1, heads = 2, embed = 16, obs_hidden = 16 }".into(),
-        "iie.initialize={ max_projection_rms = 10.0 }".into(),
-        "iie.train_every=2".into(),
+        "iie.max_projection_rms=10.0".into(),
+        "iie.epochs=2".into(),
         "iie.segment_batch=2".into(),
         "iie.train_batch_size=4".into(),
     ]
@@ -245,4 +245,44 @@ fn vdn_trains_and_changing_the_seed_changes_the_run() {
         .run(&quiet(None))
         .expect("run b");
     assert_ne!(seeded_metrics(&a), seeded_metrics(&b));
+}
+
+#[test]
+fn background_gpt_training_gives_the_same_run_as_inline_training() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let run = |background: bool| {
+        let runs = tmp.path().join(format!("background_{background}"));
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/predator_prey_iie.toml");
+        let set: Vec<String> = [
+            format!("run.runs_dir={:?}", runs.display().to_string()),
+            "run.t_max=900".into(),
+            "run.test_interval=300".into(),
+            "run.test_episodes=2".into(),
+            "run.checkpoint_interval=0".into(),
+            "env.episode_limit=15".into(),
+            "algorithm.batch_size=8".into(),
+            "iie.alpha={ pretrain_steps = 200, anneal_steps = 200, start = 1.0, end = 0.3 }".into(),
+            "iie.imagination={ layers = 1, heads = 2, embed = 16, obs_hidden = 16 }".into(),
+            "iie.max_projection_rms=10.0".into(),
+            "iie.epochs=2".into(),
+            "iie.train_batch_size=4".into(),
+            format!("iie.background_training={background}"),
+        ]
+        .into();
+        let (recipe, resolved) = Recipe::load(&path, &set).expect("recipe loads");
+        let dir = Trainer::create(recipe, &resolved)
+            .expect("trainer builds")
+            .run(&quiet(None))
+            .expect("run");
+        seeded_metrics(&dir)
+    };
+    let (inline, threaded) = (run(false), run(true));
+    let gpt_steps = inline
+        .iter()
+        .flatten()
+        .filter_map(|c| c.strip_prefix("iie_gpt_steps="))
+        .filter_map(|v| v.parse::<f64>().ok())
+        .fold(0.0, f64::max);
+    assert!(gpt_steps > 0.0, "the GPT trained");
+    assert_eq!(inline, threaded, "the GPT trainer's thread changed the run");
 }

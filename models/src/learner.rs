@@ -47,6 +47,10 @@ pub struct Learner {
     target_mixer: Mixer,
     optim: Optimizer,
     pub counters: LearnerCounters,
+    /// Leave imagined transitions out of the TD loss (IIE's `imagined_in_loss = false`): the
+    /// GRU still runs over them, so the real part starts from the warmed hidden state, and
+    /// the last imagined step's successor is only bootstrapped from.
+    pub mask_imagined: bool,
 }
 
 impl Learner {
@@ -92,6 +96,7 @@ impl Learner {
             target_mixer,
             optim,
             counters: LearnerCounters::default(),
+            mask_imagined: false,
         })
     }
 
@@ -203,7 +208,19 @@ impl Learner {
             ),
         };
         let mask: Vec<f32> = (0..b)
-            .flat_map(|i| batch.filled[i * t..i * t + t - 1].iter().copied())
+            .flat_map(|i| {
+                let row = i * t..i * t + t - 1;
+                batch.filled[row.clone()]
+                    .iter()
+                    .zip(&batch.imagined[row])
+                    .map(|(&f, &im)| {
+                        if self.mask_imagined {
+                            f * (1.0 - im)
+                        } else {
+                            f
+                        }
+                    })
+            })
             .collect();
         let shape = [b as i64, t as i64 - 1];
         (self.tensor(&y, &shape), self.tensor(&mask, &shape))
@@ -340,6 +357,23 @@ mod tests {
         for (x, y) in a.iter().zip(&p) {
             assert!((x - y).abs() < 1e-5, "{a:?} vs {p:?}");
         }
+    }
+
+    #[test]
+    fn masking_imagined_steps_drops_exactly_them_from_the_loss() {
+        let mut l = learner(AlgorithmKind::Qmix);
+        let mut e = episode(5, 1.0);
+        e.imagined[..2].iter_mut().for_each(|i| *i = true);
+        let batch = EpisodeBatch::from_episodes(&[&e]);
+        let mask_of = |l: &Learner| {
+            let states = l.batch_states(&batch);
+            let inputs = l.policy.agent.batch_inputs(&batch);
+            let qs = l.agent_qs(&batch);
+            to_vec(&l.targets(&batch, &inputs, &states, &qs).1)
+        };
+        assert_eq!(mask_of(&l), vec![1.0; 5], "imagined steps train by default");
+        l.mask_imagined = true;
+        assert_eq!(mask_of(&l), vec![0.0, 0.0, 1.0, 1.0, 1.0]);
     }
 
     #[test]

@@ -91,6 +91,11 @@ impl World {
         else {
             return;
         };
+        // A unit brought to 0 hp died when it was hit (removed at the end of the tick):
+        // healing cannot bring it back.
+        if self.units[t].hp <= 0.0 {
+            return;
+        }
         let missing = self.units[t].stats().hp - self.units[t].hp;
         let amount = (rate * DT)
             .min(missing)
@@ -176,7 +181,7 @@ mod tests {
     }
 
     #[test]
-    fn medivac_heals_with_energy_and_stops_when_full() {
+    fn medivac_heals_12_6_hp_per_second_for_one_energy_per_3_hp_and_stops_when_full() {
         let mut w = world(
             &[
                 (UnitKind::Medivac, false, 10.0, 10.0),
@@ -184,13 +189,47 @@ mod tests {
             ],
             2,
         );
-        w.units[1].hp = 40.0;
+        w.units[1].hp = 30.0;
         w.orders[0] = Order::Heal(1);
-        w.step(); // 0.5 s at 9 hp/s
-        assert!((w.units[1].hp - 44.5).abs() < 1e-4, "{}", w.units[1].hp);
-        w.step(); // only 0.5 hp was missing
+        w.step();
+        w.step(); // one second
+        assert!((w.units[1].hp - 42.6).abs() < 1e-3, "{}", w.units[1].hp);
+        w.step(); // only 2.4 hp were missing
         assert_eq!(w.units[1].hp, 45.0);
-        let spent = 50.0 + 1.0 * 0.5625 - w.units[0].energy;
-        assert!((spent - 5.0 / 3.0).abs() < 1e-3, "{spent}");
+        // 15 hp healed at 3 hp per energy, 1.5 s of regeneration at 0.7875/s.
+        let spent = 50.0 + 1.5 * 0.7875 - w.units[0].energy;
+        assert!((spent - 5.0).abs() < 1e-3, "{spent}");
+    }
+
+    /// A marine killed in a tick stays dead although a medivac is healing it, on either side
+    /// (allies resolve first, so a heal in the same pass revived enemy kills only).
+    #[test]
+    fn a_unit_killed_this_tick_is_not_healed_back_on_either_side() {
+        for medivac_enemy in [true, false] {
+            let (healer, victim) = (
+                (UnitKind::Medivac, medivac_enemy, 14.0, 10.0),
+                (UnitKind::Marine, medivac_enemy, 13.0, 10.0),
+            );
+            let shooter = (UnitKind::Marine, !medivac_enemy, 9.0, 10.0);
+            let (units, n_allies) = if medivac_enemy {
+                ([shooter, healer, victim], 1)
+            } else {
+                ([healer, victim, shooter], 2)
+            };
+            let mut w = world(&units, n_allies);
+            let (v, h, s) = if medivac_enemy { (2, 1, 0) } else { (1, 0, 2) };
+            w.units[v].hp = 3.0;
+            w.orders[h] = Order::Heal(v);
+            // An allied shooter is ordered; the enemy AI fires at the nearest fighter in range.
+            if medivac_enemy {
+                w.orders[s] = Order::Attack(v);
+            }
+            w.tick();
+            assert!(
+                !w.units[v].alive,
+                "medivac enemy {medivac_enemy}: {:?}",
+                w.units[v]
+            );
+        }
     }
 }

@@ -3,20 +3,37 @@
 //! the state's type features on procedural maps), keep units on the map and off terrain they
 //! cannot stand on. The target's values are the projected state itself.
 //!
+//! A unit with less than [`DEAD_BELOW_HP`] (1 hp) in the state is dead: an imagined state
+//! that predicts a marine at hp fraction 0.02 (0.9 hp) describes a kill, as the IIE paper's
+//! reset kills units below their health level. Survivors keep at least 1 hp.
+//!
 //! Hidden variables (enemy cooldowns and energy, AI targets, time since damage, reward
-//! low-water marks) are not in the SMAC state; `decode` gives them defaults. A full snapshot
-//! (`CombatEnv::snapshot`) appends them after the state so `reset_to` continues bit for bit.
+//! low-water marks) are not in the SMAC state. Allied cooldowns and medivac energy are (as
+//! fractions); enemy weapon cooldowns are drawn uniformly within each unit's cooldown from
+//! the env's seeded rng ([`draw_enemy_cooldowns`]: the same state and seed give the same
+//! reset), so a reset battle does not start with every enemy ready to fire at once; enemy
+//! energy starts at the unit's start energy, targets at none, time since damage at 0. A full
+//! snapshot (`CombatEnv::snapshot`) appends all of them after the state so `reset_to`
+//! continues bit for bit; a snapshot's units die only at 0 hp, as in the simulator.
 
 use std::sync::Arc;
 
 use iie_framework::encoder::{project_to_layout, Decoded, ResetTarget, StateResetEncoder};
 use iie_framework::error::DecodeError;
 use iie_framework::spec::StateLayout;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
 
 use crate::map::{MapSpec, Roster};
 use crate::obs::Layout;
 use crate::sim::Unit;
 use crate::units::UnitKind;
+
+/// A unit with less hp than this in a decoded state is dead.
+pub const DEAD_BELOW_HP: f32 = 1.0;
+/// Slack under [`DEAD_BELOW_HP`], so that a survivor raised to 1 hp, written back as a
+/// fraction and decoded again, cannot round below the line (decode stays a projection).
+const DEAD_MARGIN: f32 = 1e-3;
 
 /// Hidden values per unit in a snapshot: x, y, hp, shield, cooldown, energy, since_damage,
 /// target, attacker, low_water.
@@ -92,8 +109,9 @@ impl CombatEncoder {
         }
     }
 
-    /// The units and last actions a layout-projected state describes.
-    pub fn units_from_state(&self, v: &[f32]) -> (Vec<Unit>, Vec<usize>) {
+    /// The units and last actions a layout-projected state describes; units with less than
+    /// `dead_below` hp are dead (0: only hp fraction 0 is).
+    pub fn units_from_state(&self, v: &[f32], dead_below: f32) -> (Vec<Unit>, Vec<usize>) {
         let sc = &self.scenario;
         let l = &sc.layout;
         let bits = l.types.len();
@@ -111,7 +129,8 @@ impl CombatEncoder {
             let kind = self.kind_of(i, &v[type_off..type_off + bits]);
             let s = kind.stats();
             let hp_frac = v[off];
-            if hp_frac <= 0.0 {
+            let hp = hp_frac * s.hp;
+            if hp_frac <= 0.0 || hp < dead_below - DEAD_MARGIN {
                 units.push(Unit::dead(kind, !ally));
                 continue;
             }
@@ -119,7 +138,7 @@ impl CombatEncoder {
             let y = (v[pos + 1] * h + h / 2.0).clamp(s.radius, h - s.radius);
             let (x, y) = sc.map.terrain.nearest_walkable(s, x, y);
             let mut u = Unit::new(kind, !ally, x, y);
-            u.hp = (hp_frac * s.hp).max(f32::MIN_POSITIVE);
+            u.hp = hp.max(dead_below).max(f32::MIN_POSITIVE);
             u.shield = if shield_slot {
                 v[pos + 2] * s.shield
             } else {
@@ -149,11 +168,13 @@ impl CombatEncoder {
     }
 }
 
-impl StateResetEncoder for CombatEncoder {
-    fn decode(&self, state: &[f32]) -> Result<Decoded, DecodeError> {
+impl CombatEncoder {
+    /// `decode` with units below `dead_below` hp dead ([`DEAD_BELOW_HP`] for any state; 0
+    /// for the state part of the env's own snapshot, whose hp the hidden values carry).
+    pub fn decode_with(&self, state: &[f32], dead_below: f32) -> Result<Decoded, DecodeError> {
         let sc = &self.scenario;
         let (projected, mut report) = project_to_layout(&sc.state_layout, state)?;
-        let (units, last) = self.units_from_state(&projected);
+        let (units, last) = self.units_from_state(&projected, dead_below);
         let mut values = vec![0.0; projected.len()];
         sc.layout.write_state(&units, &last, &mut values);
         // Count and measure what the unit-level projection changed on top of the layout's.
@@ -184,10 +205,30 @@ impl StateResetEncoder for CombatEncoder {
             report,
         })
     }
+}
+
+impl StateResetEncoder for CombatEncoder {
+    fn decode(&self, state: &[f32]) -> Result<Decoded, DecodeError> {
+        self.decode_with(state, DEAD_BELOW_HP)
+    }
 
     fn encode(&self, target: &ResetTarget) -> Vec<f32> {
         let n = self.scenario.state_layout.len().min(target.values.len());
         target.values[..n].to_vec()
+    }
+}
+
+/// Gives every live enemy a weapon cooldown drawn uniformly in [0, its cooldown): the SMAC
+/// state holds only the allies' cooldowns, and a battle caught mid-fight has weapons at every
+/// point of their cycle (0 for all of them would hand the enemy a free first volley).
+pub fn draw_enemy_cooldowns(units: &mut [Unit], n_allies: usize, rng: &mut ChaCha8Rng) {
+    for u in units[n_allies..].iter_mut().filter(|u| u.alive) {
+        let full = u.stats().cooldown;
+        u.cooldown = if full > 0.0 {
+            rng.random_range(0.0..full)
+        } else {
+            0.0
+        };
     }
 }
 

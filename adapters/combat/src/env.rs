@@ -11,14 +11,18 @@ use iie_framework::spec::EnvSpec;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::encoder::{apply_hidden, write_hidden, CombatEncoder, Scenario};
+use crate::encoder::{
+    apply_hidden, draw_enemy_cooldowns, write_hidden, CombatEncoder, Scenario, DEAD_BELOW_HP,
+};
 use crate::map::MapSpec;
 use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, NOOP, STOP};
-use crate::reward::{RewardMode, RewardTracker, MAX_RETURN};
+use crate::reward::{max_return, RewardMode, RewardTracker, MAX_RETURN};
 use crate::sim::{Order, World, MOVE_AMOUNT};
 
 /// State round trips lose at most float rounding (hp fraction -> hp -> hp fraction).
 pub const RESET_TOLERANCE: f32 = 1e-5;
+/// Mixed into the reset seed for `reset_to`'s draws.
+const RESET_TO_STREAM: u64 = 0x05ee_d0f7_e5e7_u64;
 
 #[derive(Debug, Clone)]
 pub struct CombatEnv {
@@ -31,6 +35,8 @@ pub struct CombatEnv {
     t: usize,
     done: bool,
     started: bool,
+    /// The seed of the last `reset`: `reset_to` draws what the state lacks from it.
+    seed: u64,
     obs: Vec<f32>,
     state: Vec<f32>,
     avail: Vec<bool>,
@@ -56,7 +62,7 @@ impl CombatEnv {
             n_actions: l.n_actions,
             episode_limit: limit,
             noop_action: Some(NOOP),
-            return_bounds: (0.0, MAX_RETURN),
+            return_bounds: (0.0, spec_max_return(&scenario.map, reward)),
             state_layout: scenario.state_layout.clone(),
         };
         spec.validate().map_err(|reason| Error::Config {
@@ -81,6 +87,7 @@ impl CombatEnv {
             t: 0,
             done: false,
             started: false,
+            seed: 0,
             world,
             spec,
             scenario,
@@ -157,6 +164,7 @@ impl ResettableMultiAgentEnv for CombatEnv {
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
+        self.seed = seed;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let goal = crate::spawn::spawn(&self.scenario.map, &mut rng, &mut self.world.units);
         self.world.ai_goal = goal;
@@ -261,10 +269,20 @@ impl ResettableMultiAgentEnv for CombatEnv {
                 ),
             });
         }
-        // Re-decoding guards against hand-made targets that skipped the encoder.
-        let checked = self.encoder.decode(&target.values[..state_dim])?;
-        let (mut units, last) = self.encoder.units_from_state(&checked.target.values);
-        let low_water = if target.values.len() == full {
+        // Re-decoding guards against hand-made targets that skipped the encoder. A snapshot's
+        // hidden hp says who is alive, so its state part keeps units below 1 hp.
+        let snapshot = target.values.len() == full;
+        let dead_below = if snapshot { 0.0 } else { DEAD_BELOW_HP };
+        let checked = self
+            .encoder
+            .decode_with(&target.values[..state_dim], dead_below)?;
+        let (mut units, last) = self
+            .encoder
+            .units_from_state(&checked.target.values, dead_below);
+        // A stream of its own, so the draw does not repeat the spawn's first numbers.
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ RESET_TO_STREAM);
+        draw_enemy_cooldowns(&mut units, self.world.n_allies, &mut rng);
+        let low_water = if snapshot {
             let low = apply_hidden(
                 &mut units,
                 self.world.n_allies,
@@ -302,5 +320,17 @@ impl ResettableMultiAgentEnv for CombatEnv {
             return None;
         }
         Some(crate::render::svg(self))
+    }
+}
+
+/// The spec's upper return bound: exact on fixed rosters; procedural rosters draw their units
+/// per episode, so they keep the dense bound (20), which no sparse return exceeds.
+fn spec_max_return(map: &MapSpec, reward: RewardMode) -> f32 {
+    match &map.roster {
+        crate::map::Roster::Fixed { enemies, .. } => max_return(
+            reward,
+            enemies.iter().map(|k| k.stats().hp + k.stats().shield),
+        ),
+        crate::map::Roster::Procedural(_) => MAX_RETURN,
     }
 }

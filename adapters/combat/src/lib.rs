@@ -5,6 +5,7 @@
 //! follow SMAC's layout and sizes; `reset_to` restores any (projected) state vector.
 
 pub mod ai;
+pub mod audit;
 pub mod bench;
 pub mod config;
 mod damage;

@@ -6,6 +6,7 @@
 
 use iie_framework::spec::{FeatureKind, StateLayout};
 
+use crate::encoder::DEAD_BELOW_HP;
 use crate::map::MapSpec;
 use crate::sim::{Unit, World};
 use crate::units::UnitKind;
@@ -280,7 +281,7 @@ impl Layout {
     /// [hp, (shield), type one-hot]; returns how many features it wrote.
     fn write_health(&self, v: &Unit, shield: bool, o: &mut [f32]) -> usize {
         let s = v.stats();
-        o[0] = v.hp / s.hp;
+        o[0] = shown_hp(v) / s.hp;
         let mut n = 1;
         if shield {
             o[1] = if s.shield > 0.0 {
@@ -311,7 +312,7 @@ impl Layout {
             } else {
                 self.state_enemy(i - self.n_allies)
             };
-            state[off] = u.hp / s.hp;
+            state[off] = shown_hp(u) / s.hp;
             off += 1;
             if ally {
                 state[off] = if s.max_energy > 0.0 {
@@ -344,4 +345,12 @@ impl Layout {
             }
         }
     }
+}
+
+/// The hp a live unit shows in observations and state: at least [`DEAD_BELOW_HP`] (regeneration,
+/// healing and shield remainders leave fractions below 1), because the encoder reads less as a
+/// kill; the simulator itself keeps the exact value and kills at 0.
+#[inline]
+fn shown_hp(u: &Unit) -> f32 {
+    u.hp.max(DEAD_BELOW_HP)
 }

@@ -7,11 +7,14 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::map::Roster;
 use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, NOOP, N_MOVES, SHOOT_RANGE, SIGHT_RANGE, STOP};
+use crate::sim::MOVE_AMOUNT;
 use crate::units::UnitKind;
 use crate::CombatEnv;
 
 /// Hold position while an approaching enemy is farther than this.
 pub const HOLD_BEYOND: f32 = 6.0;
+/// An agent that saw no enemy for this many steps goes looking for one.
+pub const SEARCH_AFTER: usize = 10;
 /// A kiting unit spreads from its allies up to this distance.
 pub const SPREAD: f32 = 5.0;
 
@@ -38,14 +41,30 @@ pub struct ScriptedPolicy {
     rng: ChaCha8Rng,
     /// Each agent's distance to its nearest visible enemy at the last step.
     last_nearest: Vec<f32>,
+    /// Where each agent last saw an enemy, relative to itself in map units and dead-reckoned
+    /// through its own moves since; None before the first sighting or once it got there.
+    last_seen: Vec<Option<(f32, f32)>>,
+    /// Steps since each agent last saw an enemy (or since the episode began).
+    unseen_for: Vec<usize>,
+    /// Unit vector from the allied to the enemy start on fixed maps: the side a learned agent
+    /// knows the enemy comes from, searched when nothing was ever seen.
+    enemy_side: Option<(f32, f32)>,
 }
 
 impl ScriptedPolicy {
     pub fn new(env: &CombatEnv, tactic: Tactic, seed: u64) -> Self {
-        let (allies, enemies) = match &env.map().roster {
+        let map = env.map();
+        let (allies, enemies) = match &map.roster {
             Roster::Fixed { allies, enemies } => (Some(allies.clone()), Some(enemies.clone())),
             Roster::Procedural(_) => (None, None),
         };
+        // Procedural starts (reflect or surround) put the enemy on no fixed side.
+        let (dx, dy) = (
+            map.enemy_start.0 - map.ally_start.0,
+            map.enemy_start.1 - map.ally_start.1,
+        );
+        let d = dx.hypot(dy);
+        let enemy_side = (allies.is_some() && d > 0.0).then(|| (dx / d, dy / d));
         Self {
             tactic,
             layout: env.layout().clone(),
@@ -53,6 +72,9 @@ impl ScriptedPolicy {
             enemies,
             rng: ChaCha8Rng::seed_from_u64(seed),
             last_nearest: vec![f32::INFINITY; env.layout().n_allies],
+            last_seen: vec![None; env.layout().n_allies],
+            unseen_for: vec![0; env.layout().n_allies],
+            enemy_side,
         }
     }
 
@@ -129,7 +151,12 @@ impl ScriptedPolicy {
             if f[4] <= 0.0 {
                 continue; // dead or out of sight: all zeros
             }
-            let health = f[4] + if enemy_shield > 0 { f[5] } else { 0.0 };
+            let shield = if enemy_shield > 0 { f[5] } else { 0.0 };
+            let health = match (kind, self.enemy_kind(e, o)) {
+                (Some(me), Some(them)) => hits_to_kill(me, them, f[4], shield),
+                // Unknown types: fractions are all there is.
+                _ => f[4] + shield,
+            };
             if mask[FIRST_TARGET + e] && health < weakest.0 {
                 weakest = (health, e);
             }
@@ -146,6 +173,12 @@ impl ScriptedPolicy {
         // let it walk into range rather than arriving one by one.
         let coming = nearest.0 < self.last_nearest[agent] - 0.25 && nearest.0 > HOLD_BEYOND;
         self.last_nearest[agent] = nearest.0;
+        if nearest.0.is_finite() {
+            self.last_seen[agent] = Some((nearest.1 * sight, nearest.2 * sight));
+            self.unseen_for[agent] = 0;
+        } else {
+            self.unseen_for[agent] += 1;
+        }
         if let Some(danger) = danger {
             if threat.0 < danger {
                 let allies = self.allies_centre(o).map(|(x, y)| (x * sight, y * sight));
@@ -157,12 +190,52 @@ impl ScriptedPolicy {
         if weakest.1 != usize::MAX {
             return FIRST_TARGET + weakest.1;
         }
-        if nearest.0.is_finite() && (!coming || self.fight_started(o, sight)) {
-            if let Some(a) = approach(mask, nearest.1, nearest.2) {
-                return a;
+        if nearest.0.is_finite() {
+            if !coming || self.fight_started(o, sight) {
+                if let Some(a) = approach(mask, nearest.1, nearest.2) {
+                    return a;
+                }
             }
+            return STOP;
         }
-        STOP
+        self.search(agent, o, mask)
+    }
+
+    /// Whether a visible ally has lost hp or shields: a fight is on somewhere.
+    fn ally_hurt(&self, o: &[f32]) -> bool {
+        let l = &self.layout;
+        (0..l.n_allies - 1).any(|k| {
+            let a = &o[l.obs_ally(k)..];
+            a[0] > 0.0 && (a[4] < 1.0 || (l.ally_shield && a[5] < 1.0))
+        })
+    }
+
+    /// Nothing in sight: head for where an enemy was last seen, else for the enemy's side of
+    /// the map (standing still would wait forever for a static or idle enemy, 2s_vs_1sc).
+    fn search(&mut self, agent: usize, o: &[f32], mask: &[bool]) -> usize {
+        // An enemy attack-moving at us shows up within a few steps: waiting keeps the
+        // defender's edge. Search once a visible ally is hurt (a fight out of sight) or
+        // nothing came for a while.
+        let side = self
+            .enemy_side
+            .filter(|_| self.unseen_for[agent] > SEARCH_AFTER || self.ally_hurt(o));
+        let goal = self.last_seen[agent]
+            .filter(|&(dx, dy)| dx.hypot(dy) > MOVE_AMOUNT)
+            .or(side);
+        let Some((dx, dy)) = goal else {
+            return STOP;
+        };
+        let Some(a) = approach(mask, dx, dy) else {
+            return STOP;
+        };
+        // Dead reckoning: the remembered spot moves opposite to this step's move.
+        self.last_seen[agent] = self.last_seen[agent]
+            .filter(|&(x, y)| x.hypot(y) > MOVE_AMOUNT)
+            .map(|(x, y)| {
+                let (mx, my) = MOVE_DIRS[a - 2];
+                (x - mx * MOVE_AMOUNT, y - my * MOVE_AMOUNT)
+            });
+        a
     }
 
     /// Whether a visible ally already has a visible enemy within shoot range: then everyone
@@ -224,6 +297,15 @@ impl ScriptedPolicy {
     }
 }
 
+/// How many of `me`'s hits `them` takes at these hp and shield fractions: the target that
+/// dies soonest is the one worth focusing (by fraction alone, a medivac at 90% looked weaker
+/// than a full marine although it takes four times as many marine shots).
+fn hits_to_kill(me: UnitKind, them: UnitKind, hp: f32, shield: f32) -> f32 {
+    let (ms, ts) = (me.stats(), them.stats());
+    let damage = ms.hit_damage(ts).max(1.0);
+    ts.shield * shield / damage + ts.hp * hp / (damage - ts.armor).max(0.5)
+}
+
 /// The available move most aligned with (dx, dy).
 fn approach(mask: &[bool], dx: f32, dy: f32) -> Option<usize> {
     (0..N_MOVES)
@@ -252,6 +334,8 @@ fn flee(mask: &[bool], dx: f32, dy: f32, allies: Option<(f32, f32)>) -> Option<u
 impl Policy for ScriptedPolicy {
     fn begin_episode(&mut self, _n_agents: usize) {
         self.last_nearest.fill(f32::INFINITY);
+        self.last_seen.fill(None);
+        self.unseen_for.fill(0);
     }
 
     fn act(&mut self, obs: &[f32], avail: &[bool], _explore: bool, actions: &mut [usize]) {

@@ -21,6 +21,23 @@ pub enum RewardMode {
     Sparse,
 }
 
+/// The best possible episode return under `mode` against `enemies` (their full hp + shield):
+/// 20 with the dense reward; with the sparse one only the kill and win terms, e.g. 12.6 on 3m.
+/// The spec's return bounds, so IIE's 20 return-to-go levels span returns that can happen
+/// (on sparse 3m, 1, 2 and 3 kills get levels 1, 2 and 20 instead of 1, 1 and 13).
+pub fn max_return(mode: RewardMode, enemies: impl Iterator<Item = f32>) -> f32 {
+    if mode == RewardMode::Dense {
+        return MAX_RETURN;
+    }
+    let (mut n, mut hp) = (0usize, 0.0f32);
+    for h in enemies {
+        n += 1;
+        hp += h;
+    }
+    let terms = KILL_REWARD * n as f32 + WIN_REWARD;
+    terms * MAX_RETURN / (terms + hp)
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct RewardTracker {
     pub mode: RewardMode,

@@ -271,12 +271,19 @@ impl World {
                 crate::ai::decide(self, i)
             };
         }
+        // Every attack lands before any heal, so a unit killed this tick stays dead whichever
+        // team's healer comes first in unit order (allies resolve before enemies: healing in
+        // the same pass let the enemy medivac revive marines the allies had just killed).
         for i in 0..self.units.len() {
-            let intent = self.intents[i];
-            if intent.strike >= 0 {
-                self.strike(i, intent.strike as usize);
-            } else if intent.heal >= 0 {
-                self.heal(i, intent.heal as usize);
+            let strike = self.intents[i].strike;
+            if strike >= 0 {
+                self.strike(i, strike as usize);
+            }
+        }
+        for i in 0..self.units.len() {
+            let heal = self.intents[i].heal;
+            if heal >= 0 {
+                self.heal(i, heal as usize);
             }
         }
         for i in 0..self.units.len() {

@@ -95,6 +95,8 @@ pub struct UnitStats {
 
 /// Melee weapons reach this far beyond touching.
 pub const MELEE_RANGE: f32 = 0.1;
+/// A medivac's healing, hp per second (SC2 at Faster speed).
+pub const MEDIVAC_HEAL_RATE: f32 = 12.6;
 
 const fn direct(damage: f32, attacks: u8, bonus: f32, bonus_vs: Option<Attribute>) -> Weapon {
     Weapon::Direct {
@@ -154,8 +156,11 @@ static STATS: [UnitStats; 10] = [
         name: "medivac",
         hp: 150.0,
         armor: 1.0,
+        // Per second of the game's Faster speed, like every other rate in this table (a
+        // marine fires every 0.61 s, a medivac flies 3.5 per second): 12.6 hp/s and 0.7875
+        // energy/s. The Normal-speed figures (9 hp/s, 0.5625/s) made healing 1.4x too slow.
         weapon: Weapon::Heal {
-            rate: 9.0,
+            rate: MEDIVAC_HEAL_RATE,
             hp_per_energy: 3.0,
         },
         cooldown: 0.0,
@@ -171,7 +176,7 @@ static STATS: [UnitStats; 10] = [
         hits_air: false,
         max_energy: 200.0,
         start_energy: 50.0,
-        energy_regen: 0.5625,
+        energy_regen: 0.7875,
         ..BASE
     },
     UnitStats {

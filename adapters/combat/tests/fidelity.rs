@@ -1,9 +1,11 @@
 //! The paper's phenomena show up: focus fire beats the built-in AI on 3m where random play
 //! almost never wins; on 2m_vs_1z kiting wins and standing still loses; a medivac keeps MMM's
-//! units alive longer.
+//! units alive longer; focus fire wins the MMM mirror match (it lost every one while the enemy
+//! medivac revived kills) and finds the static spine crawler of 2s_vs_1sc.
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
+use iie_combat::audit::audit;
 use iie_combat::policies::{ScriptedPolicy, Tactic};
 use iie_combat::{CombatConfig, CombatEnv};
 use iie_framework::prelude::*;
@@ -94,4 +96,24 @@ fn a_medivac_prolongs_survival_on_mmm() {
         with.1 > 1.1 * without.1,
         "unit-steps alive {with:?} vs {without:?}"
     );
+}
+
+#[test]
+fn focus_fire_wins_most_mmm_mirror_matches_and_kills_most_enemies() {
+    let row = audit("MMM", "focus_fire", Tactic::FocusFire, EPISODES).unwrap();
+    eprintln!("{row:?}");
+    assert!(row.win_rate >= 0.55, "{row:?}");
+    assert!(row.enemies_killed >= 7.0, "{row:?}");
+    // Standing still loses: the edge is the tactic's, not the map's.
+    let stand = audit("MMM", "stand", Tactic::Stand, EPISODES).unwrap();
+    assert!(stand.win_rate <= 0.1, "{stand:?}");
+}
+
+#[test]
+fn focus_fire_goes_looking_for_a_static_enemy_out_of_sight() {
+    // The spine crawler never moves and starts out of sight: waiting in place times out.
+    let row = audit("2s_vs_1sc", "focus_fire", Tactic::FocusFire, 10).unwrap();
+    eprintln!("{row:?}");
+    assert!(row.win_rate >= 0.8, "{row:?}");
+    assert!(row.length < 150.0, "{row:?}");
 }

@@ -149,7 +149,7 @@ fn same_seed_same_battle_and_returns_are_bounded() {
 
 #[test]
 fn winning_a_whole_battle_returns_twenty() {
-    // Every enemy but one dead and the last one at 1% hp right beside three marines.
+    // Every enemy but one dead and the last one at 5% hp (2.25) right beside three marines.
     let mut e = env("3m");
     e.reset(0).unwrap();
     let layout = e.spec().state_layout.clone();
@@ -158,7 +158,7 @@ fn winning_a_whole_battle_returns_twenty() {
         s[layout.group(&format!("enemy[{k}].health")).unwrap().start] = 0.0;
     }
     let g = layout.group("enemy[0].health").unwrap().start;
-    s[g] = 0.01;
+    s[g] = 0.05;
     s[g + 1] = layout_x(&e, 0); // next to ally 0
     s[g + 2] = layout_y(&e, 0);
     let mut target = e.encoder().unwrap().decode(&s).unwrap().target;
@@ -169,7 +169,7 @@ fn winning_a_whole_battle_returns_twenty() {
     assert!(r.terminated && r.won, "{r:?}");
     // The episode so far counts as having dealt the damage already: kill + win remain.
     let max = 3.0 * 45.0 + 30.0 + 200.0;
-    let expected = (0.45 + 10.0 + 200.0) / max * 20.0;
+    let expected = (2.25 + 10.0 + 200.0) / max * 20.0;
     assert!(
         (r.reward - expected).abs() < 1e-4,
         "{} vs {expected}",
@@ -195,4 +195,67 @@ fn layout_y(e: &CombatEnv, ally: usize) -> f32 {
         .group(&format!("ally[{ally}].y"))
         .unwrap()
         .start]
+}
+
+#[test]
+fn decode_kills_units_below_one_hp_and_keeps_the_rest() {
+    let mut e = env("3m");
+    e.reset(0).unwrap();
+    let layout = e.spec().state_layout.clone();
+    let (h0, h1) = (
+        layout.group("enemy[0].health").unwrap().start,
+        layout.group("ally[1].health").unwrap().start,
+    );
+    let mut s = e.state().to_vec();
+    s[h0] = 0.02; // 0.9 hp: dead
+    s[h1] = 0.03; // 1.35 hp: alive
+    let d = e.encoder().unwrap().decode(&s).unwrap();
+    assert!(d.target.values[h0..h0 + 3].iter().all(|&v| v == 0.0));
+    assert!((d.target.values[h1] - 0.03).abs() < 1e-6);
+    e.reset_to(&d.target).unwrap();
+    assert!(!e.world().units[3].alive);
+    assert!(e.world().units[1].alive);
+    // Decoding twice moves nothing, even for a survivor raised to exactly 1 hp.
+    s[h1] = 0.9995 / 45.0;
+    let once = e.encoder().unwrap().decode(&s).unwrap().target;
+    assert!((once.values[h1] * 45.0 - 1.0).abs() < 1e-5);
+    let again = e.encoder().unwrap().decode(&once.values).unwrap().target;
+    assert_eq!(once.values, again.values);
+}
+
+#[test]
+fn a_snapshot_keeps_a_unit_below_one_hp_alive() {
+    let mut e = env("MMM");
+    e.reset(1).unwrap();
+    let mut snap = e.snapshot();
+    let state_dim = e.spec().state_dim;
+    let hp = e.spec().state_layout.group("ally[5].health").unwrap().start;
+    snap.values[hp] = 0.5 / 45.0;
+    snap.values[state_dim + 5 * iie_combat::encoder::HIDDEN_PER_UNIT + 2] = 0.5;
+    e.reset_to(&snap).unwrap();
+    let u = e.world().units[5];
+    assert!(u.alive && u.hp == 0.5, "{u:?}");
+}
+
+/// Enemy cooldowns are not in the state: reset_to draws them within each weapon's cycle from
+/// the env's reset seed, the same for the same seed and state, different for another seed.
+#[test]
+fn reset_to_draws_enemy_cooldowns_from_the_seed() {
+    let cooldowns = |seed: u64| {
+        let mut e = env("8m");
+        e.reset(seed).unwrap();
+        let target = e.encoder().unwrap().decode(e.state()).unwrap().target;
+        e.reset_to(&target).unwrap();
+        let first: Vec<f32> = e.world().units[8..].iter().map(|u| u.cooldown).collect();
+        e.reset_to(&target).unwrap();
+        let second: Vec<f32> = e.world().units[8..].iter().map(|u| u.cooldown).collect();
+        assert_eq!(first, second, "seed {seed}: reset_to is deterministic");
+        first
+    };
+    let a = cooldowns(4);
+    let full = iie_combat::units::UnitKind::Marine.stats().cooldown;
+    assert!(a.iter().all(|&c| (0.0..full).contains(&c)), "{a:?}");
+    let distinct = a.iter().filter(|&&c| c != a[0]).count();
+    assert!(distinct > 0 && a.iter().any(|&c| c > 0.0), "{a:?}");
+    assert_ne!(a, cooldowns(5));
 }

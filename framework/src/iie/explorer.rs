@@ -1,7 +1,7 @@
 //! Initialize and explore (Algorithm 2, lines 2-13) on any env with `reset_to`: imagine a
-//! prefix from s0, decode its last state through the env's encoder, `reset_to` it (continuing
-//! at the prefix's length), warm the policy's recurrent state over the imagined steps, explore
-//! to the end and stitch. Falls back to s0, counting why, when imagination or decoding fails,
+//! prefix from s0, decode its last state through the env's encoder, `reset_to` it (with the
+//! episode clock restarted, or continuing at the prefix's length), warm the policy's recurrent
+//! state over the imagined steps, explore until the env ends the episode, and stitch. Falls back to s0, counting why, when imagination or decoding fails,
 //! the projection moves the state too far, or the imagined state is already terminal.
 
 use rand::RngCore;
@@ -39,18 +39,48 @@ pub trait Imagine {
     ) -> Result<Episode>;
 }
 
+/// What the episode clock does at `reset_to`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExploreClock {
+    /// The env restarts its step counter at the imagined state (SMAC's reset does): the real
+    /// part gets the whole episode limit and the stitched episode may be longer than it
+    /// (Algorithm 2 explores "until the environment is terminated").
+    #[default]
+    Restart,
+    /// The env continues at the prefix's length: the stitched episode fits the limit and the
+    /// real part gets only `E_max - T` steps.
+    Continue,
+}
+
+/// Where an "imagined" start comes from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitializeSource {
+    /// The GPT's imagined prefix (IIE).
+    #[default]
+    Imagined,
+    /// The control that isolates the imagination: the retrieved demonstration itself, a real
+    /// recorded segment, replaces the imagined prefix (same prompt, same retrieval, same
+    /// decode and `reset_to` of its last state, same GRU warm-up), so any difference from
+    /// `Imagined` is the model's.
+    Restore,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct InitializeConfig {
     /// Largest accepted per-feature RMS of the decode projection,
     /// `ProjectionReport::distance / sqrt(state_dim)`; beyond it the episode starts at s0.
     pub max_projection_rms: f32,
+    pub clock: ExploreClock,
 }
 
 impl Default for InitializeConfig {
     fn default() -> Self {
         Self {
             max_projection_rms: 0.25,
+            clock: ExploreClock::Restart,
         }
     }
 }
@@ -96,8 +126,9 @@ impl IieExplorer {
         }
     }
 
-    /// Decodes the prefix's last state and resets the env there, at timestep = prefix length.
-    /// On error the env may be anywhere: reset it before playing.
+    /// Decodes the prefix's last state and resets the env there, at timestep 0 (`Restart`) or
+    /// the prefix length (`Continue`). On error the env may be anywhere: reset it before
+    /// playing.
     pub fn initialize(
         &mut self,
         env: &mut dyn ResettableMultiAgentEnv,
@@ -117,7 +148,10 @@ impl IieExplorer {
             return Err(FallbackReason::TooFar { rms });
         }
         let mut target = decoded.target;
-        target.timestep = t;
+        target.timestep = match self.config.clock {
+            ExploreClock::Restart => 0,
+            ExploreClock::Continue => t,
+        };
         env.reset_to(&target)
             .map_err(|e| FallbackReason::ResetFailed(e.to_string()))?;
         Ok(decoded.report)
@@ -196,7 +230,8 @@ impl IieExplorer {
             Ok(p) => p,
             Err(e) => return Ok(Err(FallbackReason::ImagineFailed(e.to_string()))),
         };
-        // reset_to needs a timestep below the episode limit.
+        // reset_to needs a timestep below the episode limit; a prefix is at most E_max - 1
+        // long either way (a longer one could not come from a real episode).
         let limit = env.spec().episode_limit.saturating_sub(1);
         let prefix = if prefix.len() > limit {
             truncate_episode(&prefix, limit)

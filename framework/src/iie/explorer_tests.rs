@@ -170,12 +170,19 @@ fn imaginer(steps: usize, corrupt: f32) -> Replaying {
     }
 }
 
+fn continuing() -> IieExplorer {
+    IieExplorer::new(InitializeConfig {
+        clock: ExploreClock::Continue,
+        ..InitializeConfig::default()
+    })
+}
+
 #[test]
 fn imagined_start_calls_reset_to_and_stitches_a_valid_episode() {
     let mut env = env();
     let mut pol = policy();
     let mut im = imaginer(6, 0.0);
-    let mut explorer = IieExplorer::default();
+    let mut explorer = continuing();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let out = explorer
         .run_episode(&mut env, &mut pol, Some(&mut im), 3, true, &mut rng)
@@ -225,6 +232,7 @@ fn far_projections_and_empty_prefixes_fall_back_to_s0() {
     // flags moved by 0.3 then snapped back: per-feature RMS sqrt(6 * 0.09 / 18) = 0.17
     let mut explorer = IieExplorer::new(InitializeConfig {
         max_projection_rms: 0.05,
+        ..InitializeConfig::default()
     });
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut s0 = env.inner.clone();
@@ -311,4 +319,52 @@ fn a_terminal_imagined_state_falls_back_to_s0() {
     assert!(out.episode.imagined.iter().all(|&i| !i) && !out.episode.is_empty());
     assert_eq!(explorer.diagnostics.fallback_terminal, 1);
     assert_eq!(explorer.diagnostics.started_from_imagination, 0);
+}
+
+#[test]
+fn a_restarted_clock_gives_the_real_part_the_whole_episode_limit() {
+    let limit = env().spec().episode_limit;
+    // a policy that never catches anything: every real part runs to the limit
+    let mut pol = Still;
+    let (mut restart, mut cont) = (IieExplorer::default(), continuing());
+    assert_eq!(
+        restart.config.clock,
+        ExploreClock::Restart,
+        "the paper's default"
+    );
+    for (explorer, clock) in [(&mut restart, "restart"), (&mut cont, "continue")] {
+        let mut env = env();
+        let mut im = imaginer(5, 0.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let out = explorer
+            .run_episode(&mut env, &mut pol, Some(&mut im), 8, true, &mut rng)
+            .unwrap();
+        assert!(out.from_imagination, "{clock}: {:?}", out.fallback);
+        let t = out.episode.imagined.iter().filter(|&&i| i).count();
+        let target = env.last_target.clone().unwrap();
+        if clock == "restart" {
+            assert_eq!(target.timestep, 0);
+            assert_eq!(out.episode.real_steps(), limit, "{clock}");
+            assert_eq!(out.episode.len(), t + limit, "longer than the limit");
+        } else {
+            assert_eq!(target.timestep, t);
+            assert_eq!(out.episode.real_steps(), limit - t, "{clock}");
+        }
+        let batch = EpisodeBatch::from_episodes(&[&out.episode]);
+        assert_eq!(batch.max_t, out.episode.len() + 1);
+    }
+}
+
+/// Always stays (action 0, always available): never catches, so episodes run to the limit.
+struct Still;
+
+impl Policy for Still {
+    fn begin_episode(&mut self, _n: usize) {}
+    fn act(&mut self, _obs: &[f32], _avail: &[bool], _explore: bool, actions: &mut [usize]) {
+        actions.iter_mut().for_each(|a| *a = 0);
+    }
+}
+
+impl WarmStartPolicy for Still {
+    fn warm_step(&mut self, _obs: &[f32], _avail: &[bool], _actions: &[usize]) {}
 }

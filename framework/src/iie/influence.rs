@@ -16,6 +16,11 @@ pub enum InfluenceNorm {
     RunningMax,
     /// `level = round(10 * (v - min) / (max - min))` over the last observed batch.
     BatchRange,
+    /// The value's mid-rank among the end influences in the demonstration store now
+    /// (`DemoStore::influence_level`): levels are recomputed whenever a segment is used, so
+    /// they follow the current distribution. Where no store is at hand, levels fall back to
+    /// `RunningMax`.
+    StoreQuantile,
 }
 
 /// Running normalisation state; call [`observe`](Self::observe) on each batch of raw values
@@ -63,7 +68,7 @@ impl InfluenceScale {
             return 0;
         }
         let fraction = match self.norm {
-            InfluenceNorm::RunningMax => {
+            InfluenceNorm::RunningMax | InfluenceNorm::StoreQuantile => {
                 if self.running_max <= 0.0 {
                     0.0
                 } else {

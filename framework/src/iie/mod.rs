@@ -16,7 +16,8 @@ pub mod store;
 
 pub use diagnostics::IieDiagnostics;
 pub use explorer::{
-    FallbackReason, IieEpisode, IieExplorer, Imagine, InitializeConfig, WarmStartPolicy,
+    ExploreClock, FallbackReason, IieEpisode, IieExplorer, Imagine, InitializeConfig,
+    InitializeSource, WarmStartPolicy,
 };
 pub use influence::{InfluenceNorm, InfluenceScale, INFLUENCE_LEVELS};
 pub use prompt::{Prompt, PromptAblation, PromptSpace, RETURN_LEVELS};
@@ -29,4 +30,4 @@ pub use segments::{
     build_segments, select_segment_ends, selection_probabilities, truncate_episode, Segment,
     SegmentConfig,
 };
-pub use store::DemoStore;
+pub use store::{DemoStore, Retrieved};

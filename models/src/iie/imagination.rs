@@ -28,7 +28,7 @@ use crate::iie::layers::{Embed, Linear, NO_DECAY};
 use crate::iie::tokens::SegmentBatch;
 
 /// The loss terms of one batch (means over real steps).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ImaginationLosses {
     pub total: f64,
     pub state: f64,
@@ -159,6 +159,26 @@ impl ImaginationModel {
 
     pub fn device(&self) -> Device {
         self.vs.device()
+    }
+
+    /// A second model with the same configuration and weights (fresh optimizer state): the
+    /// training copy of [`GptTrainer`](crate::iie::trainer::GptTrainer).
+    pub fn twin(&self) -> crate::error::Result<Self> {
+        let mut twin = crate::seeding::with_torch_seed(0, || {
+            Self::new(
+                self.shape,
+                self.space,
+                self.ablation,
+                self.config,
+                self.device(),
+            )
+        })
+        .map_err(|reason| crate::error::ModelError::Config {
+            field: "iie.imagination".into(),
+            reason,
+        })?;
+        twin.vs.copy(&self.vs)?;
+        Ok(twin)
     }
 
     pub fn var_store(&self) -> &nn::VarStore {
@@ -422,4 +442,4 @@ impl ImaginationModel {
 
 #[cfg(test)]
 #[path = "imagination_tests.rs"]
-mod tests;
+pub(crate) mod tests;

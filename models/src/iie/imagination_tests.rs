@@ -13,7 +13,7 @@ use crate::iie::imaginer::Imaginer;
 use crate::iie::prompt_generator::PromptGenerator;
 use crate::iie::rollout::{RolloutEngine, RolloutStart};
 
-fn small() -> ImaginationConfig {
+pub(crate) fn small() -> ImaginationConfig {
     ImaginationConfig {
         layers: 2,
         heads: 4,
@@ -24,7 +24,7 @@ fn small() -> ImaginationConfig {
     }
 }
 
-fn env() -> PredatorPrey {
+pub(crate) fn env() -> PredatorPrey {
     PredatorPrey::new(PredatorPreyConfig {
         episode_limit: 12,
         ..Default::default()
@@ -33,7 +33,7 @@ fn env() -> PredatorPrey {
 }
 
 /// Random-policy segments from the reference env, influence = timestep (so later states win).
-fn segments(count: usize, seed: u64) -> (EpisodeShape, PromptSpace, Vec<Segment>) {
+pub(crate) fn segments(count: usize, seed: u64) -> (EpisodeShape, PromptSpace, Vec<Segment>) {
     let mut e = env();
     let shape = EpisodeShape::of(e.spec());
     let space = PromptSpace::of(e.spec());
@@ -57,7 +57,11 @@ fn segments(count: usize, seed: u64) -> (EpisodeShape, PromptSpace, Vec<Segment>
     (shape, space, out)
 }
 
-fn model(shape: EpisodeShape, space: PromptSpace, config: ImaginationConfig) -> ImaginationModel {
+pub(crate) fn model(
+    shape: EpisodeShape,
+    space: PromptSpace,
+    config: ImaginationConfig,
+) -> ImaginationModel {
     ImaginationModel::new(
         shape,
         space,
@@ -231,22 +235,40 @@ fn explorer_with_the_imaginer_resets_the_reference_env_and_stitches() {
     tch::set_num_threads(1);
     tch::manual_seed(4);
     let (shape, space, segs) = segments(16, 5);
-    let refs: Vec<&Segment> = segs.iter().collect();
     let generator =
         PromptGenerator::new(shape.state_dim, space, Default::default(), tch::Device::Cpu).unwrap();
-    let mut imaginer = Imaginer::new(generator, model(shape, space, small()), 64);
-    imaginer.ingest(&segs);
-    for _ in 0..150 {
-        imaginer.train(&refs);
-    }
+    let mut imaginer = Imaginer::new(generator, model(shape, space, small()), 64, false).unwrap();
+    let schedule = crate::iie::TrainSchedule {
+        epochs: 5,
+        replay_segments: 8,
+        batch_size: 8,
+    };
     let mut pick = ChaCha8Rng::seed_from_u64(8);
-    let (prompt_loss, losses) = imaginer.train_from_store(2, 4, &mut pick);
-    assert!(prompt_loss > 0.0 && losses.total > 0.0 && losses.total.is_finite());
+    let mut handed = None;
+    for round in 0..30 {
+        let new = &segs[(round % 4) * 4..(round % 4) * 4 + 4];
+        let (prompt_loss, report) = imaginer
+            .train_after_episode(new, &schedule, &mut pick)
+            .unwrap();
+        assert!(prompt_loss > 0.0 && prompt_loss.is_finite());
+        assert_eq!(
+            report.is_some(),
+            round > 0,
+            "round {round} hands over its predecessor"
+        );
+        handed = report.or(handed);
+    }
+    let r = handed.unwrap();
+    // 4 new + 8 stored segments in batches of 8: 2 steps an epoch
+    assert_eq!((r.steps, r.segment_passes), (10, 60));
+    let held = r.held_out.unwrap();
+    assert!(held.action > 0.0 && held.action.is_finite() && r.loss_sums.total.is_finite());
     let mut e = env();
     let mut policy = RandomPolicy::new(N_ACTIONS, 9);
     // untrained imagination is far from the grid; accept any projection, count fallbacks
     let mut explorer = IieExplorer::new(InitializeConfig {
         max_projection_rms: f32::MAX,
+        ..InitializeConfig::default()
     });
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut stitched = Vec::new();
@@ -275,7 +297,9 @@ fn explorer_with_the_imaginer_resets_the_reference_env_and_stitches() {
     let refs: Vec<&Episode> = stitched.iter().collect();
     let batch = EpisodeBatch::from_episodes(&refs);
     assert!(batch.imagined.iter().any(|&v| v > 0.5));
-    assert!(stitched.iter().all(|s| s.len() <= 12 && s.imagined[0]));
+    assert!(stitched
+        .iter()
+        .all(|s| s.real_steps() <= 12 && s.imagined[0]));
 }
 
 #[test]
@@ -286,8 +310,9 @@ fn imagined_prefixes_stay_within_the_timestep_cap_and_the_stored_reward_range() 
     let (shape, space, segs) = segments(16, 7);
     let generator =
         PromptGenerator::new(shape.state_dim, space, Default::default(), tch::Device::Cpu).unwrap();
-    let mut imaginer = Imaginer::new(generator, model(shape, space, small()), 64);
+    let mut imaginer = Imaginer::new(generator, model(shape, space, small()), 64, false).unwrap();
     imaginer.ingest(&segs);
+    imaginer.cap_to_longest = true;
     let longest = imaginer.store.longest_timestep().unwrap();
     let (lo, hi) = imaginer.store.reward_range().unwrap();
     assert!(

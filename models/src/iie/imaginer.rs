@@ -1,53 +1,104 @@
 //! The `Imagine` implementation IieExplorer calls: Algorithm 1 prompt, nearest demonstration,
-//! GPT rollout. Also where segments are ingested (demonstration store) and both networks
-//! trained.
+//! GPT rollout (or, for the `restore` control, the demonstration itself). Also where segments
+//! are ingested into the demonstration store and both networks trained after every s0 episode
+//! (Algorithm 2, lines 14-16).
+
+use std::path::Path;
 
 use iie_framework::episode::Episode;
-use iie_framework::iie::{DemoStore, Imagine, Prompt, Segment};
+use iie_framework::iie::{DemoStore, Imagine, InfluenceScale, InitializeSource, Prompt, Segment};
 use iie_framework::Result;
 use rand::{Rng, RngCore};
 
-use crate::iie::imagination::{ImaginationLosses, ImaginationModel};
+use crate::iie::imagination::ImaginationModel;
 use crate::iie::prompt_generator::PromptGenerator;
+use crate::iie::trainer::{GptTrainer, TrainJob, TrainReport};
+
+/// How both networks train after an s0 episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainSchedule {
+    /// Passes over the training set (the paper's 5 epochs).
+    pub epochs: usize,
+    /// Stored segments drawn (recency-weighted) to join the segments just cut.
+    pub replay_segments: usize,
+    /// Segments per optimizer step.
+    pub batch_size: usize,
+}
+
+/// What the rollouts sampled and retrieved since the last [`Imaginer::take_stats`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ImagineStats {
+    pub prompts: u64,
+    pub timestep_sum: f64,
+    pub return_sum: f64,
+    pub influence_sum: f64,
+    pub retrievals: u64,
+    /// Ages of the retrieved demonstrations, in store insertions.
+    pub demo_age_sum: f64,
+}
 
 #[derive(Debug)]
 pub struct Imaginer {
     pub generator: PromptGenerator,
+    /// The copy rollouts read; it takes the trainer's weights at each hand-over.
     pub model: ImaginationModel,
+    pub trainer: GptTrainer,
     pub store: DemoStore,
+    /// Levels of stored segments' influence are computed with it when they are used.
+    pub scale: InfluenceScale,
+    pub source: InitializeSource,
     /// The prompt of the latest imagination (for logging).
     pub last_prompt: Option<Prompt>,
     /// Wall-clock seconds spent in [`Imagine::imagine`] (for profiling).
     pub imagine_secs: f64,
-    /// The largest timestep-to-go a prompt may ask for, whatever the store holds: keeps
-    /// time to explore after `reset_to`, which continues the episode's clock (see
-    /// `IieConfig::min_explore_fraction`).
+    /// The largest timestep-to-go a prompt may ask for (Algorithm 1's `T_max`; E_max, or
+    /// less to keep time to explore when `reset_to` continues the episode clock).
     pub timestep_cap: usize,
+    /// Also keep T at most the longest stored segment (the `continue` clock's rule).
+    pub cap_to_longest: bool,
     /// Hold imagined rewards to the range the stored segments saw.
     pub clamp_rewards: bool,
+    /// Half-life, in insertions, of the recency weighting of training draws (0: uniform).
+    pub half_life: f64,
+    pub stats: ImagineStats,
 }
 
 impl Imaginer {
-    pub fn new(generator: PromptGenerator, model: ImaginationModel, store_capacity: usize) -> Self {
-        Self {
+    /// `model` is the rollout copy; the trainer gets a twin of it, on its own thread when
+    /// `background`.
+    pub fn new(
+        generator: PromptGenerator,
+        model: ImaginationModel,
+        store_capacity: usize,
+        background: bool,
+    ) -> std::result::Result<Self, String> {
+        let twin = model.twin().map_err(|e| e.to_string())?;
+        let trainer = GptTrainer::new(twin, background).map_err(|e| e.to_string())?;
+        Ok(Self {
             generator,
             model,
+            trainer,
             store: DemoStore::new(store_capacity),
+            scale: InfluenceScale::default(),
+            source: InitializeSource::Imagined,
             last_prompt: None,
             imagine_secs: 0.0,
             timestep_cap: usize::MAX,
+            cap_to_longest: false,
             clamp_rewards: true,
-        }
+            half_life: 0.0,
+            stats: ImagineStats::default(),
+        })
     }
 
-    /// Algorithm 1's `T_max`: the longest segment in memory (`E_t^M`), at most
-    /// `timestep_cap`. With the kappa tilt spanning `0..=E_max` instead, an undertrained
-    /// generator drew T near E_max, past every real segment.
+    /// The largest T prompts may ask for now.
     pub fn timestep_high(&self) -> usize {
-        self.store
-            .longest_timestep()
-            .unwrap_or(usize::MAX)
-            .min(self.timestep_cap)
+        let cap = self.timestep_cap.min(self.model.space.max_timestep);
+        if self.cap_to_longest {
+            self.store.longest_timestep().unwrap_or(cap).min(cap)
+        } else {
+            cap
+        }
     }
 
     /// Stores segments as demonstrations.
@@ -57,71 +108,37 @@ impl Imaginer {
         }
     }
 
-    /// One step of each network on `segments`; returns (prompt loss, imagination losses).
-    pub fn train(&mut self, segments: &[&Segment]) -> (f64, ImaginationLosses) {
-        if segments.is_empty() {
-            return (0.0, ImaginationLosses::default());
-        }
-        let prompt_loss = self.generator.train_step(segments);
-        let losses = self.model.train_step(segments);
-        (prompt_loss, losses)
-    }
-}
-
-impl Imaginer {
-    /// `batch_size` segments drawn uniformly (with replacement) from the store.
-    fn draw<R: Rng + ?Sized>(&self, batch_size: usize, rng: &mut R) -> Vec<Segment> {
-        let stored = self.store.segments().len();
-        if stored == 0 {
-            return Vec::new();
-        }
-        (0..batch_size)
-            .map(|_| self.store.segments()[rng.random_range(0..stored)].clone())
+    /// `n` stored segments, recency-weighted, influence levelled now.
+    pub fn draw<R: Rng + ?Sized>(&self, n: usize, rng: &mut R) -> Vec<Segment> {
+        (0..n)
+            .filter_map(|_| self.store.draw_slot(self.half_life, rng))
+            .map(|i| self.store.levelled(i, &self.scale))
             .collect()
     }
 
-    /// `batches` training steps, each on `batch_size` segments drawn uniformly (with
-    /// replacement) from the demonstration store: the "every N episodes, M batches" schedule.
-    /// Returns the last step's losses (zeros when the store is empty). Dropout draws from
-    /// libtorch's RNG, seeded from `rng` per step, so runs (and resumed runs) repeat.
-    pub fn train_from_store<R: Rng + ?Sized>(
-        &mut self,
-        batches: usize,
-        batch_size: usize,
-        rng: &mut R,
-    ) -> (f64, ImaginationLosses) {
-        let mut last = (0.0, ImaginationLosses::default());
-        for _ in 0..batches {
-            let picks = self.draw(batch_size, rng);
-            if picks.is_empty() {
-                break;
-            }
-            let refs: Vec<&Segment> = picks.iter().collect();
-            let seed = rng.next_u64() as i64;
-            last = crate::seeding::with_torch_seed(seed, || self.train(&refs));
-        }
-        last
+    /// A segment with its influence level as the store sees it now.
+    fn levelled(&self, s: &Segment) -> Segment {
+        let mut s = s.clone();
+        s.prompt.influence = self.store.influence_level(s.end_influence, &self.scale);
+        s
     }
 
-    /// Only the prompt generator: `batches` steps on `batch_size` stored segments. It is a
-    /// small MLP (well under a millisecond a step), so it can train on every s0 episode as
-    /// Algorithm 2 does, while the GPT trains on a sparser schedule. Returns the mean loss
-    /// (NaN when nothing was trained).
-    pub fn train_prompt_from_store<R: Rng + ?Sized>(
+    /// `epochs` passes of the prompt generator over `set`; the mean loss (NaN: no step).
+    pub fn train_prompt<R: Rng + ?Sized>(
         &mut self,
-        batches: usize,
-        batch_size: usize,
+        set: &[Segment],
+        schedule: &TrainSchedule,
         rng: &mut R,
     ) -> f64 {
         let (mut sum, mut n) = (0.0, 0usize);
-        for _ in 0..batches {
-            let picks = self.draw(batch_size, rng);
-            if picks.is_empty() {
-                break;
+        let mut order: Vec<usize> = (0..set.len()).collect();
+        for _ in 0..schedule.epochs {
+            rand::seq::SliceRandom::shuffle(order.as_mut_slice(), rng);
+            for chunk in order.chunks(schedule.batch_size.max(1)) {
+                let refs: Vec<&Segment> = chunk.iter().map(|&i| &set[i]).collect();
+                sum += self.generator.train_step(&refs);
+                n += 1;
             }
-            let refs: Vec<&Segment> = picks.iter().collect();
-            sum += self.generator.train_step(&refs);
-            n += 1;
         }
         if n == 0 {
             f64::NAN
@@ -130,26 +147,80 @@ impl Imaginer {
         }
     }
 
-    /// Only the imagination model: `batches` steps; the last step's losses.
-    pub fn train_imagination_from_store<R: Rng + ?Sized>(
+    /// Algorithm 2, lines 14-16, after an s0 episode whose segments are `new`: store them,
+    /// train the prompt generator on them plus `replay_segments` stored ones, and submit the
+    /// same set to the imagination model's trainer. Returns the prompt generator's mean loss
+    /// and the report of the previous GPT job, whose weights the rollout copy now has. With
+    /// `source = restore` the GPT is not trained (nothing reads it); the rng advances alike.
+    pub fn train_after_episode<R: Rng + ?Sized>(
         &mut self,
-        batches: usize,
-        batch_size: usize,
+        new: &[Segment],
+        schedule: &TrainSchedule,
         rng: &mut R,
-    ) -> Option<ImaginationLosses> {
-        let mut last = None;
-        for _ in 0..batches {
-            let picks = self.draw(batch_size, rng);
-            if picks.is_empty() {
-                break;
-            }
-            let refs: Vec<&Segment> = picks.iter().collect();
-            let seed = rng.next_u64() as i64;
-            last = Some(crate::seeding::with_torch_seed(seed, || {
-                self.model.train_step(&refs)
-            }));
+    ) -> crate::error::Result<(f64, Option<TrainReport>)> {
+        self.ingest(new);
+        let mut set: Vec<Segment> = new
+            .iter()
+            .filter(|s| !s.episode.is_empty())
+            .map(|s| self.levelled(s))
+            .collect();
+        let held_out = set.len();
+        set.extend(self.draw(schedule.replay_segments, rng));
+        let prompt_loss = self.train_prompt(&set, schedule, rng);
+        let seed = rng.next_u64();
+        if self.source == InitializeSource::Restore || set.is_empty() {
+            return Ok((prompt_loss, None));
         }
-        last
+        let job = TrainJob {
+            segments: set,
+            held_out,
+            epochs: schedule.epochs,
+            batch_size: schedule.batch_size,
+            seed,
+        };
+        let handed = match self.trainer.submit(job)? {
+            Some(staged) => {
+                crate::iie::trainer::apply_weights(&mut self.model, &staged.weights)?;
+                Some(staged.report)
+            }
+            None => None,
+        };
+        Ok((prompt_loss, handed))
+    }
+
+    /// Reads and clears the rollout statistics.
+    pub fn take_stats(&mut self) -> ImagineStats {
+        std::mem::take(&mut self.stats)
+    }
+
+    /// Writes the prompt generator, the rollout copy (weights) and the training copy
+    /// (weights and AdamW state) into `dir` as `<name>_prompt_generator`, `<name>_rollout.ot`
+    /// and `<name>`; returns the report of a job awaiting hand-over.
+    pub fn save(&mut self, dir: &Path, name: &str) -> crate::error::Result<Option<TrainReport>> {
+        self.generator
+            .save(dir, &format!("{name}_prompt_generator"))?;
+        let path = dir.join(format!("{name}_rollout.ot"));
+        self.model.var_store().save(&path)?;
+        self.trainer.save(dir, name)
+    }
+
+    /// Restores what [`save`](Self::save) wrote; `pending` is the report it returned.
+    pub fn load(
+        &mut self,
+        dir: &Path,
+        name: &str,
+        pending: Option<TrainReport>,
+    ) -> crate::error::Result<()> {
+        self.generator
+            .load(dir, &format!("{name}_prompt_generator"))?;
+        let path = dir.join(format!("{name}_rollout.ot"));
+        self.model.var_store_mut().load(&path).map_err(|e| {
+            crate::error::ModelError::Checkpoint {
+                path: path.display().to_string(),
+                reason: e.to_string(),
+            }
+        })?;
+        self.trainer.load(dir, name, pending)
     }
 }
 
@@ -164,12 +235,33 @@ impl Imagine for Imaginer {
         let started = std::time::Instant::now();
         let prompt = self.generator.sample_below(s0, self.timestep_high(), rng);
         self.last_prompt = Some(prompt);
+        let st = &mut self.stats;
+        st.prompts += 1;
+        st.timestep_sum += prompt.timestep_to_go as f64;
+        st.return_sum += prompt.return_to_go as f64;
+        st.influence_sum += prompt.influence as f64;
         let ablation = self.model.ablation;
-        let demo = if ablation.demonstration {
-            self.store.nearest(&prompt, &self.model.space, &ablation)
+        let restore = self.source == InitializeSource::Restore;
+        let demo = if ablation.demonstration || restore {
+            self.store
+                .nearest(&prompt, &self.model.space, &ablation, &self.scale)
         } else {
             None
         };
+        if let Some(d) = &demo {
+            self.stats.retrievals += 1;
+            self.stats.demo_age_sum += d.age as f64;
+        }
+        if restore {
+            // The real segment replaces the imagined prefix; nothing stored: nothing to do.
+            let episode = match demo {
+                Some(d) => d.segment.episode.clone(),
+                None => Episode::new(self.model.shape, obs0, s0, avail0),
+            };
+            self.imagine_secs += started.elapsed().as_secs_f64();
+            return Ok(episode);
+        }
+        let demo = demo.map(|d| self.levelled(d.segment));
         let reward_range = if self.clamp_rewards {
             self.store.reward_range()
         } else {
@@ -177,7 +269,7 @@ impl Imagine for Imaginer {
         };
         let episode = self
             .model
-            .imagine_within(s0, obs0, avail0, &prompt, demo, reward_range, rng)
+            .imagine_within(s0, obs0, avail0, &prompt, demo.as_ref(), reward_range, rng)
             .episode;
         self.imagine_secs += started.elapsed().as_secs_f64();
         Ok(episode)

@@ -18,11 +18,13 @@ pub mod prompt_generator;
 pub mod qmix;
 pub mod rollout;
 pub mod tokens;
+pub mod trainer;
 
 pub use config::{ActionChoice, ImaginationConfig, PromptGeneratorConfig};
 pub use imagination::{ImaginationLosses, ImaginationModel};
-pub use imaginer::Imaginer;
+pub use imaginer::{ImagineStats, Imaginer, TrainSchedule};
 pub use influence::{influence, JointQ};
 pub use pipeline::{batch_influence, segments_from_episodes};
 pub use prompt_generator::PromptGenerator;
 pub use rollout::{ImaginedRollout, RolloutEngine, RolloutStart};
+pub use trainer::{GptTrainer, TrainJob, TrainReport};
