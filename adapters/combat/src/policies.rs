@@ -24,8 +24,9 @@ pub enum Tactic {
     Random,
     /// Always `stop` (units still fire at whatever walks into range).
     Stand,
-    /// Attack the weakest enemy in range, else close in on the nearest visible one; healers
-    /// heal the most hurt ally.
+    /// Attack the enemy in range that dies soonest (fewest own hits), else close in on the
+    /// nearest visible one, else search (where an enemy was last seen, then the enemy's side);
+    /// healers heal the most hurt ally.
     FocusFire,
     /// Focus fire, but step away from melee enemies closer than `danger`.
     Kite { danger: f32 },
