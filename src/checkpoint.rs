@@ -12,7 +12,11 @@ use iie_models::learner::Learner;
 
 use crate::error::{IieError, Result};
 use crate::iie_train::IieState;
+use crate::manifest;
 use crate::train::RunState;
+
+/// The resolved recipe the checkpoint was trained with, to refuse a resume under another.
+pub const RECIPE_FILE: &str = "recipe.toml";
 
 /// Checkpoints kept per run (older ones are deleted after a new one is in place).
 const KEEP: usize = 2;
@@ -26,22 +30,49 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> IieError + '_ {
 
 pub fn write(
     run_dir: &Path,
+    recipe: &str,
     state: &RunState,
     learner: &Learner,
     replay: Option<&ReplayBuffer>,
     iie: Option<&mut IieState>,
 ) -> Result<()> {
+    // Never let a non-finite network replace a good checkpoint (only KEEP are kept).
+    if let Some(name) = learner.first_non_finite_parameter() {
+        return Err(IieError::Run(format!(
+            "{}: not checkpointing at t_env {}: parameter `{name}` is not finite",
+            run_dir.display(),
+            state.t_env
+        )));
+    }
     let root = run_dir.join("checkpoints");
-    std::fs::create_dir_all(&root).map_err(io(&root))?;
     let name = format!("{:012}", state.t_env);
     let tmp = root.join(format!(".tmp-{name}"));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    let written = write_into(&root, &tmp, &name, recipe, state, learner, replay, iie);
+    if written.is_err() {
+        // A full disk or a failed save leaves no partial directory behind.
+        let _ = std::fs::remove_dir_all(&tmp);
     }
-    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    learner.save(&tmp)?;
+    written
+}
+
+fn write_into(
+    root: &Path,
+    tmp: &Path,
+    name: &str,
+    recipe: &str,
+    state: &RunState,
+    learner: &Learner,
+    replay: Option<&ReplayBuffer>,
+    iie: Option<&mut IieState>,
+) -> Result<()> {
+    std::fs::create_dir_all(root).map_err(io(root))?;
+    if tmp.exists() {
+        std::fs::remove_dir_all(tmp).map_err(io(tmp))?;
+    }
+    std::fs::create_dir_all(tmp).map_err(io(tmp))?;
+    learner.save(tmp)?;
     if let Some(iie) = iie {
-        iie.save(&tmp)?;
+        iie.save(tmp)?;
     }
     let state_path = tmp.join("state.json");
     let json = serde_json::to_vec_pretty(state)
@@ -53,16 +84,22 @@ pub fn write(
         bincode::serialize_into(std::io::BufWriter::new(file), buffer)
             .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
     }
-    let dest = root.join(&name);
+    let recipe_path = tmp.join(RECIPE_FILE);
+    std::fs::write(&recipe_path, recipe).map_err(io(&recipe_path))?;
+    manifest::seal(tmp)?;
+    let dest = root.join(name);
     if dest.exists() {
         std::fs::remove_dir_all(&dest).map_err(io(&dest))?;
     }
-    std::fs::rename(&tmp, &dest).map_err(io(&dest))?;
+    std::fs::rename(tmp, &dest).map_err(io(&dest))?;
+    manifest::sync(root)?;
     let latest_tmp = root.join(".latest.tmp");
-    std::fs::write(&latest_tmp, &name).map_err(io(&latest_tmp))?;
+    std::fs::write(&latest_tmp, name).map_err(io(&latest_tmp))?;
+    manifest::sync(&latest_tmp)?;
     let latest = root.join("latest");
     std::fs::rename(&latest_tmp, &latest).map_err(io(&latest))?;
-    prune(&root, &name)
+    manifest::sync(root)?;
+    prune(root, name)
 }
 
 fn prune(root: &Path, newest: &str) -> Result<()> {
@@ -99,29 +136,106 @@ pub fn latest(run_dir: &Path) -> Result<Option<PathBuf>> {
     Ok(Some(dir))
 }
 
+/// The newest checkpoint whose files match its manifest, with a warning for each newer one
+/// that did not (damaged, or from before manifests: those load unverified, with a warning).
+pub fn latest_verified(run_dir: &Path) -> Result<Option<(PathBuf, Vec<String>)>> {
+    let root = run_dir.join("checkpoints");
+    let Some(pointed) = latest(run_dir)? else {
+        return Ok(None);
+    };
+    let mut candidates: Vec<PathBuf> = std::fs::read_dir(&root)
+        .map_err(io(&root))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name().is_some_and(|n| {
+                let n = n.to_string_lossy();
+                n.len() == 12 && n.bytes().all(|b| b.is_ascii_digit())
+            }) && *p <= pointed
+        })
+        .collect();
+    candidates.sort();
+    candidates.reverse();
+    let mut warnings = Vec::new();
+    for dir in candidates {
+        if !dir.join(manifest::MANIFEST_FILE).exists() {
+            warnings.push(format!(
+                "{}: written before checkpoints had manifests, so loaded unverified",
+                dir.display()
+            ));
+            return Ok(Some((dir, warnings)));
+        }
+        match manifest::verify(&dir) {
+            None => return Ok(Some((dir, warnings))),
+            Some(why) => warnings.push(format!("skipping a damaged checkpoint: {why}")),
+        }
+    }
+    Err(IieError::Run(format!(
+        "{}: no checkpoint passes its manifest check: {}",
+        root.display(),
+        warnings.join("; ")
+    )))
+}
+
 pub fn read_state(ckpt: &Path) -> Result<RunState> {
     let path = ckpt.join("state.json");
     let text = std::fs::read(&path).map_err(io(&path))?;
     serde_json::from_slice(&text).map_err(|e| IieError::Run(format!("{}: {e}", path.display())))
 }
 
-/// Loads networks and optimizer, the IIE state for an IIE run, and the replay buffer if the
-/// checkpoint has one.
+/// Loads networks and optimizer, the IIE state for an IIE run, and the replay buffer
+/// (`expect_replay`: the run saved one, so it must be there). Everything decoded is checked
+/// before use: a corrupt file is an error naming it, never a panic.
 pub fn restore(
     ckpt: &Path,
     learner: &mut Learner,
     buffer: &mut ReplayBuffer,
     iie: Option<&mut IieState>,
+    expect_replay: bool,
 ) -> Result<()> {
     learner.load(ckpt)?;
+    if let Some(name) = learner.first_non_finite_parameter() {
+        return Err(IieError::Run(format!(
+            "{}: parameter `{name}` is not finite; resume from an earlier checkpoint",
+            ckpt.display()
+        )));
+    }
     if let Some(iie) = iie {
-        iie.load(ckpt)?;
+        iie.load(ckpt, &learner.shape)?;
     }
     let path = ckpt.join("replay.bin");
-    if path.exists() {
-        let file = std::fs::File::open(&path).map_err(io(&path))?;
-        *buffer = bincode::deserialize_from(std::io::BufReader::new(file))
-            .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
+    if !path.exists() {
+        if expect_replay {
+            return Err(IieError::Run(format!(
+                "{}: missing, though run.save_replay = true wrote one; resuming with an empty \
+                 buffer would not be the same run (restore the file, or resume from an earlier \
+                 checkpoint)",
+                path.display()
+            )));
+        }
+        return Ok(());
     }
+    let file = std::fs::File::open(&path).map_err(io(&path))?;
+    let decoded: ReplayBuffer = bincode::deserialize_from(std::io::BufReader::new(file))
+        .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
+    decoded.check(&learner.shape).map_err(|m| {
+        IieError::Run(format!(
+            "{}: corrupt or from another env ({m}); resume from an earlier checkpoint",
+            path.display()
+        ))
+    })?;
+    let (was, now) = (decoded.config(), buffer.config());
+    if was != now {
+        return Err(IieError::Run(format!(
+            "{}: the run was trained with algorithm.buffer_size {} and batch_size {}, the \
+             recipe now says {} and {}; put the old values back in recipe.toml to resume",
+            path.display(),
+            was.capacity,
+            was.batch_size,
+            now.capacity,
+            now.batch_size
+        )));
+    }
+    *buffer = decoded;
     Ok(())
 }

@@ -151,6 +151,7 @@ impl IieConfig {
         self.imagination
             .validate()
             .map_err(|m| ("imagination", m))?;
+        self.prompt.validate().map_err(|m| ("prompt", m))?;
         let a = &self.alpha;
         for (name, p) in [("alpha.start", a.start), ("alpha.end", a.end)] {
             if !(0.0..=1.0).contains(&p) {
@@ -585,8 +586,8 @@ impl IieState {
             .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))
     }
 
-    /// Restores what [`save`](Self::save) wrote.
-    pub fn load(&mut self, dir: &Path) -> crate::Result<()> {
+    /// Restores what [`save`](Self::save) wrote, for an env of `shape`.
+    pub fn load(&mut self, dir: &Path, shape: &EpisodeShape) -> crate::Result<()> {
         let path = dir.join(STATE_FILE);
         if !path.exists() {
             return Err(IieError::Run(format!(
@@ -601,6 +602,23 @@ impl IieState {
         })?;
         let saved: SavedIie = bincode::deserialize_from(std::io::BufReader::new(file))
             .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
+        let mut pending = saved.pending.iter().enumerate();
+        saved
+            .store
+            .check(shape)
+            .map_err(|m| format!("demonstration store: {m}"))
+            .and_then(|()| {
+                pending.try_for_each(|(i, e)| {
+                    e.check(shape)
+                        .map_err(|m| format!("pending episode {i}: {m}"))
+                })
+            })
+            .map_err(|m| {
+                IieError::Run(format!(
+                    "{}: corrupt or from another env ({m}); resume from an earlier checkpoint",
+                    path.display()
+                ))
+            })?;
         self.imaginer
             .load(dir, MODEL_FILE, saved.awaiting_hand_over)
             .map_err(|e| IieError::Run(format!("{}: {e}", dir.display())))?;

@@ -6,10 +6,12 @@ pub mod commands;
 pub mod error;
 pub mod iie_init_stats;
 pub mod iie_train;
+pub mod manifest;
 pub mod metrics;
 pub mod plot;
 pub mod progress;
 pub mod recipe;
+pub mod run_dir;
 pub mod tfevents;
 pub mod train;
 

@@ -105,6 +105,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         } => {
             let trainer = Trainer::resume_with(&run_dir, t_max)
                 .with_context(|| format!("resuming {}", run_dir.display()))?;
+            for w in &trainer.resume_warnings {
+                eprintln!("warning: {w}");
+            }
+            if trainer.is_finished() {
+                eprintln!(
+                    "{} finished at t_env {} (run.t_max {}): nothing to do; `iie resume --t-max N` \
+                     extends it",
+                    run_dir.display(),
+                    trainer.state.t_env,
+                    trainer.recipe.run.t_max
+                );
+                println!("{}", run_dir.display());
+                return Ok(ExitCode::SUCCESS);
+            }
             eprintln!(
                 "resuming {} at t_env {}",
                 run_dir.display(),
@@ -166,8 +180,47 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", render(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error chain on one line, without repeating a cause whose text an outer message already
+/// includes (`IieError::Io` prints its source, which anyhow's `{:#}` would print again).
+fn render(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if text.is_empty() || out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    if out.is_empty() {
+        out.push_str("unknown error (no message)");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_io_error_is_printed_once() {
+        let source = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let e = anyhow::Error::new(iie::IieError::Io {
+            path: "runs/x/recipe.toml".into(),
+            source,
+        })
+        .context("resuming runs/x");
+        assert_eq!(
+            render(&e),
+            "resuming runs/x: runs/x/recipe.toml: No such file"
+        );
     }
 }

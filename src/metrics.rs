@@ -79,8 +79,9 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> IieError + '_ {
 
 impl MetricsLog {
     /// Opens the run's logs, keeping only the first `keep_rows` rows already there (rows
-    /// written after the checkpoint a resume starts from are dropped).
-    pub fn open(dir: &Path, keep_rows: u64) -> Result<Self> {
+    /// written after the checkpoint a resume starts from are dropped). `resumed_at`: the
+    /// checkpoint's step, after which TensorBoard is told to drop what earlier files logged.
+    pub fn open(dir: &Path, keep_rows: u64, resumed_at: Option<u64>) -> Result<Self> {
         let csv_path = dir.join("metrics.csv");
         let jsonl_path = dir.join("metrics.jsonl");
         truncate_lines(&csv_path, keep_rows + 1)?;
@@ -95,16 +96,25 @@ impl MetricsLog {
         let mut csv = open(&csv_path)?;
         if keep_rows == 0 {
             csv.set_len(0).map_err(io(&csv_path))?;
+        }
+        // Also when a resumed run's metrics.csv was deleted: a file without its header
+        // cannot be plotted.
+        if csv.metadata().map_err(io(&csv_path))?.len() == 0 {
             writeln!(csv, "{}", COLUMNS.join(",")).map_err(io(&csv_path))?;
         }
         let jsonl = open(&jsonl_path)?;
         let tb_dir = dir.join("tb");
         std::fs::create_dir_all(&tb_dir).map_err(io(&tb_dir))?;
+        let mut tb = EventWriter::create(&tb_dir).map_err(io(&tb_dir))?;
+        if let Some(step) = resumed_at {
+            // Rows at the checkpoint's own step were kept, so the purge starts one step later.
+            tb.session_start(step as i64 + 1).map_err(io(&tb_dir))?;
+        }
         Ok(Self {
             dir: dir.to_path_buf(),
             csv,
             jsonl,
-            tb: EventWriter::create(&tb_dir).map_err(io(&tb_dir))?,
+            tb,
             rows: keep_rows,
         })
     }
@@ -201,14 +211,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut row = [f64::NAN; COLUMNS.len()];
         {
-            let mut log = MetricsLog::open(dir.path(), 0).unwrap();
+            let mut log = MetricsLog::open(dir.path(), 0, None).unwrap();
             for t in 0..3 {
                 row[0] = t as f64 * 100.0;
                 row[2] = 1.5;
                 log.write(&row).unwrap();
             }
         }
-        let log = MetricsLog::open(dir.path(), 2).unwrap();
+        let log = MetricsLog::open(dir.path(), 2, Some(100)).unwrap();
         assert_eq!(log.rows, 2);
         let (header, rows) = read_csv(&dir.path().join("metrics.csv")).unwrap();
         assert_eq!(header.len(), COLUMNS.len());
@@ -218,5 +228,17 @@ mod tests {
         let jsonl = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
         assert_eq!(jsonl.lines().count(), 2);
         assert!(jsonl.contains("\"return_mean\":1.5"));
+    }
+
+    #[test]
+    fn a_deleted_metrics_file_comes_back_with_its_header() {
+        let dir = tempfile::tempdir().unwrap();
+        drop(MetricsLog::open(dir.path(), 0, None).unwrap());
+        std::fs::remove_file(dir.path().join("metrics.csv")).unwrap();
+        let mut log = MetricsLog::open(dir.path(), 3, Some(300)).unwrap();
+        log.write(&[1.0; COLUMNS.len()]).unwrap();
+        let (header, rows) = read_csv(&dir.path().join("metrics.csv")).unwrap();
+        assert_eq!(header[0], COLUMNS[0]);
+        assert_eq!(rows.len(), 1);
     }
 }

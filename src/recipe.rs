@@ -129,6 +129,23 @@ impl Recipe {
         if !overrides.is_empty() {
             let mut table: toml::Table =
                 toml::from_str(text).map_err(|e| locate(file, text, &e))?;
+            if !table.contains_key("iie") {
+                if let Some(o) = overrides
+                    .iter()
+                    .find(|o| o.trim_start().starts_with("iie."))
+                {
+                    return Err(RecipeError {
+                        file: format!("{file} (--set {o})"),
+                        line: 0,
+                        column: 0,
+                        field: o.split('=').next().unwrap_or("").trim().to_string(),
+                        message: "this recipe has no [iie] table, and an override would \
+                                  silently turn IIE on; add an [iie] table to the recipe \
+                                  (`[iie]` alone takes the defaults) to train with IIE"
+                            .into(),
+                    });
+                }
+            }
             for o in overrides {
                 apply_override(&mut table, o).map_err(|message| RecipeError {
                     file: format!("{file} (--set {o})"),
@@ -175,6 +192,15 @@ impl Recipe {
                 message,
             })?;
         }
+        if let Err(message) = crate::run_dir::check_name(&recipe.run.name) {
+            return Err(RecipeError {
+                file: file.into(),
+                line: 0,
+                column: 0,
+                field: "run.name".into(),
+                message,
+            });
+        }
         if recipe.run.t_max == 0 || recipe.run.test_interval == 0 {
             return Err(RecipeError {
                 file: file.into(),
@@ -195,11 +221,71 @@ impl Recipe {
     }
 }
 
+/// Keys a resume may change: they decide how long the run goes and what it logs, not what it
+/// trains.
+pub const RESUMABLE_KEYS: [&str; 6] = [
+    "run.t_max",
+    "run.test_interval",
+    "run.test_episodes",
+    "run.checkpoint_interval",
+    "run.name",
+    "run.runs_dir",
+];
+
+/// Dotted keys whose values differ between two resolved recipes (added or removed included).
+pub fn changed_keys(a: &str, b: &str) -> Result<Vec<String>, String> {
+    fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    flatten(&key, v, out);
+                }
+            }
+            other => out.push((prefix.to_string(), other.to_string())),
+        }
+    }
+    let parse = |text: &str| -> Result<Vec<(String, String)>, String> {
+        let table: toml::Table = toml::from_str(text).map_err(|e| e.message().to_string())?;
+        let mut out = Vec::new();
+        flatten("", &toml::Value::Table(table), &mut out);
+        Ok(out)
+    };
+    let (a, b) = (parse(a)?, parse(b)?);
+    let mut keys: Vec<String> = a
+        .iter()
+        .filter(|e| !b.contains(e))
+        .chain(b.iter().filter(|e| !a.contains(e)))
+        .map(|(k, _)| k.clone())
+        .collect();
+    keys.sort();
+    keys.dedup();
+    Ok(keys)
+}
+
 fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), String> {
     let (key, value) = assignment
         .split_once('=')
         .ok_or_else(|| "an override is written key=value, e.g. run.t_max=20000".to_string())?;
+    if key.trim().is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
+        return Err(format!(
+            "`{key}` is not a key: write a dotted path such as run.t_max=20000"
+        ));
+    }
     let value = value.trim();
+    let digits = value.strip_prefix(['-', '+']).unwrap_or(value);
+    if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit() || b == b'_') {
+        if value.replace('_', "").parse::<i64>().is_err() {
+            return Err(format!(
+                "{value} does not fit a 64-bit integer (at most {})",
+                i64::MAX
+            ));
+        }
+    }
     let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
         .ok()
         .and_then(|mut t| t.remove("v"))
@@ -225,14 +311,29 @@ fn locate(file: &str, text: &str, e: &toml::de::Error) -> RecipeError {
     let names = backticked(&message);
     let mut offset = e.span().map(|s| s.start);
     let mut field = String::new();
+    let mut top_level = false;
+    if message.is_empty() {
+        message =
+            "the file is not valid TOML here (a NUL byte or another control character?)".into();
+    }
     if message.starts_with("unknown field") || message.starts_with("missing field") {
         field = names.first().cloned().unwrap_or_default();
         if message.starts_with("unknown field") {
             if let Some(found) = find_key(text, &field, offset.unwrap_or(0)) {
                 offset = Some(found);
+            } else if let Some(found) = find_table_header(text, &field) {
+                // A misspelt table (`[algorithim]`) is a top-level key, not one of `[env]`'s.
+                offset = Some(found);
+                top_level = true;
             }
         }
     } else if message.starts_with("unknown variant") {
+        // typetag buffers `[env]`, so the span may cover the whole table: find the value.
+        let value = names.first().map(|v| format!("\"{v}\""));
+        let from = offset.unwrap_or(0);
+        if let Some(found) = value.and_then(|v| find_from(text, &v, from)) {
+            offset = Some(found);
+        }
         if let Some(off) = offset {
             field = key_on_line(text, off);
         }
@@ -249,7 +350,7 @@ fn locate(file: &str, text: &str, e: &toml::de::Error) -> RecipeError {
         field = key_on_line(text, off);
     }
     let (line, column) = offset.map_or((0, 0), |o| line_col(text, o));
-    if let Some(o) = offset {
+    if let Some(o) = offset.filter(|_| !top_level) {
         let table = table_at(text, o);
         if !table.is_empty() && !field.is_empty() {
             field = format!("{table}.{field}");
@@ -272,6 +373,40 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 }
 
 /// Byte offset of a line `key = ...` at or after `from` (else anywhere).
+/// The largest char boundary at or before `offset`.
+fn floor_boundary(text: &str, offset: usize) -> usize {
+    (0..=offset.min(text.len()))
+        .rev()
+        .find(|&i| text.is_char_boundary(i))
+        .unwrap_or(0)
+}
+
+/// The first occurrence of `needle` at or after `from` (else anywhere), as a byte offset.
+fn find_from(text: &str, needle: &str, from: usize) -> Option<usize> {
+    let from = floor_boundary(text, from);
+    text[from..]
+        .find(needle)
+        .map(|i| i + from)
+        .or_else(|| text.find(needle))
+}
+
+/// Where `[name]` (or `[name.sub]`) opens a table, as a byte offset.
+fn find_table_header(text: &str, name: &str) -> Option<usize> {
+    let mut offset = 0;
+    for line in text.split_inclusive('\n') {
+        let t = line.trim_start();
+        if let Some(rest) = t.strip_prefix('[').map(str::trim_start) {
+            if let Some(after) = rest.strip_prefix(name) {
+                if after.trim_start().starts_with([']', '.']) {
+                    return Some(offset + line.len() - t.len());
+                }
+            }
+        }
+        offset += line.len();
+    }
+    None
+}
+
 fn find_key(text: &str, key: &str, from: usize) -> Option<usize> {
     let mut hits = Vec::new();
     let mut offset = 0;
@@ -288,9 +423,8 @@ fn find_key(text: &str, key: &str, from: usize) -> Option<usize> {
 }
 
 fn key_on_line(text: &str, offset: usize) -> String {
-    let start = text[..offset.min(text.len())]
-        .rfind('\n')
-        .map_or(0, |i| i + 1);
+    let offset = floor_boundary(text, offset);
+    let start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
     let line = text[start..].lines().next().unwrap_or("");
     line.split_once('=')
         .map(|(k, _)| k.trim().trim_matches('"').to_string())
@@ -299,7 +433,7 @@ fn key_on_line(text: &str, offset: usize) -> String {
 
 /// Name of the `[table]` a byte offset is in.
 fn table_at(text: &str, offset: usize) -> String {
-    text[..offset.min(text.len())]
+    text[..floor_boundary(text, offset)]
         .lines()
         .rev()
         .find_map(|l| {
@@ -383,5 +517,32 @@ mod tests {
         assert_eq!(e.field, "run.t_maks", "{e}");
         let e = Recipe::parse("r.toml", GOOD, &["nonsense".into()]).unwrap_err();
         assert!(e.message.contains("key=value"));
+        let e = Recipe::parse("r.toml", GOOD, &["=5".into()]).unwrap_err();
+        assert!(e.message.contains("not a key"), "{e}");
+        let e =
+            Recipe::parse("r.toml", GOOD, &["run.seed=99999999999999999999".into()]).unwrap_err();
+        assert!(e.message.contains("64-bit integer"), "{e}");
+    }
+
+    #[test]
+    fn a_misspelt_table_is_named_as_a_table_on_its_line() {
+        let text = GOOD.replace("[algorithm]", "[algorithim]");
+        let e = Recipe::parse("r.toml", &text, &[]).unwrap_err();
+        assert_eq!(e.field, "algorithim", "{e}");
+        assert_eq!(e.line, 5, "{e}");
+    }
+
+    #[test]
+    fn a_bad_variant_inside_env_points_at_its_own_line() {
+        let text = "[env]\nkind = \"combat\"\nmap = \"3m\"\nreward = \"medium\"\n\n[algorithm]\nkind = \"qmix\"\n";
+        let e = Recipe::parse("r.toml", text, &[]).unwrap_err();
+        assert_eq!(e.line, 4, "{e}");
+        assert_eq!(e.field, "env.reward", "{e}");
+    }
+
+    #[test]
+    fn a_nul_byte_gets_a_message() {
+        let e = Recipe::parse("r.toml", &GOOD.replace("grid = 5", "grid = 5\0"), &[]).unwrap_err();
+        assert!(!e.message.is_empty(), "{e}");
     }
 }

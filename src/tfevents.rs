@@ -83,6 +83,15 @@ pub fn encode_event(
     ev
 }
 
+/// An `Event { wall_time, step, session_log { status: START } }`: TensorBoard drops every
+/// event of earlier files at or after `step` when it reads one, which is how a resumed run's
+/// curve replaces the steps logged after its checkpoint instead of doubling them.
+pub fn encode_session_start(wall_time: f64, step: i64) -> Vec<u8> {
+    let mut ev = encode_event(wall_time, step, None, &[]);
+    bytes_field(6, &[1 << 3, 1], &mut ev); // session_log (field 6) { status (1): START (1) }
+    ev
+}
+
 /// One TFRecord: `u64 len | u32 masked_crc(len) | data | u32 masked_crc(data)`.
 pub fn record(data: &[u8]) -> Vec<u8> {
     let len = (data.len() as u64).to_le_bytes();
@@ -114,6 +123,13 @@ impl EventWriter {
         w.out
             .write_all(&record(&encode_event(now, 0, Some("brain.Event:2"), &[])))?;
         Ok(w)
+    }
+
+    /// Marks a restart at `step` (see [`encode_session_start`]).
+    pub fn session_start(&mut self, step: i64) -> std::io::Result<()> {
+        self.out
+            .write_all(&record(&encode_session_start(wall_time(), step)))?;
+        self.out.flush()
     }
 
     pub fn scalars(&mut self, step: i64, scalars: &[(&str, f32)]) -> std::io::Result<()> {
@@ -157,5 +173,12 @@ mod tests {
         );
         assert_eq!(&r[12..12 + ev.len()], &ev[..]);
         assert_eq!(r.len(), ev.len() + 16);
+    }
+
+    #[test]
+    fn a_session_start_event_carries_its_step_and_the_start_status() {
+        let ev = encode_session_start(2.0, 300);
+        assert_eq!(&ev[9..12], &[0x10, 0xAC, 0x02]);
+        assert_eq!(&ev[12..], &[0x32, 2, 0x08, 1]);
     }
 }

@@ -20,6 +20,7 @@ use crate::iie_train::IieState;
 use crate::metrics::{column, MetricsLog, Row, COLUMNS};
 use crate::progress::{Progress, Snapshot};
 use crate::recipe::Recipe;
+use crate::run_dir::{self, RunLock};
 
 /// Knobs that are not part of the experiment.
 #[derive(Debug, Clone, Default)]
@@ -39,6 +40,10 @@ pub struct Window {
     lengths: f64,
     updates: u64,
     stats: [f64; 5],
+    /// Wall seconds of this window spent before the last checkpoint (so the first row after
+    /// a resume divides the restored sums by the time they took, not by the time since).
+    #[serde(default)]
+    elapsed_s: f64,
 }
 
 impl Window {
@@ -93,6 +98,12 @@ pub struct Trainer {
     pub iie: Option<IieState>,
     log: MetricsLog,
     window_start: Instant,
+    /// The resolved recipe, stored in every checkpoint.
+    resolved: String,
+    /// What resuming had to skip or could not verify (empty for a new run).
+    pub resume_warnings: Vec<String>,
+    /// Held for the trainer's life: no second process writes this run.
+    _lock: RunLock,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -117,11 +128,23 @@ const TEST_STREAM: u64 = 0x7E57_7E57;
 
 impl Trainer {
     /// Builds envs and networks for `recipe` in `dir`; `keep_rows` metrics rows are kept.
-    fn build(recipe: Recipe, dir: PathBuf, keep_rows: u64) -> Result<Self> {
+    fn build(
+        recipe: Recipe,
+        resolved: &str,
+        dir: PathBuf,
+        (keep_rows, resumed_at): (u64, Option<u64>),
+        lock: RunLock,
+    ) -> Result<Self> {
         iie_models::init_torch_threads();
         let seed = recipe.run.seed;
-        let env = recipe.env.build(seed)?;
-        let test_env = recipe.env.build(mix_seed(seed, TEST_STREAM))?;
+        let env = recipe
+            .env
+            .build(seed)
+            .map_err(|e| IieError::Run(format!("building the training env: {e}")))?;
+        let test_env = recipe
+            .env
+            .build(mix_seed(seed, TEST_STREAM))
+            .map_err(|e| IieError::Run(format!("building the test env: {e}")))?;
         env.spec()
             .validate()
             .map_err(|e| IieError::Run(format!("env spec: {e}")))?;
@@ -153,7 +176,7 @@ impl Trainer {
             last_test_win_rate: f64::NAN,
             last_return: f64::NAN,
         };
-        let log = MetricsLog::open(&dir, keep_rows)?;
+        let log = MetricsLog::open(&dir, keep_rows, resumed_at)?;
         Ok(Self {
             recipe,
             dir,
@@ -165,19 +188,29 @@ impl Trainer {
             iie,
             log,
             window_start: Instant::now(),
+            resolved: resolved.to_string(),
+            resume_warnings: Vec::new(),
+            _lock: lock,
         })
     }
 
     /// Starts a new run under `runs_dir/<name>/<timestamp>/`, saving the resolved recipe.
     pub fn create(recipe: Recipe, resolved: &str) -> Result<Self> {
         let parent = recipe.run.runs_dir.join(&recipe.run.name);
-        let dir = unique_dir(&parent)?;
+        let dir = run_dir::create_unique(&parent, &timestamp())?;
+        let lock = run_dir::lock(&dir)?;
         let path = dir.join("recipe.toml");
-        std::fs::write(&path, resolved).map_err(|source| IieError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::build(recipe, dir, 0)
+        let built = std::fs::write(&path, resolved)
+            .map_err(|source| IieError::Io {
+                path: path.display().to_string(),
+                source,
+            })
+            .and_then(|()| Self::build(recipe, resolved, dir.clone(), (0, None), lock));
+        if built.is_err() {
+            // A run that never started leaves nothing behind (it holds only recipe.toml).
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        built
     }
 
     /// Reopens `dir` at its latest checkpoint.
@@ -189,15 +222,47 @@ impl Trainer {
     /// (it must exceed the checkpoint's step count), and the run's `recipe.toml` records it
     /// once the checkpoint has loaded, so a finished run can be extended in place.
     pub fn resume_with(dir: &Path, t_max: Option<u64>) -> Result<Self> {
+        let lock = run_dir::lock(dir)?;
         let path = dir.join("recipe.toml");
         let overrides: Vec<String> = t_max.iter().map(|n| format!("run.t_max={n}")).collect();
         let (recipe, resolved) = Recipe::load(&path, &overrides)?;
-        let ckpt = checkpoint::latest(dir)?.ok_or_else(|| {
+        let (ckpt, warnings) = checkpoint::latest_verified(dir)?.ok_or_else(|| {
             IieError::Run(format!("{}: no checkpoint to resume from", dir.display()))
         })?;
+        let trained_with = ckpt.join(checkpoint::RECIPE_FILE);
+        if let Ok(old) = std::fs::read_to_string(&trained_with) {
+            let changed = crate::recipe::changed_keys(&old, &resolved)
+                .map_err(|e| IieError::Run(format!("{}: {e}", trained_with.display())))?;
+            if let Some(key) = changed
+                .iter()
+                .find(|k| !crate::recipe::RESUMABLE_KEYS.contains(&k.as_str()))
+            {
+                return Err(IieError::Run(format!(
+                    "{}: `{key}` differs from what the checkpoint was trained with ({}), so \
+                     resuming would not continue the same run; only {} may change",
+                    path.display(),
+                    trained_with.display(),
+                    crate::recipe::RESUMABLE_KEYS.join(", ")
+                )));
+            }
+        }
         let state: RunState = checkpoint::read_state(&ckpt)?;
-        let mut t = Self::build(recipe, dir.to_path_buf(), state.metric_rows)?;
-        checkpoint::restore(&ckpt, &mut t.learner, &mut t.buffer, t.iie.as_mut())?;
+        let mut t = Self::build(
+            recipe,
+            &resolved,
+            dir.to_path_buf(),
+            (state.metric_rows, Some(state.t_env)),
+            lock,
+        )?;
+        t.resume_warnings = warnings;
+        let expect_replay = t.recipe.run.save_replay;
+        checkpoint::restore(
+            &ckpt,
+            &mut t.learner,
+            &mut t.buffer,
+            t.iie.as_mut(),
+            expect_replay,
+        )?;
         t.learner.counters = state.learner;
         t.learner.policy.rng = state.policy_rng.clone();
         if let Some(n) = t_max {
@@ -230,8 +295,19 @@ impl Trainer {
         }
     }
 
-    /// Runs to `t_max` (or `crash_at`); returns the run directory.
+    /// The run reached `t_max` and logged and checkpointed its final step: resuming it has
+    /// nothing to do (`--t-max` extends it).
+    pub fn is_finished(&self) -> bool {
+        self.state.t_env >= self.recipe.run.t_max
+            && self.state.last_test_t == Some(self.state.t_env)
+    }
+
+    /// Runs to `t_max` (or `crash_at`); returns the run directory. A finished run is left as
+    /// it is (no second final row or checkpoint).
     pub fn run(mut self, options: &TrainOptions) -> Result<PathBuf> {
+        if self.is_finished() {
+            return Ok(self.dir);
+        }
         let progress = Progress::new(self.recipe.run.t_max, self.state.t_env, options.quiet);
         let seed = self.recipe.run.seed;
         while self.state.t_env < self.recipe.run.t_max {
@@ -249,18 +325,28 @@ impl Trainer {
             self.learner.policy.t_env = self.state.t_env;
             let episode_seed = mix_seed(seed, self.state.episodes);
             let episode = match self.iie.as_mut() {
-                Some(iie) => iie.play(
-                    self.env.as_mut(),
-                    &mut self.learner,
-                    self.state.t_env,
-                    episode_seed,
-                )?,
+                Some(iie) => iie
+                    .play(
+                        self.env.as_mut(),
+                        &mut self.learner,
+                        self.state.t_env,
+                        episode_seed,
+                    )
+                    .map_err(|e| {
+                        IieError::Run(format!(
+                            "training env (IIE), at t_env {}: {e}",
+                            self.state.t_env
+                        ))
+                    })?,
                 None => rollout(
                     self.env.as_mut(),
                     &mut self.learner.policy,
                     episode_seed,
                     true,
-                )?,
+                )
+                .map_err(|e| {
+                    IieError::Run(format!("training env, at t_env {}: {e}", self.state.t_env))
+                })?,
             };
             // An imagined prefix is not env interaction: t_env counts real steps only.
             self.state.t_env += episode.imagined.iter().filter(|&&i| !i).count() as u64;
@@ -268,7 +354,7 @@ impl Trainer {
             self.state.window.add_episode(&episode);
             self.buffer.insert(episode);
             if let Some(batch) = self.buffer.sample(&mut self.state.sample_rng) {
-                let stats = self.learner.train(&batch)?;
+                let stats = self.learner.train(&batch).map_err(|e| self.stopped(e))?;
                 self.state.window.add_stats(&stats);
             }
             self.learner.maybe_update_targets(self.state.episodes)?;
@@ -288,6 +374,20 @@ impl Trainer {
         Ok(self.dir)
     }
 
+    /// The error that stops a run whose numbers went non-finite: where, and what survives.
+    fn stopped(&self, e: iie_models::ModelError) -> IieError {
+        let kept = match checkpoint::latest(&self.dir) {
+            Ok(Some(dir)) => format!("the last good checkpoint, {}, is kept", dir.display()),
+            _ => "no checkpoint had been written yet".into(),
+        };
+        IieError::Run(format!(
+            "{}: at t_env {} (episode {}): {e}; {kept}",
+            self.dir.display(),
+            self.state.t_env,
+            self.state.episodes
+        ))
+    }
+
     /// Plays `n` greedy episodes on the test env; (mean return, win rate, mean length).
     pub fn test(&mut self, n: usize) -> Result<(f64, f64, f64)> {
         let (mut ret, mut wins, mut len) = (0.0, 0.0, 0.0);
@@ -301,12 +401,17 @@ impl Trainer {
                 &mut self.learner.policy,
                 seed,
                 false,
-            )?;
+            )
+            .map_err(|e| IieError::Run(format!("test env, at t_env {}: {e}", self.state.t_env)))?;
             ret += e.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
             wins += f64::from(u8::from(e.won));
             len += e.len() as f64;
         }
-        let n = n.max(1) as f64;
+        if n == 0 {
+            // No test episodes: nothing measured, so nothing is logged (not a 0% win rate).
+            return Ok((f64::NAN, f64::NAN, f64::NAN));
+        }
+        let n = n as f64;
         Ok((ret / n, wins / n, len / n))
     }
 
@@ -316,7 +421,7 @@ impl Trainer {
         self.state.last_test_t = Some(self.state.t_env);
         let w = std::mem::take(&mut self.state.window);
         let per = |v: f64, n: u64| if n == 0 { f64::NAN } else { v / n as f64 };
-        let secs = self.window_start.elapsed().as_secs_f64().max(1e-9);
+        let secs = (w.elapsed_s + self.window_start.elapsed().as_secs_f64()).max(1e-9);
         self.window_start = Instant::now();
         let mut row: Row = [f64::NAN; COLUMNS.len()];
         let mut set = |name: &str, v: f64| {
@@ -365,39 +470,18 @@ impl Trainer {
         self.state.learner = self.learner.counters;
         self.state.policy_rng = self.learner.policy.rng.clone();
         self.state.last_checkpoint_t = self.state.t_env;
+        self.state.window.elapsed_s += self.window_start.elapsed().as_secs_f64();
+        self.window_start = Instant::now();
         let replay = self.recipe.run.save_replay.then_some(&self.buffer);
         checkpoint::write(
             &self.dir,
+            &self.resolved,
             &self.state,
             &self.learner,
             replay,
             self.iie.as_mut(),
         )
     }
-}
-
-/// `parent/<UTC timestamp>[-n]`, created.
-fn unique_dir(parent: &Path) -> Result<PathBuf> {
-    let stamp = timestamp();
-    for n in 0..1000 {
-        let name = if n == 0 {
-            stamp.clone()
-        } else {
-            format!("{stamp}-{n}")
-        };
-        let dir = parent.join(name);
-        if !dir.exists() {
-            std::fs::create_dir_all(&dir).map_err(|source| IieError::Io {
-                path: dir.display().to_string(),
-                source,
-            })?;
-            return Ok(dir);
-        }
-    }
-    Err(IieError::Run(format!(
-        "{}: too many runs this second",
-        parent.display()
-    )))
 }
 
 /// `YYYYmmdd-HHMMSS` in UTC.

@@ -117,11 +117,14 @@ fn short_iie_run_starts_from_imagined_states_and_logs_diagnostics() {
             .trim(),
     );
     for f in [
-        "iie_prompt_generator.ot",
-        "iie_prompt_generator_opt.ot",
+        "iie_imagination_prompt_generator.ot",
+        "iie_imagination_prompt_generator_opt.ot",
+        "iie_imagination_rollout.ot",
         "iie_imagination.ot",
         "iie_imagination_opt.ot",
         "iie_state.bin",
+        "manifest.json",
+        "recipe.toml",
     ] {
         assert!(latest.join(f).exists(), "checkpoint lacks {f}");
     }

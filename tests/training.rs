@@ -141,6 +141,8 @@ fn a_finished_run_extends_to_a_larger_t_max() {
     // Plain resume of a finished run has nothing to do.
     let again = Trainer::resume(&dir).expect("resume");
     assert!(again.state.t_env >= 1200);
+    assert!(again.is_finished());
+    drop(again);
     let extended = Trainer::resume_with(&dir, Some(2400)).expect("extend");
     assert_eq!(extended.recipe.run.t_max, 2400);
     extended.run(&quiet(None)).expect("extended run");

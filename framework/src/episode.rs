@@ -100,6 +100,43 @@ impl Episode {
         self.push_observation(next_obs, next_state, next_avail);
     }
 
+    /// Whether the episode is one of `shape`'s, with every array of its length and every
+    /// action index in range: what a decoded checkpoint must be before anything indexes it.
+    pub fn check(&self, shape: &EpisodeShape) -> Result<(), String> {
+        if self.shape != *shape {
+            return Err(format!(
+                "episode shape {:?} != the env's {shape:?}",
+                self.shape
+            ));
+        }
+        let len = self.rewards.len();
+        let s = shape;
+        let sizes = [
+            ("obs", self.obs.len(), (len + 1) * s.n_agents * s.obs_dim),
+            ("state", self.state.len(), (len + 1) * s.state_dim),
+            (
+                "avail",
+                self.avail.len(),
+                (len + 1) * s.n_agents * s.n_actions,
+            ),
+            ("actions", self.actions.len(), len * s.n_agents),
+            ("terminated", self.terminated.len(), len),
+            ("imagined", self.imagined.len(), len),
+        ];
+        if let Some((name, got, want)) = sizes.into_iter().find(|(_, got, want)| got != want) {
+            return Err(format!(
+                "{name} holds {got} values, {want} expected for {len} steps"
+            ));
+        }
+        if let Some(a) = self.actions.iter().find(|&&a| a as usize >= s.n_actions) {
+            return Err(format!(
+                "action {a} is out of range (n_actions {})",
+                s.n_actions
+            ));
+        }
+        Ok(())
+    }
+
     /// Number of transitions.
     pub fn len(&self) -> usize {
         self.rewards.len()

@@ -22,6 +22,13 @@ pub enum Error {
     ResetToUnsupported { env: String },
     #[error("invalid reset target: {reason}")]
     InvalidTarget { reason: String },
+    /// An env returned a NaN or infinity, or a view of the wrong length, during play.
+    #[error("{env}: step {step}: {what}")]
+    BadStep {
+        env: String,
+        step: usize,
+        what: String,
+    },
     #[error(transparent)]
     Decode(#[from] DecodeError),
     #[error("invalid config `{field}`: {reason}")]

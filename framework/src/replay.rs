@@ -4,7 +4,7 @@ use rand::seq::index::sample;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::episode::{Episode, EpisodeBatch};
+use crate::episode::{Episode, EpisodeBatch, EpisodeShape};
 
 /// Capacity and batch size; pymarl's defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -43,6 +43,37 @@ impl ReplayBuffer {
             next: 0,
             inserted: 0,
         }
+    }
+
+    /// Whether a decoded buffer keeps its invariants and holds `shape`'s episodes (a zeroed
+    /// or truncated file decodes to something that does not).
+    pub fn check(&self, shape: &EpisodeShape) -> Result<(), String> {
+        let c = self.config;
+        if c.capacity == 0 || c.batch_size == 0 {
+            return Err(format!(
+                "capacity {} and batch size {} must be positive",
+                c.capacity, c.batch_size
+            ));
+        }
+        if self.episodes.len() > c.capacity || self.next >= c.capacity {
+            return Err(format!(
+                "{} episodes, next slot {}, for capacity {}",
+                self.episodes.len(),
+                self.next,
+                c.capacity
+            ));
+        }
+        if (self.inserted as u128) < self.episodes.len() as u128 {
+            return Err(format!(
+                "{} episodes stored but {} ever inserted",
+                self.episodes.len(),
+                self.inserted
+            ));
+        }
+        for (i, e) in self.episodes.iter().enumerate() {
+            e.check(shape).map_err(|m| format!("episode {i}: {m}"))?;
+        }
+        Ok(())
     }
 
     pub fn config(&self) -> ReplayConfig {

@@ -6,7 +6,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::env::{ResettableMultiAgentEnv, StepResult};
 use crate::episode::{Episode, EpisodeShape};
-use crate::error::Result;
+use crate::error::{Error, Result};
 
 /// Chooses one action per agent from observations and masks.
 pub trait Policy {
@@ -59,6 +59,52 @@ impl Policy for RandomPolicy {
     }
 }
 
+/// Catches a broken env where it happens: views of the wrong length (which would panic deep
+/// in the episode buffer) and NaN or infinite rewards, observations or states (which would
+/// silently poison training).
+pub fn check_views(
+    env: &dyn ResettableMultiAgentEnv,
+    shape: &EpisodeShape,
+    step: usize,
+    reward: f32,
+) -> Result<()> {
+    let bad = |what: String| Error::BadStep {
+        env: env.spec().name.clone(),
+        step,
+        what,
+    };
+    let (obs, state, avail) = (env.obs(), env.state(), env.avail_actions());
+    for (name, got, want) in [
+        ("obs()", obs.len(), shape.n_agents * shape.obs_dim),
+        ("state()", state.len(), shape.state_dim),
+        (
+            "avail_actions()",
+            avail.len(),
+            shape.n_agents * shape.n_actions,
+        ),
+    ] {
+        if got != want {
+            return Err(bad(format!(
+                "{name} has {got} values, the spec says {want}; fix the env's spec or view"
+            )));
+        }
+    }
+    if !reward.is_finite() {
+        return Err(bad(format!("the reward is {reward}")));
+    }
+    if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
+        let (agent, feature) = (i / shape.obs_dim.max(1), i % shape.obs_dim.max(1));
+        return Err(bad(format!(
+            "obs of agent {agent}, feature {feature} is {}",
+            obs[i]
+        )));
+    }
+    if let Some(i) = state.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!("state feature {i} is {}", state[i])));
+    }
+    Ok(())
+}
+
 /// Plays from the env's current state to the end of the episode. The policy's
 /// `begin_episode` is not called, so a warmed recurrent state carries over.
 pub fn play(
@@ -67,6 +113,7 @@ pub fn play(
     explore: bool,
 ) -> Result<Episode> {
     let shape = EpisodeShape::of(env.spec());
+    check_views(env, &shape, 0, 0.0)?;
     let mut episode = Episode::new(shape, env.obs(), env.state(), env.avail_actions());
     let mut actions = vec![0usize; shape.n_agents];
     loop {
@@ -78,6 +125,7 @@ pub fn play(
             won,
             ..
         } = env.step(&actions)?;
+        check_views(env, &shape, episode.len() + 1, reward)?;
         episode.push(
             &actions,
             reward,
@@ -104,4 +152,30 @@ pub fn rollout(
     env.reset(seed)?;
     policy.begin_episode(env.spec().n_agents);
     play(env, policy, explore)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conformance::fixtures::{BrokenEnv, Defect};
+
+    fn play_broken(defect: Defect) -> String {
+        let mut env = BrokenEnv::new(defect);
+        let mut policy = RandomPolicy::new(env.spec().n_actions, 3);
+        rollout(&mut env, &mut policy, 1, true)
+            .expect_err("a broken env must not yield an episode")
+            .to_string()
+    }
+
+    #[test]
+    fn a_view_of_the_wrong_length_is_an_error_naming_it_not_a_panic() {
+        let err = play_broken(Defect::SpecObsDimWrong);
+        assert!(err.contains("obs()") && err.contains("step 0"), "{err}");
+    }
+
+    #[test]
+    fn an_infinite_observation_is_caught_where_it_appears() {
+        let err = play_broken(Defect::ObsInfinite);
+        assert!(err.contains("obs of agent 0, feature 0 is inf"), "{err}");
+    }
 }

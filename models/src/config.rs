@@ -205,20 +205,36 @@ impl LearnerConfig {
                 reason: reason.into(),
             })
         };
+        // NaN fails every range test below, so each check is written as "not in the range".
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", "must be in [0, 1]");
         }
         if !(0.0..=1.0).contains(&self.td_lambda) {
             return bad("td_lambda", "must be in [0, 1]");
         }
-        if self.lr <= 0.0 {
-            return bad("lr", "must be positive");
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", "must be a finite number > 0 (pymarl: 0.0005)");
+        }
+        if !(self.grad_clip.is_finite() && self.grad_clip > 0.0) {
+            return bad("grad_clip", "must be a finite number > 0 (pymarl: 10)");
+        }
+        if !(self.rms_eps.is_finite() && self.rms_eps > 0.0) {
+            return bad("rms_eps", "must be a finite number > 0 (pymarl: 1e-5)");
+        }
+        if !(0.0..1.0).contains(&self.rms_alpha) {
+            return bad("rms_alpha", "must be in [0, 1) (pymarl: 0.99)");
         }
         if self.batch_size == 0 || self.buffer_size < self.batch_size {
             return bad("batch_size", "must be positive and at most buffer_size");
         }
-        if self.rnn_hidden <= 0 || self.mixing_embed <= 0 || self.hypernet_embed <= 0 {
-            return bad("rnn_hidden", "network sizes must be positive");
+        for (field, v) in [
+            ("rnn_hidden", self.rnn_hidden),
+            ("mixing_embed", self.mixing_embed),
+            ("hypernet_embed", self.hypernet_embed),
+        ] {
+            if !(1..=MAX_WIDTH).contains(&v) {
+                return bad(field, &format!("must be in 1..={MAX_WIDTH}"));
+            }
         }
         if self.target_update_episodes == 0 {
             return bad("target_update_episodes", "must be positive");
@@ -231,9 +247,89 @@ impl LearnerConfig {
     }
 }
 
+/// Widest layer a recipe may ask for; wider ones cannot be trained on any one machine.
+pub const MAX_WIDTH: i64 = 1 << 16;
+
+impl LearnerConfig {
+    /// Parameters of one copy of the agent and mixer networks for `shape`.
+    pub fn parameter_count(&self, shape: &iie_framework::episode::EpisodeShape) -> u64 {
+        let u = |v: usize| v as u64;
+        let (h, a, n) = (
+            self.rnn_hidden as u64,
+            u(shape.n_actions),
+            u(shape.n_agents),
+        );
+        let input = u(shape.obs_dim) + a + n;
+        let agent = input * h + h + 6 * h * h + 6 * h + h * a + a;
+        let (s, e, k) = (
+            u(shape.state_dim),
+            self.mixing_embed as u64,
+            self.hypernet_embed as u64,
+        );
+        let mixer = match self.kind {
+            AlgorithmKind::Vdn => 0,
+            // hyper_w1 (2 layers), hyper_b1, hyper_w_final (2 layers), V (2 layers).
+            AlgorithmKind::Qmix => {
+                s * k
+                    + k
+                    + k * n * e
+                    + n * e
+                    + s * e
+                    + e
+                    + s * k
+                    + k
+                    + k * e
+                    + e
+                    + s * e
+                    + e
+                    + e
+                    + 1
+            }
+        };
+        agent + mixer
+    }
+
+    /// Rough bytes a learner needs: online, target, gradient and two optimizer copies of the
+    /// parameters, plus the GRU activations of one batch for the online and target passes.
+    pub fn memory_estimate(&self, shape: &iie_framework::episode::EpisodeShape) -> u64 {
+        let params = self.parameter_count(shape).saturating_mul(5 * 4);
+        let activations = (self.batch_size as u64)
+            .saturating_mul(shape.max_len as u64)
+            .saturating_mul(shape.n_agents as u64)
+            .saturating_mul(self.rnn_hidden as u64)
+            .saturating_mul(2 * 12 * 4);
+        params.saturating_add(activations)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn non_finite_and_out_of_range_numbers_are_refused_by_field() {
+        type Edit = fn(&mut LearnerConfig);
+        let cases: [(&str, Edit); 9] = [
+            ("lr", |c| c.lr = f64::NAN),
+            ("lr", |c| c.lr = f64::INFINITY),
+            ("grad_clip", |c| c.grad_clip = f64::NAN),
+            ("grad_clip", |c| c.grad_clip = -1.0),
+            ("rms_eps", |c| c.rms_eps = -1.0),
+            ("rms_alpha", |c| c.rms_alpha = 5.0),
+            ("gamma", |c| c.gamma = f64::NAN),
+            ("rnn_hidden", |c| c.rnn_hidden = MAX_WIDTH + 1),
+            ("mixing_embed", |c| c.mixing_embed = 0),
+        ];
+        for (field, edit) in cases {
+            let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
+            edit(&mut c);
+            match c.validate() {
+                Err(ModelError::Config { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: expected a config error, got {other:?}"),
+            }
+        }
+        assert!(LearnerConfig::new(AlgorithmKind::Qmix).validate().is_ok());
+    }
 
     #[test]
     fn epsilon_decays_linearly_then_holds() {

@@ -62,6 +62,7 @@ impl Learner {
         seed: u64,
     ) -> Result<Self> {
         config.validate()?;
+        check_fits(&config, &shape)?;
         let (vs, target_vs, agent, mixer, target_agent, target_mixer) =
             crate::seeding::with_torch_seed(seed as i64, || -> Result<_> {
                 let vs = nn::VarStore::new(device);
@@ -263,17 +264,32 @@ impl Learner {
         let td = (&chosen_tot - &y) * &mask;
         let count = mask.sum(Kind::Float).clamp_min(1.0);
         let loss = td.square().sum(Kind::Float) / &count;
+        let loss_value = loss.double_value(&[]);
+        let update = self.counters.updates + 1;
+        let non_finite = |what: &str| ModelError::NonFinite {
+            update,
+            what: what.into(),
+        };
+        if !loss_value.is_finite() {
+            return Err(non_finite(&format!("the TD loss ({loss_value})")));
+        }
         self.optim.zero_grad();
         loss.backward();
         if let Some(tape) = tape {
             tape.backward();
         }
         let grad_norm = self.optim.clip_grad_norm(self.config.grad_clip);
+        if !grad_norm.is_finite() {
+            return Err(non_finite(&format!("the gradient norm ({grad_norm})")));
+        }
         self.optim.step();
+        if let Some(name) = self.first_non_finite_parameter() {
+            return Err(non_finite(&format!("parameter `{name}` after the step")));
+        }
         self.counters.updates += 1;
         let count = count.double_value(&[]);
         Ok(TrainStats {
-            loss: loss.double_value(&[]),
+            loss: loss_value,
             grad_norm,
             td_error_abs: td.abs().sum(Kind::Float).double_value(&[]) / count,
             q_taken_mean: (chosen_tot.detach() * &mask)
@@ -282,6 +298,26 @@ impl Learner {
                 / count,
             target_mean: (y * &mask).sum(Kind::Float).double_value(&[]) / count,
         })
+    }
+
+    /// The name of the first online or target parameter holding a NaN or infinity, if any.
+    pub fn first_non_finite_parameter(&self) -> Option<String> {
+        let mut named: Vec<(String, Tensor)> = self
+            .vs
+            .variables()
+            .into_iter()
+            .chain(
+                self.target_vs
+                    .variables()
+                    .into_iter()
+                    .map(|(k, v)| (format!("target.{k}"), v)),
+            )
+            .collect();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        named
+            .into_iter()
+            .find(|(_, t)| t.isfinite().all().int64_value(&[]) == 0)
+            .map(|(k, _)| k)
     }
 
     /// Writes networks, targets and optimizer state into `dir` (which must exist).
@@ -300,11 +336,44 @@ impl Learner {
             let path = dir.join(name);
             vs.load(&path).map_err(|e| ModelError::Checkpoint {
                 path: path.display().to_string(),
-                reason: e.to_string(),
+                reason: crate::error::torch_message(&e),
             })?;
         }
         self.optim.load(&dir.join("optimizer.ot"))
     }
+}
+
+/// Refuses sizes whose networks and batches would not fit in this machine's memory, before
+/// libtorch tries (and aborts on) the allocation.
+fn check_fits(config: &LearnerConfig, shape: &EpisodeShape) -> Result<()> {
+    let need = config.memory_estimate(shape);
+    let have = machine_memory().unwrap_or(u64::MAX);
+    if need > have {
+        return Err(ModelError::Config {
+            field: "rnn_hidden".into(),
+            reason: format!(
+                "rnn_hidden {}, mixing_embed {}, hypernet_embed {} and batch_size {} need about \
+                 {:.1} GiB for this env, more than this machine's {:.1} GiB",
+                config.rnn_hidden,
+                config.mixing_embed,
+                config.hypernet_embed,
+                config.batch_size,
+                need as f64 / GIB,
+                have as f64 / GIB
+            ),
+        });
+    }
+    Ok(())
+}
+
+const GIB: f64 = (1u64 << 30) as f64;
+
+/// Physical memory in bytes (Linux `/proc/meminfo`); `None` where unknown.
+fn machine_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
 }
 
 /// A float tensor's values, flattened, on the CPU.
@@ -394,6 +463,56 @@ mod tests {
             assert!(l.maybe_update_targets(200).unwrap());
             assert!(!l.maybe_update_targets(300).unwrap());
         }
+    }
+
+    #[test]
+    fn a_non_finite_parameter_stops_training_and_is_named() {
+        let mut l = learner(AlgorithmKind::Qmix);
+        assert_eq!(l.first_non_finite_parameter(), None);
+        let batch = EpisodeBatch::from_episodes(&[&episode(4, 1.0)]);
+        l.train(&batch).unwrap();
+        let (name, t) =
+            l.vs.variables()
+                .into_iter()
+                .find(|(k, _)| k.contains("mixer"))
+                .unwrap();
+        tch::no_grad(|| {
+            let _ = t.get(0).fill_(f64::NAN);
+        });
+        let err = l.train(&batch).unwrap_err().to_string();
+        assert!(err.contains("update 2"), "{err}");
+        assert!(err.contains("not finite"), "{err}");
+        // A NaN weight poisons the loss first, before any step is taken.
+        assert!(err.contains("TD loss") || err.contains(&name), "{err}");
+        assert_eq!(l.counters.updates, 1, "the failed update is not counted");
+    }
+
+    #[test]
+    fn a_huge_learning_rate_is_caught_at_the_first_non_finite_value() {
+        let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
+        c.rnn_hidden = 8;
+        c.mixing_embed = 4;
+        c.hypernet_embed = 8;
+        c.lr = 1e30;
+        let mut l = Learner::new(c, shape(), Device::Cpu, 7).unwrap();
+        let batch = EpisodeBatch::from_episodes(&[&episode(4, 1.0), &episode(3, 2.0)]);
+        let failed = (0..50).map(|_| l.train(&batch)).find_map(|r| r.err());
+        let err = failed
+            .expect("lr = 1e30 must blow up within 50 updates")
+            .to_string();
+        assert!(err.contains("not finite"), "{err}");
+    }
+
+    #[test]
+    fn sizes_that_cannot_fit_in_memory_are_refused_before_allocating() {
+        let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
+        c.rnn_hidden = crate::config::MAX_WIDTH;
+        c.hypernet_embed = crate::config::MAX_WIDTH;
+        c.mixing_embed = crate::config::MAX_WIDTH;
+        let err = Learner::new(c, shape(), Device::Cpu, 7)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("rnn_hidden") && err.contains("GiB"), "{err}");
     }
 
     #[test]

@@ -51,6 +51,42 @@ impl DemoStore {
         }
     }
 
+    /// Whether a decoded store keeps its invariants and holds `shape`'s episodes.
+    pub fn check(&self, shape: &crate::episode::EpisodeShape) -> Result<(), String> {
+        let n = self.segments.len();
+        if self.capacity == 0 || n > self.capacity || self.born.len() != n {
+            return Err(format!(
+                "{n} segments, {} stamps, capacity {}",
+                self.born.len(),
+                self.capacity
+            ));
+        }
+        if n > 0 && self.next >= self.capacity {
+            return Err(format!(
+                "next slot {} for capacity {}",
+                self.next, self.capacity
+            ));
+        }
+        if let Some(b) = self.born.iter().find(|&&b| b >= self.inserted) {
+            return Err(format!(
+                "a segment stamped {b} of {} inserted",
+                self.inserted
+            ));
+        }
+        if self.sorted_influence.len() > n {
+            return Err(format!(
+                "{} influence values for {n} segments",
+                self.sorted_influence.len()
+            ));
+        }
+        for (i, s) in self.segments.iter().enumerate() {
+            s.episode
+                .check(shape)
+                .map_err(|m| format!("segment {i}: {m}"))?;
+        }
+        Ok(())
+    }
+
     pub fn len(&self) -> usize {
         self.segments.len()
     }

@@ -306,7 +306,7 @@ impl PredatorPrey {
     /// Each live prey steps to the neighbouring free cell farthest from the active predators
     /// (ties: stay, up, down, left, right), on odd timesteps only, so it can be cornered.
     fn move_prey(&mut self) {
-        if self.t % 2 == 0 {
+        if self.t.is_multiple_of(2) {
             return;
         }
         for i in 0..self.prey.len() {

@@ -217,7 +217,7 @@ pub fn load_network(vs: &mut nn::VarStore, opt: &mut AdamW, dir: &Path, name: &s
 fn load_var_store(vs: &mut nn::VarStore, path: &Path) -> Result<()> {
     vs.load(path).map_err(|e| ModelError::Checkpoint {
         path: path.display().to_string(),
-        reason: e.to_string(),
+        reason: crate::error::torch_message(&e),
     })
 }
 

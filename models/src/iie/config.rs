@@ -62,7 +62,7 @@ impl ImaginationConfig {
         if self.layers == 0 || self.heads == 0 || self.embed == 0 {
             return Err("layers, heads and embed must be positive".into());
         }
-        if self.embed % self.heads != 0 {
+        if !self.embed.is_multiple_of(self.heads) {
             return Err(format!(
                 "embed ({}) must be divisible by heads ({})",
                 self.embed, self.heads
@@ -75,6 +75,52 @@ impl ImaginationConfig {
             if !(0.0..1.0).contains(&p) {
                 return Err(format!("{name} {p} must be in [0, 1)"));
             }
+        }
+        // Wider or deeper than this cannot train on one machine; refusing here avoids an
+        // allocation failure (an abort) deep in libtorch.
+        for (name, v, max) in [
+            ("layers", self.layers, 64),
+            ("embed", self.embed, 8192),
+            ("obs_hidden", self.obs_hidden, 65_536),
+        ] {
+            if v > max {
+                return Err(format!("{name} {v} must be at most {max}"));
+            }
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(format!("lr {} must be a finite number > 0", self.lr));
+        }
+        for (name, b) in [("beta1", self.beta1), ("beta2", self.beta2)] {
+            if !(0.0..1.0).contains(&b) {
+                return Err(format!("{name} {b} must be in [0, 1)"));
+            }
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return Err(format!(
+                "weight_decay {} must be finite and >= 0",
+                self.weight_decay
+            ));
+        }
+        if !(self.grad_clip.is_finite() && self.grad_clip > 0.0) {
+            return Err(format!(
+                "grad_clip {} must be a finite number > 0",
+                self.grad_clip
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl PromptGeneratorConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if let Some(h) = self.hidden.iter().find(|&&h| !(1..=65_536).contains(&h)) {
+            return Err(format!("hidden size {h} must be in 1..=65536"));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(format!("lr {} must be a finite number > 0", self.lr));
+        }
+        if !(self.kappa.is_finite() && self.kappa >= 0.0) {
+            return Err(format!("kappa {} must be finite and >= 0", self.kappa));
         }
         Ok(())
     }

@@ -167,6 +167,11 @@ impl Imaginer {
         let held_out = set.len();
         set.extend(self.draw(schedule.replay_segments, rng));
         let prompt_loss = self.train_prompt(&set, schedule, rng);
+        if !set.is_empty() && !prompt_loss.is_finite() {
+            return Err(crate::error::ModelError::NonFiniteIie(format!(
+                "the prompt generator's loss ({prompt_loss})"
+            )));
+        }
         let seed = rng.next_u64();
         if self.source == InitializeSource::Restore || set.is_empty() {
             return Ok((prompt_loss, None));
@@ -180,6 +185,12 @@ impl Imaginer {
         };
         let handed = match self.trainer.submit(job)? {
             Some(staged) => {
+                let total = staged.report.loss_sums.total;
+                if staged.report.steps > 0 && !total.is_finite() {
+                    return Err(crate::error::ModelError::NonFiniteIie(format!(
+                        "the imagination model's loss ({total})"
+                    )));
+                }
                 crate::iie::trainer::apply_weights(&mut self.model, &staged.weights)?;
                 Some(staged.report)
             }
@@ -217,7 +228,7 @@ impl Imaginer {
         self.model.var_store_mut().load(&path).map_err(|e| {
             crate::error::ModelError::Checkpoint {
                 path: path.display().to_string(),
-                reason: e.to_string(),
+                reason: crate::error::torch_message(&e),
             }
         })?;
         self.trainer.load(dir, name, pending)

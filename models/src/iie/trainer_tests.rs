@@ -169,3 +169,30 @@ fn restore_starts_from_the_retrieved_real_segment_and_skips_the_gpt() {
     let st = im.take_stats();
     assert_eq!((st.prompts, st.retrievals), (10, 10));
 }
+
+#[test]
+fn a_non_finite_imagination_loss_stops_training_instead_of_spreading() {
+    tch::set_num_threads(1);
+    let (shape, space, mut segs) = segments(4, 8);
+    // A NaN reward (what a broken env would feed the store) makes the reward loss NaN.
+    segs[0].episode.rewards[0] = f32::NAN;
+    let generator =
+        PromptGenerator::new(shape.state_dim, space, Default::default(), tch::Device::Cpu).unwrap();
+    let mut im = Imaginer::new(generator, model(shape, space, small()), 64, false).unwrap();
+    let schedule = TrainSchedule {
+        epochs: 1,
+        replay_segments: 0,
+        batch_size: 64,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    // The job runs when submitted; its report is checked when it is handed over.
+    let first = im.train_after_episode(&segs, &schedule, &mut rng);
+    let second = first.and_then(|_| im.train_after_episode(&segs[1..], &schedule, &mut rng));
+    let err = second
+        .expect_err("a NaN loss must stop training")
+        .to_string();
+    assert!(
+        err.contains("imagination model's loss") && err.contains("not finite"),
+        "{err}"
+    );
+}

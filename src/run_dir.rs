@@ -1,0 +1,126 @@
+//! Run directories: created atomically under `runs_dir`, named safely, and held by one writer.
+//!
+//! Why (issue 21): `iie resume` on a run that was still training, or two `iie train` with the
+//! same `run.name` in the same second, both exited 0 and interleaved the metrics rows and
+//! checkpoints of different runs (`exists()` then `create_dir_all` is a race). A run dir is now
+//! made with `create_dir` (which fails if another process made it first, so the next suffix is
+//! tried) and an exclusive `flock` on `<run>/.lock` is held for as long as a trainer lives.
+
+use std::fs::{File, TryLockError};
+use std::path::{Component, Path, PathBuf};
+
+use crate::error::{IieError, Result};
+
+/// The lock file inside every run directory.
+pub const LOCK_FILE: &str = ".lock";
+
+/// An exclusive hold on a run directory, released when dropped (or when the process dies).
+#[derive(Debug)]
+pub struct RunLock {
+    _file: File,
+}
+
+/// Takes the exclusive lock on `dir`, or says who holds it.
+pub fn lock(dir: &Path) -> Result<RunLock> {
+    let path = dir.join(LOCK_FILE);
+    let file = File::options()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|source| IieError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+    match file.try_lock() {
+        Ok(()) => Ok(RunLock { _file: file }),
+        Err(TryLockError::WouldBlock) => Err(IieError::Run(format!(
+            "{}: another iie process (train or resume) is writing this run; wait for it to \
+             finish or stop it first",
+            dir.display()
+        ))),
+        Err(TryLockError::Error(source)) => Err(IieError::Io {
+            path: path.display().to_string(),
+            source,
+        }),
+    }
+}
+
+/// `run.name` must stay one plain directory name under `runs_dir`.
+pub fn check_name(name: &str) -> std::result::Result<(), String> {
+    let mut parts = Path::new(name).components();
+    let plain = matches!(
+        (parts.next(), parts.next()),
+        (Some(Component::Normal(_)), None)
+    );
+    if !plain || name.contains(['/', '\\']) {
+        return Err(format!(
+            "`{name}` must be one plain directory name (no `/`, `\\`, `..` or absolute path): \
+             runs are written to <run.runs_dir>/<run.name>/<timestamp>/"
+        ));
+    }
+    Ok(())
+}
+
+/// `parent/<stamp>[-n]`, created by this call and by no other process.
+pub fn create_unique(parent: &Path, stamp: &str) -> Result<PathBuf> {
+    let io = |path: &Path| {
+        let path = path.display().to_string();
+        move |source| IieError::Io { path, source }
+    };
+    std::fs::create_dir_all(parent).map_err(io(parent))?;
+    for n in 0..1000 {
+        let name = if n == 0 {
+            stamp.to_string()
+        } else {
+            format!("{stamp}-{n}")
+        };
+        let dir = parent.join(name);
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io(&dir)(e)),
+        }
+    }
+    Err(IieError::Run(format!(
+        "{}: 1000 runs already started this second",
+        parent.display()
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_second_lock_on_the_same_run_is_refused_until_the_first_is_dropped() {
+        let tmp = tempfile::tempdir().unwrap();
+        let first = lock(tmp.path()).unwrap();
+        let err = lock(tmp.path()).unwrap_err().to_string();
+        assert!(err.contains("another iie process"), "{err}");
+        drop(first);
+        assert!(lock(tmp.path()).is_ok());
+    }
+
+    #[test]
+    fn runs_started_in_the_same_second_get_distinct_directories() {
+        let tmp = tempfile::tempdir().unwrap();
+        let parent = tmp.path().join("name");
+        let dirs: Vec<PathBuf> = (0..3)
+            .map(|_| create_unique(&parent, "20261218-120000").unwrap())
+            .collect();
+        assert_eq!(dirs[0], parent.join("20261218-120000"));
+        assert_eq!(dirs[1], parent.join("20261218-120000-1"));
+        assert_eq!(dirs[2], parent.join("20261218-120000-2"));
+    }
+
+    #[test]
+    fn names_that_leave_runs_dir_are_refused() {
+        for bad in ["../../x", "/tmp/x", "a/b", "..", ".", "", "a\\b"] {
+            assert!(check_name(bad).is_err(), "{bad:?} accepted");
+        }
+        for good in ["run", "3m_sparse_iie", "with.dots", "x-1"] {
+            assert!(check_name(good).is_ok(), "{good:?} refused");
+        }
+    }
+}

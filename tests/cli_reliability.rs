@@ -1,0 +1,153 @@
+//! The issue-21 probes at the process level, through the `iie` binary: exit codes, what
+//! stderr says, a second writer racing a live run, and kill -9 followed by resume.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const RECIPE: &str = r#"
+[env]
+kind = "predator_prey"
+grid = 5
+predators = 3
+prey = 1
+episode_limit = 25
+
+[algorithm]
+kind = "qmix"
+batch_size = 4
+buffer_size = 100
+
+[run]
+name = "cli"
+seed = 1
+t_max = 400
+test_interval = 200
+test_episodes = 2
+checkpoint_interval = 50
+"#;
+
+fn iie(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_iie"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the iie binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn write_recipe(dir: &Path) -> PathBuf {
+    let path = dir.join("cli.toml");
+    std::fs::write(&path, RECIPE).expect("recipe written");
+    path
+}
+
+fn run_dirs(cwd: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(cwd.join("runs/cli"))
+        .map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_blown_up_run_exits_non_zero_with_one_line_naming_where() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = write_recipe(tmp.path());
+    let recipe = recipe.to_str().unwrap();
+    let o = iie(
+        &["train", recipe, "--quiet", "--set", "algorithm.lr=1e30"],
+        tmp.path(),
+    );
+    assert!(!o.status.success(), "exit 0 on a NaN run");
+    let err = stderr(&o);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .expect("an error line");
+    assert!(
+        line.contains("not finite") && line.contains("at t_env"),
+        "{err}"
+    );
+    let o = iie(&["check", recipe, "--set", "algorithm.lr=nan"], tmp.path());
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("algorithm.lr"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_live_run_refuses_a_second_writer_and_resumes_after_kill_9() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = write_recipe(tmp.path());
+    let mut live = Command::new(env!("CARGO_BIN_EXE_iie"))
+        .args(["train", recipe.to_str().unwrap(), "--quiet"])
+        .args(["--set", "run.t_max=100000000"])
+        .current_dir(tmp.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("train starts");
+    // Wait for the first checkpoint of the live run.
+    let started = Instant::now();
+    let dir = loop {
+        let found = run_dirs(tmp.path())
+            .into_iter()
+            .find(|d| d.join("checkpoints/latest").exists());
+        if let Some(d) = found {
+            break d;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "no checkpoint in 2 minutes"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let o = iie(&["resume", dir.to_str().unwrap(), "--quiet"], tmp.path());
+    assert!(!o.status.success(), "a second writer was let in");
+    assert!(stderr(&o).contains("another iie process"), "{}", stderr(&o));
+    live.kill().expect("kill -9");
+    live.wait().expect("reaped");
+    // Once the writer is gone the run resumes from its last checkpoint and finishes.
+    let ckpt = dir.join("checkpoints").join(
+        std::fs::read_to_string(dir.join("checkpoints/latest"))
+            .unwrap()
+            .trim(),
+    );
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(ckpt.join("state.json")).unwrap()).unwrap();
+    let t_env = state["t_env"].as_u64().unwrap();
+    let t_max = (t_env + 100).to_string();
+    let o = iie(
+        &[
+            "resume",
+            dir.to_str().unwrap(),
+            "--quiet",
+            "--t-max",
+            &t_max,
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = iie(
+        &["eval", dir.to_str().unwrap(), "--episodes", "2"],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn resuming_a_finished_run_says_so_and_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = write_recipe(tmp.path());
+    let o = iie(&["train", recipe.to_str().unwrap(), "--quiet"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = run_dirs(tmp.path()).pop().expect("a run dir");
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let o = iie(&["resume", dir.to_str().unwrap(), "--quiet"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nothing to do"), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("metrics.csv")).unwrap(),
+        metrics
+    );
+}
