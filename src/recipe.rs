@@ -278,13 +278,12 @@ fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), Strin
     }
     let value = value.trim();
     let digits = value.strip_prefix(['-', '+']).unwrap_or(value);
-    if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit() || b == b'_') {
-        if value.replace('_', "").parse::<i64>().is_err() {
-            return Err(format!(
-                "{value} does not fit a 64-bit integer (at most {})",
-                i64::MAX
-            ));
-        }
+    let integer = !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit() || b == b'_');
+    if integer && value.replace('_', "").parse::<i64>().is_err() {
+        return Err(format!(
+            "{value} does not fit a 64-bit integer (at most {})",
+            i64::MAX
+        ));
     }
     let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
         .ok()
