@@ -42,6 +42,12 @@ pub fn eval(run_dir: &Path, episodes: usize, replay: Option<&Path>) -> Result<Ev
         seed,
     )?;
     learner.load(&ckpt)?;
+    if let Some(name) = learner.first_non_finite_parameter() {
+        return Err(IieError::Run(format!(
+            "{}: parameter `{name}` is not finite; evaluate an earlier checkpoint",
+            ckpt.display()
+        )));
+    }
     let (mut ret, mut wins, mut len) = (0.0, 0.0, 0.0);
     let mut actions = vec![0usize; shape.n_agents];
     for i in 0..episodes {

@@ -368,6 +368,15 @@ impl Trainer {
         progress.row(&self.snapshot());
         self.checkpoint()?;
         progress.finish();
+        if self.learner.counters.updates == 0 {
+            eprintln!(
+                "warning: {}: no update ran: the buffer never held algorithm.batch_size = {} \
+                 episodes ({} were played); raise run.t_max or lower batch_size",
+                self.dir.display(),
+                self.recipe.algorithm.batch_size,
+                self.state.episodes
+            );
+        }
         if let (Some(iie), Some(_)) = (&self.iie, std::env::var_os("IIE_TIMERS")) {
             eprintln!("IIE timers: {}", iie.timers);
         }

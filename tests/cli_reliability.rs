@@ -151,3 +151,23 @@ fn resuming_a_finished_run_says_so_and_changes_nothing() {
         metrics
     );
 }
+
+#[test]
+fn a_run_that_never_fills_a_batch_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = write_recipe(tmp.path());
+    let o = iie(
+        &[
+            "train",
+            recipe.to_str().unwrap(),
+            "--quiet",
+            "--set",
+            "algorithm.batch_size=100",
+            "--set",
+            "run.t_max=100",
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no update ran"), "{}", stderr(&o));
+}
