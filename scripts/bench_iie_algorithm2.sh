@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Issue 14's runs at Algorithm 2's schedule (both networks train after every s0 episode, 5
+# epochs): the restore control and the imagined IIE run on sparse 3m, and the cost of the
+# schedule against QMIX. Writes results/iie_algorithm2/.
+#
+# Usage: scripts/bench_iie_algorithm2.sh restore|imagined|cost [seeds...]   (default seeds: 0 1)
+# Cost on the 2-core build machine (2026-12-18): restore 500k ~40 min per seed (two at once,
+# nice'd, while other work ran); imagined ~10.6 env steps/s while pretraining (50k steps ~80 min),
+# so a 500k imagined run is ~10 h per seed here; cost: ~4 min.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=results/iie_algorithm2
+what=${1:?restore|imagined|cost}
+shift || true
+seeds=${*:-0 1}
+cargo build --release --bin iie
+IIE=target/release/iie
+mkdir -p "$OUT/logs"
+case "$what" in
+  restore | imagined)
+    recipe=recipes/combat_3m_sparse_iie.toml
+    [ "$what" = restore ] && recipe=recipes/combat_3m_sparse_iie_restore.toml
+    for s in $seeds; do
+      "$IIE" train "$recipe" --quiet --set run.seed="$s" \
+        --set "run.runs_dir=\"$OUT/runs\"" >"$OUT/logs/${what}_s$s.log" 2>&1 &
+    done
+    wait
+    ;;
+  cost)
+    # Quiet machine expected: nothing else running. QMIX 5k steps, IIE 2k (all pretraining).
+    mkdir -p "$OUT/cost"
+    { time "$IIE" train recipes/combat_3m_sparse_qmix.toml --quiet --set run.t_max=5000 \
+        --set run.test_interval=2500 --set run.test_episodes=8 \
+        --set "run.runs_dir=\"$OUT/cost/runs\""; } >"$OUT/cost/qmix_5k.log" 2>&1
+    { time IIE_TIMERS=1 "$IIE" train recipes/combat_3m_sparse_iie.toml --quiet \
+        --set run.t_max=2000 --set run.test_interval=1000 --set run.test_episodes=8 \
+        --set "run.runs_dir=\"$OUT/cost/runs\""; } >"$OUT/cost/iie_2k.log" 2>&1
+    ;;
+  *) echo "usage: $0 restore|imagined|cost [seeds...]" >&2; exit 2 ;;
+esac
