@@ -98,6 +98,30 @@ proptest! {
     }
 
     #[test]
+    fn a_mutated_replay_file_never_panics(
+        flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8),
+        cut in any::<prop::sample::Index>(),
+        truncate in any::<bool>(),
+    ) {
+        let mut bytes = valid_replay_bytes();
+        for (at, value) in flips {
+            let i = at.index(bytes.len());
+            bytes[i] = value;
+        }
+        if truncate {
+            bytes.truncate(cut.index(bytes.len()));
+        }
+        if let Ok(buffer) = bincode::deserialize::<ReplayBuffer>(&bytes) {
+            if buffer.check(&replay_shape()).is_ok() {
+                let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+                if let Some(batch) = buffer.sample_n(2, &mut rng) {
+                    prop_assert_eq!(batch.batch_size, 2);
+                }
+            }
+        }
+    }
+
+    #[test]
     fn pettingzoo_observation_frames_never_panic(
         body in proptest::collection::vec(any::<u8>(), 0..120),
         n_agents in 1usize..4,
@@ -116,6 +140,43 @@ proptest! {
         sized.resize(layout.body_len(), 0);
         let _ = layout.decode(&sized, &mut obs, &mut state, &mut alive, &mut avail, "fuzz");
     }
+}
+
+fn replay_shape() -> EpisodeShape {
+    EpisodeShape {
+        n_agents: 2,
+        obs_dim: 3,
+        state_dim: 4,
+        n_actions: 5,
+        max_len: 11,
+    }
+}
+
+/// A small buffer of three real episodes, serialized as checkpoints write it.
+fn valid_replay_bytes() -> Vec<u8> {
+    use iie::framework::episode::Episode;
+    use iie::framework::replay::ReplayConfig;
+    let shape = replay_shape();
+    let mut buffer = ReplayBuffer::new(ReplayConfig {
+        capacity: 4,
+        batch_size: 2,
+    });
+    for len in [2usize, 3, 4] {
+        let mut e = Episode::new(shape, &[0.5; 6], &[0.1; 4], &[true; 10]);
+        for t in 0..len {
+            e.push(
+                &[t % 5, 1],
+                1.0,
+                t + 1 == len,
+                false,
+                &[0.5; 6],
+                &[0.1; 4],
+                &[true; 10],
+            );
+        }
+        buffer.insert(e);
+    }
+    bincode::serialize(&buffer).expect("serializes")
 }
 
 /// Every built-in env's encoder: arbitrary state vectors (of the right length and of wrong
