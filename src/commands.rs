@@ -143,6 +143,8 @@ pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
     s.validate()
         .map_err(|e| IieError::Run(format!("{}: env spec: {e}", path.display())))?;
     recipe.run.device.to_tch()?;
+    iie_models::learner::check_fits(&recipe.algorithm, &EpisodeShape::of(s))
+        .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
     if recipe.iie.is_some() {
         if let Some(why) = crate::iie_train::unsupported_reason(env.as_ref()) {
             return Err(IieError::Run(format!("{}: [iie]: {why}", path.display())));

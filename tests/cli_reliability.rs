@@ -73,6 +73,15 @@ fn a_blown_up_run_exits_non_zero_with_one_line_naming_where() {
     let o = iie(&["check", recipe, "--set", "algorithm.lr=nan"], tmp.path());
     assert!(!o.status.success());
     assert!(stderr(&o).contains("algorithm.lr"), "{}", stderr(&o));
+    let o = iie(
+        &["check", recipe, "--set", "algorithm.rnn_hidden=65536"],
+        tmp.path(),
+    );
+    assert!(
+        !o.status.success(),
+        "iie check passed a learner that cannot fit"
+    );
+    assert!(stderr(&o).contains("GiB"), "{}", stderr(&o));
 }
 
 #[test]

@@ -345,7 +345,7 @@ impl Learner {
 
 /// Refuses sizes whose networks and batches would not fit in this machine's memory, before
 /// libtorch tries (and aborts on) the allocation.
-fn check_fits(config: &LearnerConfig, shape: &EpisodeShape) -> Result<()> {
+pub fn check_fits(config: &LearnerConfig, shape: &EpisodeShape) -> Result<()> {
     let need = config.memory_estimate(shape);
     let have = machine_memory().unwrap_or(u64::MAX);
     if need > have {
