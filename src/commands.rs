@@ -143,6 +143,7 @@ pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
     s.validate()
         .map_err(|e| IieError::Run(format!("{}: env spec: {e}", path.display())))?;
     recipe.run.device.to_tch()?;
+    preflight(&recipe).map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
     iie_models::learner::check_fits(&recipe.algorithm, &EpisodeShape::of(s))
         .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
     if recipe.iie.is_some() {
@@ -164,6 +165,19 @@ pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
         recipe.run.t_max,
         recipe.run.seed
     ))
+}
+
+/// The fast conformance checks on a recipe's env (see [`conformance::preflight`]): a broken
+/// env is refused with the check's fix-it message before anything trains on it.
+pub fn preflight(recipe: &Recipe) -> Result<()> {
+    let seed = recipe.run.seed;
+    let factory = || recipe.env.build(seed);
+    conformance::preflight(&factory, recipe.iie.is_some()).map_err(|failure| {
+        IieError::Run(format!(
+            "the env fails a fast conformance check, so nothing trains on it: {failure} \
+             (`iie conformance <recipe>` runs every check)"
+        ))
+    })
 }
 
 /// `iie conformance`: the adapter conformance report for a recipe's env.

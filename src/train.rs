@@ -148,6 +148,7 @@ impl Trainer {
         env.spec()
             .validate()
             .map_err(|e| IieError::Run(format!("env spec: {e}")))?;
+        crate::commands::preflight(&recipe)?;
         let shape = EpisodeShape::of(env.spec());
         let device = recipe.run.device.to_tch()?;
         let learner = Learner::new(recipe.algorithm.clone(), shape, device, seed)?;

@@ -63,3 +63,27 @@ fn report_prints_pass_and_fail_lines() {
     assert!(text.contains("FAIL  same_seed_same_rollout"), "{text}");
     assert!(text.contains("11 passed, 1 failed"), "{text}");
 }
+
+#[test]
+fn preflight_catches_the_fast_defects_and_passes_the_reference_env() {
+    let broken = |defect| {
+        move || -> Result<Box<dyn ResettableMultiAgentEnv>> { Ok(Box::new(BrokenEnv::new(defect))) }
+    };
+    for defect in [
+        Defect::SpecObsDimWrong,
+        Defect::ObsInfinite,
+        Defect::NoAvailableAction,
+    ] {
+        let failure = iie_framework::conformance::preflight(&broken(defect), false)
+            .expect_err("preflight must catch it");
+        assert_eq!(failure.check, defect.caught_by(), "{defect:?}");
+    }
+    let claims = broken(Defect::ClaimsResetWithoutEncoder);
+    assert!(iie_framework::conformance::preflight(&claims, false).is_ok());
+    let failure = iie_framework::conformance::preflight(&claims, true).expect_err("IIE needs it");
+    assert_eq!(failure.check, "capabilities_are_consistent");
+    let good = || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+        Ok(Box::new(PredatorPrey::new(PredatorPreyConfig::default())?))
+    };
+    assert!(iie_framework::conformance::preflight(&good, true).is_ok());
+}

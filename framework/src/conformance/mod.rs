@@ -155,6 +155,29 @@ pub fn run_all(factory: &EnvFactory<'_>, options: &Options) -> Report {
     Report { env, results }
 }
 
+/// The fast checks a trainer runs before it starts: sizes, finite values in the declared
+/// layout, a legal action for every agent, and (when IIE will call `reset_to`) consistent
+/// reset capabilities. One seed, no warm-up sweep: a fraction of a second on the built-in envs.
+pub const PREFLIGHT: [&str; 3] = [
+    "spec_is_consistent",
+    "values_are_finite_and_in_layout",
+    "every_agent_has_an_action",
+];
+
+/// Runs [`PREFLIGHT`] (plus `capabilities_are_consistent` when `resets` is true), stopping at
+/// the first failure.
+pub fn preflight(factory: &EnvFactory<'_>, resets: bool) -> Result<(), Failure> {
+    let options = Options {
+        seeds: vec![0],
+        warmup_steps: vec![0],
+    };
+    let extra = resets.then_some("capabilities_are_consistent");
+    for name in PREFLIGHT.into_iter().chain(extra) {
+        run_check(name, factory, &options)?;
+    }
+    Ok(())
+}
+
 /// Stamps one `#[test]` per conformance check into a module named `$module`.
 ///
 /// `$factory` is an expression of type `Fn() -> iie_framework::Result<Box<dyn ResettableMultiAgentEnv>>`.
