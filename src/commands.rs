@@ -12,7 +12,7 @@ use iie_models::learner::Learner;
 
 use crate::checkpoint;
 use crate::error::{IieError, Result};
-use crate::recipe::{env_kinds, Recipe};
+use crate::recipe::Recipe;
 use crate::train::{mix_seed, Trainer};
 
 /// Result of `iie eval`.
@@ -112,7 +112,14 @@ pub fn eval(run_dir: &Path, episodes: usize, replay: Option<&Path>) -> Result<Ev
 
 /// `iie list`: env kinds, algorithms, and the recipes found under `recipes_dir`.
 pub fn list(recipes_dir: &Path) -> String {
-    let mut out = format!("env kinds:   {}\n", env_kinds().join(", "));
+    let mut out = String::from("env kinds (an [env] table that builds, after kind = ...):\n");
+    for a in crate::registry::adapters() {
+        let example = a.example.replace('\n', "; ");
+        out.push_str(&format!(
+            "  {:<14} {}\n  {:<14}   {example}\n",
+            a.kind, a.about, ""
+        ));
+    }
     out.push_str(&format!("algorithms:  {}\n", AlgorithmKind::ALL.join(", ")));
     out.push_str(&format!(
         "combat maps: {}\n",
@@ -194,14 +201,6 @@ pub fn conformance(path: &Path) -> Result<(bool, String)> {
 pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
     match what {
         "qmix" => Ok(iie_models::bench::qmix_rows(quick, tch::Device::Cpu)?),
-        "combat" => iie_combat::prelude::bench_rows(quick)
-            .map_err(|e| IieError::Run(format!("bench combat: {e}"))),
-        "particles" => iie_particles::prelude::bench_rows(quick)
-            .map_err(|e| IieError::Run(format!("bench particles: {e}"))),
-        "pettingzoo" => iie_pettingzoo::bench_rows(quick)
-            .map_err(|e| IieError::Run(format!("bench pettingzoo: {e}"))),
-        "mujoco" => iie_mujoco::bench::bench_rows(quick)
-            .map_err(|e| IieError::Run(format!("bench mujoco: {e}"))),
         "iie" => {
             let mut case = iie_models::iie::bench::IieBenchCase::three_m();
             if quick {
@@ -209,9 +208,20 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             }
             Ok(iie_models::iie::bench::bench_iie(case))
         }
-        other => Err(IieError::Run(format!(
-            "unknown bench `{other}`; valid: qmix, iie, combat, particles, pettingzoo, mujoco"
-        ))),
+        other => {
+            let benches: Vec<&str> = crate::registry::adapters()
+                .iter()
+                .filter(|a| a.bench.is_some())
+                .map(|a| a.kind)
+                .collect();
+            match crate::registry::find(other).and_then(|a| a.bench) {
+                Some(run) => run(quick).map_err(|e| IieError::Run(format!("bench {other}: {e}"))),
+                None => Err(IieError::Run(format!(
+                    "unknown bench `{other}`; valid: qmix, iie, {}",
+                    benches.join(", ")
+                ))),
+            }
+        }
     }
 }
 

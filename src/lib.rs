@@ -2,6 +2,7 @@
 //! runner (recipes, metrics, checkpoints, progress) behind the `iie` binary.
 
 pub mod checkpoint;
+pub mod cli;
 pub mod commands;
 pub mod error;
 pub mod iie_init_stats;
@@ -11,6 +12,7 @@ pub mod metrics;
 pub mod plot;
 pub mod progress;
 pub mod recipe;
+pub mod registry;
 pub mod run_dir;
 pub mod tfevents;
 pub mod train;

@@ -84,15 +84,12 @@ impl fmt::Display for RecipeError {
 
 impl std::error::Error for RecipeError {}
 
-/// Env kinds registered in this binary, read off typetag's own error for an impossible kind.
+/// Env kinds this binary offers (see [`crate::registry`]).
 pub fn env_kinds() -> Vec<String> {
-    crate::link_adapters();
-    let probe = toml::from_str::<Box<dyn EnvConfig>>("kind = \"__probe__\"");
-    let msg = probe
-        .err()
-        .map(|e| e.message().to_string())
-        .unwrap_or_default();
-    backticked(&msg).into_iter().skip(1).collect()
+    crate::registry::kinds()
+        .into_iter()
+        .map(str::to_string)
+        .collect()
 }
 
 fn backticked(msg: &str) -> Vec<String> {

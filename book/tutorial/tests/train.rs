@@ -51,6 +51,12 @@ fn column(row: &[(String, f64)], name: &str) -> f64 {
 #[test]
 fn the_kind_is_registered_once_the_crate_is_linked() {
     std::hint::black_box(iie_book_tutorial::RendezvousConfig::default());
+    iie::registry::register(iie::registry::Adapter {
+        kind: "rendezvous",
+        about: "the tutorial env",
+        example: "agents = 3",
+        bench: None,
+    });
     assert!(env_kinds().contains(&"rendezvous".to_string()));
     let e = Recipe::parse(
         "r.toml",

@@ -1,0 +1,235 @@
+//! The `iie` command line as a library: `iie::cli::main()` is the whole `iie` binary, and
+//! [`main_with`] is the same for a binary that links its own env kinds (a user's crate gets
+//! train / resume / eval / plot / list / check / conformance / bench in one line).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::commands;
+use crate::error::IieError;
+use crate::recipe::Recipe;
+use crate::registry::{self, Adapter};
+use crate::train::{TrainOptions, Trainer};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "iie",
+    version,
+    about = "Imagine, Initialize, and Explore: train and study cooperative MARL agents"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train from a recipe; results go to runs/<name>/<timestamp>/.
+    Train {
+        recipe: PathBuf,
+        /// Override a recipe value, e.g. --set run.t_max=20000 --set env.map=8m
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Continue a run from its latest checkpoint.
+    Resume {
+        run_dir: PathBuf,
+        #[arg(long)]
+        quiet: bool,
+        /// Extend the run's budget to this many env steps (recorded in its recipe.toml).
+        #[arg(long)]
+        t_max: Option<u64>,
+    },
+    /// Play greedy episodes with a run's latest checkpoint.
+    Eval {
+        run_dir: PathBuf,
+        #[arg(long, default_value_t = 32)]
+        episodes: usize,
+        /// Write an HTML replay of the first episode.
+        #[arg(long)]
+        replay: Option<PathBuf>,
+    },
+    /// Plot a metric of several runs (runs sharing a parent directory are one series).
+    Plot {
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        #[arg(short, long, default_value = "curves.png")]
+        out: PathBuf,
+        #[arg(long, default_value = "test_win_rate")]
+        metric: String,
+    },
+    /// List env kinds, algorithms and recipes.
+    List {
+        #[arg(long, default_value = "recipes")]
+        recipes: PathBuf,
+    },
+    /// Validate a recipe without running it.
+    Check {
+        recipe: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run the adapter conformance suite on a recipe's env.
+    Conformance { recipe: PathBuf },
+    /// Benchmarks: `qmix` (learner update and action selection), `iie` (imagination model
+    /// training and rollouts, 3m-sized), `combat`, `particles`, `pettingzoo`, `mujoco`.
+    Bench {
+        what: String,
+        /// One JSON object per line.
+        #[arg(long)]
+        json: bool,
+        /// Fewer repetitions.
+        #[arg(long)]
+        quick: bool,
+    },
+}
+
+fn run(cli: Cli) -> crate::Result<ExitCode> {
+    match cli.command {
+        Command::Train { recipe, set, quiet } => {
+            let (r, resolved) = Recipe::load(&recipe, &set)?;
+            let trainer = Trainer::create(r, &resolved)?;
+            eprintln!("run directory: {}", trainer.dir.display());
+            let dir = trainer.run(&TrainOptions {
+                quiet,
+                crash_at: None,
+            })?;
+            println!("{}", dir.display());
+        }
+        Command::Resume {
+            run_dir,
+            quiet,
+            t_max,
+        } => {
+            let trainer = Trainer::resume_with(&run_dir, t_max)
+                .map_err(|e| IieError::Run(format!("resuming {}: {e}", run_dir.display())))?;
+            for w in &trainer.resume_warnings {
+                eprintln!("warning: {w}");
+            }
+            if trainer.is_finished() {
+                eprintln!(
+                    "{} finished at t_env {} (run.t_max {}): nothing to do; `iie resume --t-max N` \
+                     extends it",
+                    run_dir.display(),
+                    trainer.state.t_env,
+                    trainer.recipe.run.t_max
+                );
+                println!("{}", run_dir.display());
+                return Ok(ExitCode::SUCCESS);
+            }
+            eprintln!(
+                "resuming {} at t_env {}",
+                run_dir.display(),
+                trainer.state.t_env
+            );
+            let dir = trainer.run(&TrainOptions {
+                quiet,
+                crash_at: None,
+            })?;
+            println!("{}", dir.display());
+        }
+        Command::Eval {
+            run_dir,
+            episodes,
+            replay,
+        } => {
+            let r = commands::eval(&run_dir, episodes, replay.as_deref())?;
+            println!(
+                "{} greedy episodes from {}: return {:.3}, win rate {:.1}%, length {:.1}",
+                r.episodes,
+                r.checkpoint,
+                r.return_mean,
+                r.win_rate * 100.0,
+                r.ep_length_mean
+            );
+            if let Some(p) = replay {
+                println!("replay: {}", p.display());
+            }
+        }
+        Command::Plot { runs, out, metric } => {
+            let series = crate::plot::load_series(&runs, &metric)?;
+            crate::plot::draw(&series, &metric, &out)?;
+            println!("{}", out.display());
+        }
+        Command::List { recipes } => print!("{}", commands::list(&recipes)),
+        Command::Check { recipe, set } => println!("{}", commands::check(&recipe, &set)?),
+        Command::Conformance { recipe } => {
+            let (passed, report) = commands::conformance(&recipe)?;
+            println!("{report}");
+            if !passed {
+                return Ok(ExitCode::FAILURE);
+            }
+        }
+        Command::Bench { what, json, quick } => {
+            let rows = commands::bench(&what, quick)?;
+            if json {
+                for r in &rows {
+                    println!("{}", r.to_json());
+                }
+            } else {
+                print!("{}", iie_framework::bench::table(&rows));
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The `iie` binary: parses `std::env::args`, runs the command, prints errors on one line.
+pub fn main() -> ExitCode {
+    main_with(&[])
+}
+
+/// [`main`] for a binary that adds env kinds of its own (registered before anything runs).
+pub fn main_with(adapters: &[Adapter]) -> ExitCode {
+    for a in adapters {
+        registry::register(*a);
+    }
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {}", render(&e));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The error and its sources on one line, without repeating a source whose text an outer
+/// message already includes (`IieError::Io` prints its source in its own message).
+fn render(e: &dyn std::error::Error) -> String {
+    let mut out = String::new();
+    let mut next: Option<&dyn std::error::Error> = Some(e);
+    while let Some(cause) = next {
+        let text = cause.to_string();
+        if !text.is_empty() && !out.contains(&text) {
+            if !out.is_empty() {
+                out.push_str(": ");
+            }
+            out.push_str(&text);
+        }
+        next = cause.source();
+    }
+    if out.is_empty() {
+        out.push_str("unknown error (no message)");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_io_error_is_printed_once() {
+        let source = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let e = IieError::Io {
+            path: "runs/x/recipe.toml".into(),
+            source,
+        };
+        assert_eq!(render(&e), "runs/x/recipe.toml: No such file");
+    }
+}
