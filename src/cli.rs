@@ -63,6 +63,14 @@ enum Command {
         #[arg(long, default_value = "test_win_rate")]
         metric: String,
     },
+    /// Summarize runs over seeds: final / best test win rate (mean +- 95% CI), steps to 80%,
+    /// wall-clock; writes report.md, report.csv and test_win_rate.png.
+    Report {
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        #[arg(short, long, default_value = "report")]
+        out: PathBuf,
+    },
     /// List env kinds, algorithms and recipes.
     List {
         #[arg(long, default_value = "recipes")]
@@ -98,6 +106,7 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
             let dir = trainer.run(&TrainOptions {
                 quiet,
                 crash_at: None,
+                stop: Some(crate::signals::install()?),
             })?;
             println!("{}", dir.display());
         }
@@ -130,6 +139,7 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
             let dir = trainer.run(&TrainOptions {
                 quiet,
                 crash_at: None,
+                stop: Some(crate::signals::install()?),
             })?;
             println!("{}", dir.display());
         }
@@ -155,6 +165,10 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
             let series = crate::plot::load_series(&runs, &metric)?;
             crate::plot::draw(&series, &metric, &out)?;
             println!("{}", out.display());
+        }
+        Command::Report { dirs, out } => {
+            print!("{}", crate::report::write(&dirs, &out)?);
+            println!("written to {}", out.display());
         }
         Command::List { recipes } => print!("{}", commands::list(&recipes)),
         Command::Check { recipe, set } => println!("{}", commands::check(&recipe, &set)?),
@@ -191,6 +205,10 @@ pub fn main_with(adapters: &[Adapter]) -> ExitCode {
     }
     match run(Cli::parse()) {
         Ok(code) => code,
+        Err(e @ IieError::Interrupted { .. }) => {
+            eprintln!("{e}");
+            ExitCode::from(crate::signals::INTERRUPTED_EXIT)
+        }
         Err(e) => {
             eprintln!("error: {}", render(&e));
             ExitCode::FAILURE

@@ -16,6 +16,9 @@ pub enum IieError {
         #[source]
         source: std::io::Error,
     },
+    /// SIGTERM or SIGINT arrived; a checkpoint at `t_env` was written first.
+    #[error("stopped by a signal at t_env {t_env}, after writing a checkpoint; continue with `iie resume {}`", dir.display())]
+    Interrupted { dir: std::path::PathBuf, t_env: u64 },
     #[error("{0}")]
     Run(String),
 }

@@ -13,7 +13,9 @@ pub mod plot;
 pub mod progress;
 pub mod recipe;
 pub mod registry;
+pub mod report;
 pub mod run_dir;
+pub mod signals;
 pub mod tfevents;
 pub mod train;
 

@@ -29,6 +29,9 @@ pub struct TrainOptions {
     pub quiet: bool,
     /// Stop (as if killed) once `t_env` reaches this, without a final checkpoint. For tests.
     pub crash_at: Option<u64>,
+    /// Raised by SIGTERM / SIGINT (see [`crate::signals`]): the run checkpoints at the end of
+    /// the current episode and its update, then stops with [`IieError::Interrupted`].
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// Sums since the last metrics row.
@@ -362,6 +365,20 @@ impl Trainer {
             let every = self.recipe.run.checkpoint_interval;
             if every > 0 && self.state.t_env - self.state.last_checkpoint_t >= every {
                 self.checkpoint()?;
+            }
+            let stopping = options
+                .stop
+                .as_ref()
+                .is_some_and(|f| f.load(std::sync::atomic::Ordering::SeqCst));
+            if stopping {
+                if self.state.last_checkpoint_t != self.state.t_env {
+                    self.checkpoint()?;
+                }
+                progress.finish();
+                return Err(IieError::Interrupted {
+                    dir: self.dir.clone(),
+                    t_env: self.state.t_env,
+                });
             }
             progress.tick(&self.snapshot());
         }

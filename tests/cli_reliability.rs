@@ -159,6 +159,12 @@ fn resuming_a_finished_run_says_so_and_changes_nothing() {
         std::fs::read_to_string(dir.join("metrics.csv")).unwrap(),
         metrics
     );
+    // The finished run also reports.
+    let o = iie(&["report", "runs", "--out", "report"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = std::fs::read_to_string(tmp.path().join("report/report.md")).unwrap();
+    assert!(table.contains("| cli | 1 |"), "{table}");
+    assert!(tmp.path().join("report/test_win_rate.png").exists());
 }
 
 #[test]
@@ -179,4 +185,65 @@ fn a_run_that_never_fills_a_batch_says_so() {
     );
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("no update ran"), "{}", stderr(&o));
+}
+
+#[test]
+fn sigterm_checkpoints_and_exits_with_the_resume_code() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = write_recipe(tmp.path());
+    let live = Command::new(env!("CARGO_BIN_EXE_iie"))
+        .args(["train", recipe.to_str().unwrap(), "--quiet"])
+        .args([
+            "--set",
+            "run.t_max=100000000",
+            "--set",
+            "run.checkpoint_interval=0",
+        ])
+        .current_dir(tmp.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("train starts");
+    // Wait until it trains (the first metrics row is written at t_env 0), then a bit more.
+    let started = Instant::now();
+    while !run_dirs(tmp.path())
+        .iter()
+        .any(|d| d.join("metrics.csv").exists())
+    {
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "never started"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let killed = Command::new("kill")
+        .args(["-TERM", &live.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(killed.success());
+    let out = live.wait_with_output().expect("exits");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(75), "{err}");
+    assert!(
+        err.contains("stopped by a signal") && err.contains("iie resume"),
+        "{err}"
+    );
+    // With checkpoint_interval = 0 the only checkpoint is the one the signal wrote.
+    let dir = run_dirs(tmp.path()).pop().expect("run dir");
+    let latest = std::fs::read_to_string(dir.join("checkpoints/latest")).expect("a checkpoint");
+    let t_env: u64 = latest.trim().parse().expect("a step");
+    assert!(t_env > 0);
+    let t_max = (t_env + 50).to_string();
+    let o = iie(
+        &[
+            "resume",
+            dir.to_str().unwrap(),
+            "--quiet",
+            "--t-max",
+            &t_max,
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
 }

@@ -62,6 +62,7 @@ fn short_iie_run_starts_from_imagined_states_and_logs_diagnostics() {
         .run(&TrainOptions {
             quiet: true,
             crash_at: None,
+            ..Default::default()
         })
         .expect("IIE run");
     let (header, rows) = read_csv(&dir.join("metrics.csv")).expect("metrics.csv");

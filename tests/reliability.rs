@@ -55,6 +55,7 @@ fn quiet(crash_at: Option<u64>) -> TrainOptions {
     TrainOptions {
         quiet: true,
         crash_at,
+        ..Default::default()
     }
 }
 

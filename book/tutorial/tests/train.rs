@@ -31,6 +31,7 @@ fn train(
         .run(&TrainOptions {
             quiet: true,
             crash_at: None,
+            ..Default::default()
         })
         .expect("the run finishes");
     // ANCHOR_END: train_test

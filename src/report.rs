@@ -1,0 +1,349 @@
+//! `iie report DIR...`: every run under the given directories, grouped by recipe (the resolved
+//! recipe without `run.seed`, `run.name` and `run.runs_dir`), summarized over seeds as the paper
+//! reports curves: final and best greedy test win rate as mean +- 95% confidence interval
+//! (Student's t over seeds), env steps to the first test phase at >= 80%, and wall-clock. Written
+//! as Markdown and CSV, with one test-win-rate plot of all groups.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::error::{IieError, Result};
+use crate::metrics::read_csv;
+use crate::plot::{draw, Series};
+
+/// Keys that differ between the seeds of one experiment.
+const PER_RUN_KEYS: [&str; 3] = ["seed", "name", "runs_dir"];
+
+/// One run's numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    pub dir: PathBuf,
+    pub seed: u64,
+    pub t_env: f64,
+    pub final_win: f64,
+    pub best_win: f64,
+    /// Env steps at the first test phase with win rate >= 0.8.
+    pub first_80: Option<f64>,
+    /// Training wall-clock, from the logged steps per second of each interval.
+    pub wall_s: f64,
+    pub curve: Vec<(f64, f64)>,
+}
+
+/// Runs that share a recipe up to the seed.
+#[derive(Debug, Clone)]
+pub struct Group {
+    pub label: String,
+    pub runs: Vec<RunSummary>,
+}
+
+/// Mean and half-width of the 95% confidence interval (Student's t; 0 for one value).
+pub fn mean_ci95(values: &[f64]) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n == 1 {
+        return (mean, 0.0);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (mean, t_975(n - 1) * (var / n as f64).sqrt())
+}
+
+/// The 97.5% quantile of Student's t with `dof` degrees of freedom.
+fn t_975(dof: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    TABLE.get(dof.wrapping_sub(1)).copied().unwrap_or(1.960)
+}
+
+/// Every directory at or below `root` that holds a run (`metrics.csv` and `recipe.toml`).
+fn find_runs(root: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    if root.join("metrics.csv").is_file() && root.join("recipe.toml").is_file() {
+        out.push(root.to_path_buf());
+        return Ok(());
+    }
+    let entries = std::fs::read_dir(root).map_err(|source| IieError::Io {
+        path: root.display().to_string(),
+        source,
+    })?;
+    let mut subs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_dir()
+                && p.file_name()
+                    .is_some_and(|n| n != "checkpoints" && n != "tb")
+        })
+        .collect();
+    subs.sort();
+    for s in subs {
+        find_runs(&s, out)?;
+    }
+    Ok(())
+}
+
+/// The recipe without its per-run keys, and the run's name and seed.
+fn recipe_key(dir: &Path) -> Result<(String, String, u64)> {
+    let path = dir.join("recipe.toml");
+    let text = std::fs::read_to_string(&path).map_err(|source| IieError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let mut table: toml::Table = toml::from_str(&text)
+        .map_err(|e| IieError::Run(format!("{}: {}", path.display(), e.message())))?;
+    let run = table.get_mut("run").and_then(toml::Value::as_table_mut);
+    let (mut name, mut seed) = ("run".to_string(), 0);
+    if let Some(run) = run {
+        name = run
+            .get("name")
+            .and_then(|v| v.as_str())
+            .unwrap_or("run")
+            .to_string();
+        seed = run
+            .get("seed")
+            .and_then(toml::Value::as_integer)
+            .unwrap_or(0)
+            .max(0) as u64;
+        for k in PER_RUN_KEYS {
+            run.remove(k);
+        }
+    }
+    Ok((toml::to_string(&table).unwrap_or_default(), name, seed))
+}
+
+fn summarize_run(dir: &Path, seed: u64) -> Result<RunSummary> {
+    let (header, rows) = read_csv(&dir.join("metrics.csv"))?;
+    let col = |name: &str| {
+        header.iter().position(|h| h == name).ok_or_else(|| {
+            IieError::Run(format!(
+                "{}: no column `{name}`",
+                dir.join("metrics.csv").display()
+            ))
+        })
+    };
+    let (t, win, sps) = (
+        col("t_env")?,
+        col("test_win_rate")?,
+        col("env_steps_per_s")?,
+    );
+    let curve: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r[win].is_finite())
+        .map(|r| (r[t], r[win]))
+        .collect();
+    let mut wall_s = 0.0;
+    for pair in rows.windows(2) {
+        let (steps, rate) = (pair[1][t] - pair[0][t], pair[1][sps]);
+        if steps > 0.0 && rate.is_finite() && rate > 0.0 {
+            wall_s += steps / rate;
+        }
+    }
+    Ok(RunSummary {
+        dir: dir.to_path_buf(),
+        seed,
+        t_env: rows.last().map_or(0.0, |r| r[t]),
+        final_win: curve.last().map_or(f64::NAN, |p| p.1),
+        best_win: curve.iter().map(|p| p.1).fold(f64::NAN, f64::max),
+        first_80: curve.iter().find(|p| p.1 >= 0.8).map(|p| p.0),
+        wall_s,
+        curve,
+    })
+}
+
+/// Finds and groups the runs under `dirs`.
+pub fn collect(dirs: &[PathBuf]) -> Result<Vec<Group>> {
+    let mut found = Vec::new();
+    for d in dirs {
+        find_runs(d, &mut found)?;
+    }
+    if found.is_empty() {
+        return Err(IieError::Run(format!(
+            "no runs (directories with metrics.csv and recipe.toml) under {}",
+            dirs.iter()
+                .map(|d| d.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    let mut groups: BTreeMap<String, (String, Vec<RunSummary>)> = BTreeMap::new();
+    for dir in found {
+        let (key, name, seed) = recipe_key(&dir)?;
+        let run = summarize_run(&dir, seed)?;
+        groups
+            .entry(key)
+            .or_insert_with(|| (name, Vec::new()))
+            .1
+            .push(run);
+    }
+    // Two recipes with one name get the name and a number, so labels stay unique.
+    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+    let mut out: Vec<Group> = groups
+        .into_values()
+        .map(|(name, mut runs)| {
+            runs.sort_by_key(|r| r.seed);
+            let n = seen.entry(name.clone()).or_insert(0);
+            *n += 1;
+            let label = if *n == 1 {
+                name
+            } else {
+                format!("{name} ({n})")
+            };
+            Group { label, runs }
+        })
+        .collect();
+    out.sort_by(|a, b| a.label.cmp(&b.label));
+    Ok(out)
+}
+
+fn pct((mean, ci): (f64, f64)) -> String {
+    if mean.is_finite() {
+        format!("{:.1} +- {:.1}", 100.0 * mean, 100.0 * ci)
+    } else {
+        "-".into()
+    }
+}
+
+/// The Markdown table.
+pub fn markdown(groups: &[Group]) -> String {
+    let mut s = String::from(
+        "| runs | seeds | env steps | final test win % (mean +- 95% CI) | best test win % | \
+         first >= 80% (per seed) | wall-clock (mean) |\n|---|---|---|---|---|---|---|\n",
+    );
+    for g in groups {
+        let finals: Vec<f64> = g.runs.iter().map(|r| r.final_win).collect();
+        let bests: Vec<f64> = g.runs.iter().map(|r| r.best_win).collect();
+        let seeds: Vec<String> = g.runs.iter().map(|r| r.seed.to_string()).collect();
+        let firsts: Vec<String> = g
+            .runs
+            .iter()
+            .map(|r| {
+                r.first_80
+                    .map_or("never".into(), |t| format!("{:.0}k", t / 1000.0))
+            })
+            .collect();
+        let steps = g.runs.iter().map(|r| r.t_env).fold(f64::NAN, f64::min);
+        let wall = g.runs.iter().map(|r| r.wall_s).sum::<f64>() / g.runs.len().max(1) as f64;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.0}k | {} | {} | {} | {:.1} min |",
+            g.label,
+            seeds.join(" "),
+            steps / 1000.0,
+            pct(mean_ci95(&finals)),
+            pct(mean_ci95(&bests)),
+            firsts.join(" / "),
+            wall / 60.0
+        );
+    }
+    s
+}
+
+/// One line per run.
+pub fn csv(groups: &[Group]) -> String {
+    let mut s = String::from(
+        "group,seed,dir,t_env,final_test_win_rate,best_test_win_rate,first_80,wall_s\n",
+    );
+    for g in groups {
+        for r in &g.runs {
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{:.1}",
+                g.label,
+                r.seed,
+                r.dir.display(),
+                r.t_env,
+                r.final_win,
+                r.best_win,
+                r.first_80.map_or(String::new(), |t| t.to_string()),
+                r.wall_s
+            );
+        }
+    }
+    s
+}
+
+/// Writes `report.md`, `report.csv` and `test_win_rate.png` into `out`; returns the table.
+pub fn write(dirs: &[PathBuf], out: &Path) -> Result<String> {
+    let groups = collect(dirs)?;
+    std::fs::create_dir_all(out).map_err(|source| IieError::Io {
+        path: out.display().to_string(),
+        source,
+    })?;
+    let table = markdown(&groups);
+    for (name, text) in [("report.md", table.clone()), ("report.csv", csv(&groups))] {
+        let path = out.join(name);
+        std::fs::write(&path, text).map_err(|source| IieError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+    }
+    let series: Vec<Series> = groups
+        .iter()
+        .map(|g| Series {
+            label: g.label.clone(),
+            runs: g.runs.iter().map(|r| r.curve.clone()).collect(),
+        })
+        .collect();
+    draw(&series, "test_win_rate", &out.join("test_win_rate.png"))?;
+    Ok(table)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_interval_uses_students_t() {
+        let (m, ci) = mean_ci95(&[0.0, 1.0]);
+        assert_eq!(m, 0.5);
+        // sd = 0.7071, se = 0.5, t(1) = 12.706
+        assert!((ci - 6.353).abs() < 1e-3, "{ci}");
+        assert_eq!(mean_ci95(&[0.3]), (0.3, 0.0));
+        let (_, ci) = mean_ci95(&[1.0, 1.0, 1.0]);
+        assert_eq!(ci, 0.0);
+    }
+
+    fn fake_run(root: &Path, name: &str, seed: u64, lr: f64, wins: &[f64]) {
+        let dir = root.join(name).join(format!("s{seed}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let recipe = format!(
+            "[algorithm]\nkind = \"qmix\"\nlr = {lr}\n\n[run]\nname = \"{name}\"\nseed = {seed}\nruns_dir = \"x{seed}\"\n"
+        );
+        std::fs::write(dir.join("recipe.toml"), recipe).unwrap();
+        let mut csv = String::from("t_env,test_win_rate,env_steps_per_s\n");
+        for (i, w) in wins.iter().enumerate() {
+            csv.push_str(&format!("{},{w},100\n", i * 1000));
+        }
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    }
+
+    #[test]
+    fn runs_group_by_recipe_up_to_the_seed() {
+        let tmp = tempfile::tempdir().unwrap();
+        fake_run(tmp.path(), "a", 0, 0.1, &[0.0, 0.5, 0.9]);
+        fake_run(tmp.path(), "a", 1, 0.1, &[0.0, 0.2, 0.7]);
+        fake_run(tmp.path(), "a", 2, 0.2, &[0.0, 1.0, 1.0]);
+        let groups = collect(&[tmp.path().to_path_buf()]).unwrap();
+        assert_eq!(groups.len(), 2, "a different lr is another experiment");
+        assert_eq!(groups[0].label, "a");
+        assert_eq!(groups[0].runs.len(), 2);
+        assert_eq!(groups[1].label, "a (2)");
+        let r = &groups[0].runs[0];
+        assert_eq!(
+            (r.final_win, r.best_win, r.first_80),
+            (0.9, 0.9, Some(2000.0))
+        );
+        assert_eq!(groups[0].runs[1].first_80, None);
+        assert!((r.wall_s - 20.0).abs() < 1e-9, "2000 steps at 100/s");
+        let table = markdown(&groups);
+        assert!(
+            table.contains("| a | 0 1 | 2k | 80.0 +- 127.1 |"),
+            "{table}"
+        );
+        assert!(table.contains("2k / never"), "{table}");
+    }
+}
