@@ -66,6 +66,24 @@ impl RnnAgent {
     }
 
     /// Zero hidden state for `rows` agent-rows: `[1, rows, hidden]`.
+    /// `(fc1, gru input, gru hidden, fc2)` as (weight `[out, in]`, bias) pairs, for the host
+    /// copy that acting uses ([`crate::host_agent::HostAgent`]).
+    pub(crate) fn linear_layers(&self) -> [(Tensor, Option<Tensor>); 4] {
+        let w = &self.gru_w;
+        [
+            (
+                self.fc1.ws.shallow_clone(),
+                self.fc1.bs.as_ref().map(Tensor::shallow_clone),
+            ),
+            (w.w_ih.shallow_clone(), Some(w.b_ih.shallow_clone())),
+            (w.w_hh_t.tr(), Some(w.b_hh.shallow_clone())),
+            (
+                self.fc2.ws.shallow_clone(),
+                self.fc2.bs.as_ref().map(Tensor::shallow_clone),
+            ),
+        ]
+    }
+
     pub fn zero_hidden(&self, rows: i64) -> Tensor {
         Tensor::zeros([1, rows, self.hidden], (Kind::Float, self.device))
     }

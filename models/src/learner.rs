@@ -283,6 +283,7 @@ impl Learner {
             return Err(non_finite(&format!("the gradient norm ({grad_norm})")));
         }
         self.optim.step();
+        self.policy.invalidate_weights();
         if let Some(name) = self.first_non_finite_parameter() {
             return Err(non_finite(&format!("parameter `{name}` after the step")));
         }
@@ -339,6 +340,7 @@ impl Learner {
                 reason: crate::error::torch_message(&e),
             })?;
         }
+        self.policy.invalidate_weights();
         self.optim.load(&dir.join("optimizer.ot"))
     }
 }

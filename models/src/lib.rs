@@ -5,6 +5,7 @@ pub mod agent;
 pub mod bench;
 pub mod config;
 pub mod error;
+pub mod host_agent;
 pub mod iie;
 pub mod init;
 pub mod learner;

@@ -1,19 +1,21 @@
 //! Decentralised action selection with the shared agent network: epsilon-greedy among available
 //! actions while training, greedy for evaluation.
 
+use iie_framework::runner::{sample_available, Policy};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tch::{Device, Tensor};
-
-use iie_framework::runner::{sample_available, Policy};
 
 use crate::agent::RnnAgent;
 use crate::config::EpsilonSchedule;
+use crate::host_agent::HostAgent;
 
 #[derive(Debug)]
 pub struct QPolicy {
     pub agent: RnnAgent,
-    hidden: Tensor,
+    /// Host copy of `agent`'s weights that acting runs on; rebuilt when it may be stale.
+    host: Option<HostAgent>,
+    /// The recurrent state, `[N, hidden]` row-major.
+    hidden: Vec<f32>,
     last_actions: Vec<Option<usize>>,
     pub rng: ChaCha8Rng,
     pub schedule: EpsilonSchedule,
@@ -26,9 +28,10 @@ pub struct QPolicy {
 impl QPolicy {
     pub fn new(agent: RnnAgent, schedule: EpsilonSchedule, seed: u64) -> Self {
         let n = agent.shape.n_agents;
-        let hidden = agent.zero_hidden(n as i64);
+        let hidden = vec![0.0; n * agent.hidden as usize];
         Self {
             agent,
+            host: None,
             hidden,
             last_actions: vec![None; n],
             rng: ChaCha8Rng::seed_from_u64(seed),
@@ -43,33 +46,25 @@ impl QPolicy {
         self.schedule.at(self.t_env)
     }
 
+    /// Drops the host copy of the weights: the next step copies them again. The learner calls
+    /// it after every change to the agent network (an update, a load).
+    pub fn invalidate_weights(&mut self) {
+        self.host = None;
+    }
+
     /// Advances the recurrent state by one observation, as `act` would, and returns the Qs
     /// `[N * A]` for that step.
     fn advance(&mut self, obs: &[f32]) -> &[f32] {
-        let n = self.agent.shape.n_agents as i64;
         self.agent
             .write_step_inputs(obs, &self.last_actions, &mut self.input);
-        let device = self.agent.device();
-        let (q, h) = tch::no_grad(|| {
-            let x = Tensor::from_slice(&self.input).view([n, -1]);
-            // to_device is a dispatched op even when it does nothing; skip it on the CPU.
-            let x = if device == Device::Cpu {
-                x
-            } else {
-                x.to_device(device)
-            };
-            self.agent.step(&x, &self.hidden)
-        });
-        self.hidden = h;
-        let q = if device == Device::Cpu {
-            q
-        } else {
-            q.to_device(Device::Cpu)
-        };
-        // fc2's output is contiguous [N, A]: copy it out without a reshape.
-        let numel = q.numel();
-        self.qs.resize(numel, 0.0);
-        q.copy_data(&mut self.qs, numel);
+        if self.host.is_none() {
+            self.host = HostAgent::of(&self.agent);
+        }
+        let s = self.agent.shape;
+        self.qs.resize(s.n_agents * s.n_actions, 0.0);
+        if let Some(host) = self.host.as_mut() {
+            host.step(&self.input, &mut self.hidden, &mut self.qs);
+        }
         &self.qs
     }
 
@@ -87,16 +82,18 @@ impl QPolicy {
         }
     }
 
-    /// The recurrent state `[1, N, hidden]` (for IIE's bookkeeping).
-    pub fn hidden(&self) -> &Tensor {
+    /// The recurrent state, `[N, hidden]` row-major.
+    pub fn hidden(&self) -> &[f32] {
         &self.hidden
     }
 }
 
 impl Policy for QPolicy {
     fn begin_episode(&mut self, n_agents: usize) {
-        self.hidden = self.agent.zero_hidden(n_agents as i64);
+        self.hidden = vec![0.0; n_agents * self.agent.hidden as usize];
         self.last_actions = vec![None; n_agents];
+        // Weights only change between episodes; a fresh copy per episode is ~35k floats.
+        self.host = None;
     }
 
     fn act(&mut self, obs: &[f32], avail: &[bool], explore: bool, actions: &mut [usize]) {
@@ -174,10 +171,15 @@ mod tests {
             p.act(&obs[t * 6..(t + 1) * 6], &[true; 6], true, &mut acts);
             taken.extend(acts.iter().map(|&a| a as u32));
         }
-        let played = p.hidden().copy();
+        let played = p.hidden().to_vec();
         p.begin_episode(2);
         p.warm(&obs, &taken);
-        let d = (p.hidden() - played).abs().max().double_value(&[]);
+        let d = p
+            .hidden()
+            .iter()
+            .zip(&played)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
         assert!(d < 1e-6);
     }
 }
