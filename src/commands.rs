@@ -201,6 +201,7 @@ pub fn conformance(path: &Path) -> Result<(bool, String)> {
 pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
     match what {
         "qmix" => Ok(iie_models::bench::qmix_rows(quick, tch::Device::Cpu)?),
+        "train" => crate::bench_train::rows(quick),
         "iie" => {
             let mut case = iie_models::iie::bench::IieBenchCase::three_m();
             if quick {
@@ -217,7 +218,7 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             match crate::registry::find(other).and_then(|a| a.bench) {
                 Some(run) => run(quick).map_err(|e| IieError::Run(format!("bench {other}: {e}"))),
                 None => Err(IieError::Run(format!(
-                    "unknown bench `{other}`; valid: qmix, iie, {}",
+                    "unknown bench `{other}`; valid: qmix, train, iie, {}",
                     benches.join(", ")
                 ))),
             }

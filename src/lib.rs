@@ -1,6 +1,7 @@
 //! `iie`: the facade. Re-exports the framework, the models and the adapters; holds the training
 //! runner (recipes, metrics, checkpoints, progress) behind the `iie` binary.
 
+pub mod bench_train;
 pub mod checkpoint;
 pub mod cli;
 pub mod commands;

@@ -164,7 +164,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            err.contains("valid: qmix, iie, combat, particles, mujoco, pettingzoo"),
+            err.contains("valid: qmix, train, iie, combat, particles, mujoco, pettingzoo"),
             "{err}"
         );
     }
