@@ -71,6 +71,29 @@ enum Command {
         #[arg(short, long, default_value = "report")]
         out: PathBuf,
     },
+    /// Run a sweep file (recipes x seeds x --set grid): here, `--jobs` at a time, resuming
+    /// unfinished runs and skipping finished ones; or as a Slurm array job (`--backend slurm`).
+    Sweep {
+        file: PathBuf,
+        /// `local` or `slurm`.
+        #[arg(long, default_value = "local")]
+        backend: String,
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Run only entry N (what each Slurm array task does).
+        #[arg(long)]
+        task: Option<usize>,
+        #[arg(long)]
+        partition: Option<String>,
+        /// Slurm time limit, e.g. 12:00:00.
+        #[arg(long)]
+        time: Option<String>,
+        #[arg(long, default_value_t = 0)]
+        gpus: u32,
+        /// Slurm: write the script, do not submit it.
+        #[arg(long)]
+        dry_run: bool,
+    },
     /// List env kinds, algorithms and recipes.
     List {
         #[arg(long, default_value = "recipes")]
@@ -171,6 +194,73 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
             print!("{}", crate::report::write(&dirs, &out)?);
             println!("written to {}", out.display());
         }
+        Command::Sweep {
+            file,
+            backend,
+            jobs,
+            task,
+            partition,
+            time,
+            gpus,
+            dry_run,
+        } => {
+            let sweep = crate::sweep::SweepFile::load(&file)?;
+            if let Some(n) = task {
+                return sweep_task(&sweep, n);
+            }
+            let exe = std::env::current_exe()
+                .map_err(|e| IieError::Run(format!("cannot find the iie binary: {e}")))?;
+            match backend.as_str() {
+                "local" => {
+                    let failed = crate::sweep::run_local(&sweep, jobs, &exe)?;
+                    if failed > 0 {
+                        eprintln!("{failed} run(s) failed; run the sweep again to retry them");
+                        return Ok(ExitCode::FAILURE);
+                    }
+                }
+                "slurm" => {
+                    let script = crate::sweep::slurm_script(
+                        &sweep,
+                        &file,
+                        &exe,
+                        partition.as_deref(),
+                        time.as_deref(),
+                        gpus,
+                    );
+                    let path = sweep.out.join("sweep.sbatch");
+                    let logs = sweep.out.join("slurm");
+                    std::fs::create_dir_all(&logs)
+                        .and_then(|()| std::fs::write(&path, script))
+                        .map_err(|source| IieError::Io {
+                            path: path.display().to_string(),
+                            source,
+                        })?;
+                    println!("{}", path.display());
+                    if !dry_run {
+                        let status = std::process::Command::new("sbatch")
+                            .arg(&path)
+                            .status()
+                            .map_err(|e| {
+                                IieError::Run(format!(
+                                    "sbatch: {e} (is Slurm installed? --dry-run only writes \
+                                     the script)"
+                                ))
+                            })?;
+                        if !status.success() {
+                            return Err(IieError::Run(format!(
+                                "sbatch {}: {status}",
+                                path.display()
+                            )));
+                        }
+                    }
+                }
+                other => {
+                    return Err(IieError::Run(format!(
+                        "unknown --backend `{other}`; valid: local, slurm"
+                    )))
+                }
+            }
+        }
         Command::List { recipes } => print!("{}", commands::list(&recipes)),
         Command::Check { recipe, set } => println!("{}", commands::check(&recipe, &set)?),
         Command::Conformance { recipe } => {
@@ -215,6 +305,35 @@ pub fn main_with(adapters: &[Adapter]) -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// One sweep entry in this process (a Slurm task): start, resume or skip it.
+fn sweep_task(sweep: &crate::sweep::SweepFile, n: usize) -> crate::Result<ExitCode> {
+    let entries = sweep.entries();
+    let entry = entries.get(n).ok_or_else(|| {
+        IieError::Run(format!(
+            "--task {n}: the sweep has {} entries",
+            entries.len()
+        ))
+    })?;
+    let options = TrainOptions {
+        quiet: true,
+        crash_at: None,
+        stop: Some(crate::signals::install()?),
+    };
+    let trainer = match crate::sweep::plan(entry)? {
+        crate::sweep::Plan::Finished(dir) => {
+            println!("{}: finished before ({})", entry.id, dir.display());
+            return Ok(ExitCode::SUCCESS);
+        }
+        crate::sweep::Plan::Resume(dir) => Trainer::resume(&dir)?,
+        crate::sweep::Plan::Start => {
+            let (recipe, resolved) = Recipe::load(&entry.recipe, &entry.overrides)?;
+            Trainer::create(recipe, &resolved)?
+        }
+    };
+    println!("{}: {}", entry.id, trainer.run(&options)?.display());
+    Ok(ExitCode::SUCCESS)
 }
 
 /// The error and its sources on one line, without repeating a source whose text an outer

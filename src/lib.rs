@@ -17,6 +17,7 @@ pub mod registry;
 pub mod report;
 pub mod run_dir;
 pub mod signals;
+pub mod sweep;
 pub mod tfevents;
 pub mod train;
 

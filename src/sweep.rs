@@ -1,0 +1,333 @@
+//! `iie sweep FILE`: recipes x seeds x `--set` grids, run on this machine with bounded
+//! parallelism, or written out as a Slurm array job. Each entry of the sweep owns one directory
+//! (`<out>/<entry>/seed<s>/`), so running the sweep again (or a requeued Slurm task) resumes the
+//! entry's run from its checkpoint instead of starting over, and skips finished ones.
+//!
+//! ```toml
+//! name = "sparse_3m"
+//! out = "sweeps/sparse_3m"
+//! recipes = ["recipes/combat_3m_sparse_qmix.toml", "recipes/combat_3m_sparse_iie.toml"]
+//! seeds = [0, 1, 2]
+//! [grid]                       # optional: every combination is one more entry
+//! "algorithm.lr" = [0.0005, 0.001]
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+use serde::Deserialize;
+
+use crate::error::{IieError, Result};
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepFile {
+    pub name: String,
+    pub out: PathBuf,
+    pub recipes: Vec<PathBuf>,
+    pub seeds: Vec<u64>,
+    #[serde(default)]
+    pub grid: BTreeMap<String, Vec<toml::Value>>,
+}
+
+/// One run of the sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Entry {
+    /// `<recipe stem>[__key=value...]/seed<s>`, unique in the sweep.
+    pub id: String,
+    pub recipe: PathBuf,
+    pub seed: u64,
+    /// `key=value` overrides (the grid's, then the seed and where the run goes).
+    pub overrides: Vec<String>,
+    /// Where the entry's run directory lives (`<out>/<id>`).
+    pub home: PathBuf,
+}
+
+impl SweepFile {
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| IieError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let sweep: Self = toml::from_str(&text)
+            .map_err(|e| IieError::Run(format!("{}: {}", path.display(), e.message().trim())))?;
+        if sweep.recipes.is_empty() || sweep.seeds.is_empty() {
+            return Err(IieError::Run(format!(
+                "{}: `recipes` and `seeds` must each list at least one",
+                path.display()
+            )));
+        }
+        if let Some((k, _)) = sweep.grid.iter().find(|(_, v)| v.is_empty()) {
+            return Err(IieError::Run(format!(
+                "{}: grid key `{k}` lists no values",
+                path.display()
+            )));
+        }
+        Ok(sweep)
+    }
+
+    /// Every entry: recipes x grid combinations x seeds, in that order.
+    pub fn entries(&self) -> Vec<Entry> {
+        let mut combos: Vec<Vec<(String, String)>> = vec![Vec::new()];
+        for (key, values) in &self.grid {
+            combos = combos
+                .into_iter()
+                .flat_map(|c| {
+                    values.iter().map(move |v| {
+                        let mut c = c.clone();
+                        c.push((key.clone(), v.to_string()));
+                        c
+                    })
+                })
+                .collect();
+        }
+        let mut out = Vec::new();
+        for recipe in &self.recipes {
+            let stem = recipe
+                .file_stem()
+                .map_or("recipe".into(), |s| s.to_string_lossy().into_owned());
+            for combo in &combos {
+                let tag: String = combo
+                    .iter()
+                    .map(|(k, v)| format!("__{k}={}", v.trim_matches('"')))
+                    .collect();
+                for &seed in &self.seeds {
+                    let id = format!("{stem}{tag}/seed{seed}").replace([' ', '\\'], "_");
+                    let home = self.out.join(&id);
+                    let mut overrides: Vec<String> =
+                        combo.iter().map(|(k, v)| format!("{k}={v}")).collect();
+                    overrides.push(format!("run.seed={seed}"));
+                    overrides.push(format!("run.runs_dir={:?}", home.display().to_string()));
+                    overrides.push("run.name=\"run\"".into());
+                    out.push(Entry {
+                        id,
+                        recipe: recipe.clone(),
+                        seed,
+                        overrides,
+                        home,
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+/// What running an entry does now.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Plan {
+    Start,
+    Resume(PathBuf),
+    Finished(PathBuf),
+}
+
+/// The entry's existing run dir (`<home>/run/<timestamp>/`) with a checkpoint, if any.
+pub fn plan(entry: &Entry) -> Result<Plan> {
+    let parent = entry.home.join("run");
+    let Ok(dirs) = std::fs::read_dir(&parent) else {
+        return Ok(Plan::Start);
+    };
+    let mut runs: Vec<PathBuf> = dirs
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("checkpoints/latest").exists())
+        .collect();
+    runs.sort();
+    let Some(dir) = runs.pop() else {
+        return Ok(Plan::Start);
+    };
+    let finished = crate::checkpoint::latest(&dir)?
+        .map(|c| crate::checkpoint::read_state(&c))
+        .transpose()?
+        .zip(crate::recipe::Recipe::load(&dir.join("recipe.toml"), &[]).ok())
+        .is_some_and(|(s, (r, _))| s.t_env >= r.run.t_max && s.last_test_t == Some(s.t_env));
+    Ok(if finished {
+        Plan::Finished(dir)
+    } else {
+        Plan::Resume(dir)
+    })
+}
+
+/// The `iie` command that carries out `plan` for `entry` (`None`: nothing to do).
+pub fn command(exe: &Path, entry: &Entry, plan: &Plan) -> Option<Command> {
+    let mut c = Command::new(exe);
+    match plan {
+        Plan::Finished(_) => return None,
+        Plan::Start => {
+            c.arg("train").arg(&entry.recipe).arg("--quiet");
+            for o in &entry.overrides {
+                c.arg("--set").arg(o);
+            }
+        }
+        Plan::Resume(dir) => {
+            c.arg("resume").arg(dir).arg("--quiet");
+        }
+    }
+    Some(c)
+}
+
+/// Runs every entry on this machine, `jobs` at a time; one line per entry as it ends. Returns
+/// how many failed.
+pub fn run_local(sweep: &SweepFile, jobs: usize, exe: &Path) -> Result<usize> {
+    let entries = sweep.entries();
+    let total = entries.len();
+    let mut pending = entries.into_iter().enumerate();
+    let mut running: Vec<(usize, Entry, Child)> = Vec::new();
+    let mut failed = 0;
+    loop {
+        while running.len() < jobs.max(1) {
+            let Some((i, entry)) = pending.next() else {
+                break;
+            };
+            let plan = plan(&entry)?;
+            let Some(mut cmd) = command(exe, &entry, &plan) else {
+                println!("[{}/{total}] {}: finished before, skipped", i + 1, entry.id);
+                continue;
+            };
+            std::fs::create_dir_all(&entry.home).map_err(|source| IieError::Io {
+                path: entry.home.display().to_string(),
+                source,
+            })?;
+            let log = entry.home.join("sweep.log");
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&log)
+                .map_err(|source| IieError::Io {
+                    path: log.display().to_string(),
+                    source,
+                })?;
+            let err = file.try_clone().map_err(|source| IieError::Io {
+                path: log.display().to_string(),
+                source,
+            })?;
+            let child = cmd
+                .stdout(Stdio::from(file))
+                .stderr(Stdio::from(err))
+                .spawn()
+                .map_err(|e| IieError::Run(format!("starting {}: {e}", exe.display())))?;
+            let verb = if matches!(plan, Plan::Resume(_)) {
+                "resuming"
+            } else {
+                "started"
+            };
+            println!("[{}/{total}] {}: {verb}", i + 1, entry.id);
+            running.push((i, entry, child));
+        }
+        if running.is_empty() {
+            return Ok(failed);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        let mut still = Vec::new();
+        for (i, entry, mut child) in running {
+            match child.try_wait() {
+                Ok(Some(status)) => {
+                    let ok = status.success();
+                    failed += usize::from(!ok);
+                    println!(
+                        "[{}/{total}] {}: {} (log: {})",
+                        i + 1,
+                        entry.id,
+                        if ok {
+                            "done".into()
+                        } else {
+                            format!("FAILED ({status})")
+                        },
+                        entry.home.join("sweep.log").display()
+                    );
+                }
+                Ok(None) => still.push((i, entry, child)),
+                Err(e) => return Err(IieError::Run(format!("waiting for {}: {e}", entry.id))),
+            }
+        }
+        running = still;
+    }
+}
+
+/// A Slurm array script with one task per entry; each task runs its entry through
+/// `iie sweep FILE --task N`, which resumes the entry's run when the task is requeued.
+pub fn slurm_script(
+    sweep: &SweepFile,
+    file: &Path,
+    exe: &Path,
+    partition: Option<&str>,
+    time: Option<&str>,
+    gpus: u32,
+) -> String {
+    let n = sweep.entries().len();
+    let logs = sweep.out.join("slurm");
+    let mut s = format!(
+        "#!/bin/bash\n#SBATCH --job-name={}\n#SBATCH --array=0-{}\n#SBATCH --output={}/%A_%a.out\n\
+         #SBATCH --error={}/%A_%a.err\n#SBATCH --requeue\n# SIGTERM two minutes before the \
+         limit: iie checkpoints and exits 75.\n#SBATCH --signal=TERM@120\n#SBATCH --cpus-per-task=2\n",
+        sweep.name,
+        n.saturating_sub(1),
+        logs.display(),
+        logs.display()
+    );
+    if let Some(p) = partition {
+        s.push_str(&format!("#SBATCH --partition={p}\n"));
+    }
+    if let Some(t) = time {
+        s.push_str(&format!("#SBATCH --time={t}\n"));
+    }
+    if gpus > 0 {
+        s.push_str(&format!("#SBATCH --gpus={gpus}\n"));
+    }
+    s.push_str(&format!(
+        "set -euo pipefail\nexec {} sweep {} --task \"$SLURM_ARRAY_TASK_ID\"\n",
+        exe.display(),
+        file.display()
+    ));
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep() -> SweepFile {
+        toml::from_str(
+            "name = \"s\"\nout = \"out\"\nrecipes = [\"r/a.toml\", \"r/b.toml\"]\nseeds = [0, 1]\n\
+             [grid]\n\"algorithm.lr\" = [0.001, 0.002]\n",
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn entries_cross_recipes_grid_and_seeds_with_stable_ids() {
+        let e = sweep().entries();
+        assert_eq!(e.len(), 8);
+        assert_eq!(e[0].id, "a__algorithm.lr=0.001/seed0");
+        assert_eq!(e[3].id, "a__algorithm.lr=0.002/seed1");
+        assert_eq!(e[4].recipe, PathBuf::from("r/b.toml"));
+        assert!(e[0].overrides.contains(&"algorithm.lr=0.001".to_string()));
+        assert!(e[0].overrides.contains(&"run.seed=0".to_string()));
+        assert_eq!(e[0].home, PathBuf::from("out/a__algorithm.lr=0.001/seed0"));
+        let ids: std::collections::BTreeSet<_> = e.iter().map(|x| &x.id).collect();
+        assert_eq!(ids.len(), 8);
+    }
+
+    #[test]
+    fn the_slurm_script_is_an_array_with_requeue_and_a_term_signal() {
+        let s = slurm_script(
+            &sweep(),
+            Path::new("s.toml"),
+            Path::new("/bin/iie"),
+            Some("gpu"),
+            Some("1:00:00"),
+            1,
+        );
+        for line in [
+            "#SBATCH --array=0-7",
+            "#SBATCH --requeue",
+            "#SBATCH --signal=TERM@120",
+            "#SBATCH --partition=gpu",
+            "#SBATCH --time=1:00:00",
+            "#SBATCH --gpus=1",
+            "exec /bin/iie sweep s.toml --task \"$SLURM_ARRAY_TASK_ID\"",
+        ] {
+            assert!(s.contains(line), "{line} missing:\n{s}");
+        }
+    }
+}

@@ -1,0 +1,107 @@
+//! `iie sweep` through the binary: a local sweep runs every entry, a second run skips finished
+//! ones and resumes a crashed one; `--task` runs one entry; the Slurm backend writes its script.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use iie::recipe::Recipe;
+use iie::sweep::SweepFile;
+use iie::train::{TrainOptions, Trainer};
+
+const RECIPE: &str = r#"
+[env]
+kind = "predator_prey"
+grid = 5
+predators = 3
+prey = 1
+episode_limit = 25
+
+[algorithm]
+kind = "qmix"
+batch_size = 4
+buffer_size = 100
+
+[run]
+t_max = 300
+test_interval = 150
+test_episodes = 2
+checkpoint_interval = 100
+"#;
+
+fn iie(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_iie"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the iie binary runs")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn a_local_sweep_runs_skips_finished_and_resumes_crashed_entries() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    std::fs::write(cwd.join("pp.toml"), RECIPE).unwrap();
+    let write_sweep = |seeds: &str| {
+        let s = format!(
+            "name = \"t\"\nout = \"out\"\nrecipes = [\"pp.toml\"]\nseeds = {seeds}\n[grid]\n\"algorithm.lr\" = [0.0005]\n"
+        );
+        std::fs::write(cwd.join("sweep.toml"), s).unwrap();
+    };
+    write_sweep("[0, 1]");
+    let o = iie(&["sweep", "sweep.toml", "--jobs", "2"], cwd);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(text(&o).matches(": done").count(), 2, "{}", text(&o));
+
+    // Seed 2 crashed before the sweep gets to it: the sweep resumes its run.
+    write_sweep("[0, 1, 2]");
+    let sweep = SweepFile::load(&cwd.join("sweep.toml")).unwrap();
+    let entry = sweep.entries().pop().unwrap();
+    let (recipe, resolved) = Recipe::load(&cwd.join("pp.toml"), &entry.overrides).unwrap();
+    std::env::set_current_dir(cwd).unwrap();
+    let crashed = Trainer::create(recipe, &resolved)
+        .unwrap()
+        .run(&TrainOptions {
+            quiet: true,
+            crash_at: Some(150),
+            ..Default::default()
+        })
+        .unwrap();
+    let o = iie(&["sweep", "sweep.toml", "--jobs", "2"], cwd);
+    let out = text(&o);
+    assert!(o.status.success(), "{out}");
+    assert_eq!(out.matches("finished before, skipped").count(), 2, "{out}");
+    assert!(out.contains("seed2: resuming"), "{out}");
+    let state = iie::checkpoint::read_state(
+        &iie::checkpoint::latest(&cwd.join(&crashed))
+            .unwrap()
+            .unwrap(),
+    )
+    .unwrap();
+    assert!(
+        state.t_env >= 300,
+        "the crashed run finished: {}",
+        state.t_env
+    );
+
+    let o = iie(&["sweep", "sweep.toml", "--task", "0"], cwd);
+    assert!(
+        o.status.success() && text(&o).contains("finished before"),
+        "{}",
+        text(&o)
+    );
+    let o = iie(
+        &["sweep", "sweep.toml", "--backend", "slurm", "--dry-run"],
+        cwd,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let script = std::fs::read_to_string(cwd.join("out/sweep.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-2"), "{script}");
+}
