@@ -62,27 +62,53 @@ pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, PettingZooError> {
     Ok(rows)
 }
 
+/// The `q`-quantile (0..=1) of `values` by linear interpolation; NaN when empty.
+fn quantile(values: &[f64], q: f64) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let pos = q.clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+}
+
 fn case_rows(
     config: &PettingZooConfig,
     case: &str,
     quick: bool,
 ) -> Result<Vec<BenchRow>, PettingZooError> {
-    // Many short interleaved rounds, keeping each path's fastest: on a shared machine the
-    // minimum is the figure least disturbed by other processes.
-    let (rounds, per_round): (u32, u32) = if quick { (10, 100) } else { (40, 250) };
+    // Why paired rounds (issue 22): the overhead used to be the fastest bridge round minus the
+    // fastest plain round, two minima taken at different moments; on a quiet machine three runs
+    // gave 93.5, -159.5 and 77.0 us. Each round now times the bridge and the plain loop back to
+    // back, the overhead is the median of the per-round differences, and its quartiles say how
+    // far to trust it.
+    let (rounds, per_round): (u32, u32) = if quick { (15, 100) } else { (60, 250) };
     let mut env = PettingZooEnv::new(config)?;
     // Warm both paths (imports, numpy caches) before timing.
     bridge_loop(&mut env, 100)?;
     env.plain_python_loop(100, 1)?;
     let (mut bridge, mut plain, mut ping) = (Sample::WORST, Sample::WORST, Sample::WORST);
+    let (mut wall_diffs, mut cpu_diffs) = (Vec::new(), Vec::new());
     let steps = f64::from(per_round);
     for round in 0..rounds {
-        bridge = bridge.best(bridge_loop(&mut env, per_round)?);
-        let p = env.plain_python_loop(per_round, round.into())?;
-        plain = plain.best(Sample {
+        // Alternate which path goes first, so a slow start of a round falls on both alike.
+        let (b, p) = if round % 2 == 0 {
+            let b = bridge_loop(&mut env, per_round)?;
+            (b, env.plain_python_loop(per_round, round.into())?)
+        } else {
+            let p = env.plain_python_loop(per_round, round.into())?;
+            (bridge_loop(&mut env, per_round)?, p)
+        };
+        let p = Sample {
             wall: p.seconds / p.steps as f64,
             cpu: p.cpu_seconds / p.steps as f64,
-        });
+        };
+        wall_diffs.push((b.wall - p.wall) * 1e6);
+        cpu_diffs.push((b.cpu - p.cpu) * 1e6);
+        bridge = bridge.best(b);
+        plain = plain.best(p);
         let start = Instant::now();
         for _ in 0..per_round {
             env.ping()?;
@@ -92,37 +118,18 @@ fn case_rows(
             cpu: f64::INFINITY,
         });
     }
+    let row =
+        |metric: &str, value: f64, unit: &str| BenchRow::new(BENCH, case, metric, value, unit);
     Ok(vec![
-        BenchRow::new(
-            BENCH,
-            case,
-            "bridge_steps_per_s",
-            1.0 / bridge.wall,
-            "steps/s",
-        ),
-        BenchRow::new(
-            BENCH,
-            case,
-            "plain_python_steps_per_s",
-            1.0 / plain.wall,
-            "steps/s",
-        ),
-        BenchRow::new(
-            BENCH,
-            case,
-            "overhead_us",
-            (bridge.wall - plain.wall) * 1e6,
-            "us",
-        ),
-        BenchRow::new(
-            BENCH,
-            case,
-            "overhead_cpu_us",
-            (bridge.cpu - plain.cpu) * 1e6,
-            "us",
-        ),
+        row("bridge_steps_per_s", 1.0 / bridge.wall, "steps/s"),
+        row("plain_python_steps_per_s", 1.0 / plain.wall, "steps/s"),
+        // median of paired per-round differences, with its quartiles
+        row("overhead_us", quantile(&wall_diffs, 0.5), "us"),
+        row("overhead_p25_us", quantile(&wall_diffs, 0.25), "us"),
+        row("overhead_p75_us", quantile(&wall_diffs, 0.75), "us"),
+        row("overhead_cpu_us", quantile(&cpu_diffs, 0.5), "us"),
         // the pipe round trip alone (no env work): the floor under overhead_us
-        BenchRow::new(BENCH, case, "round_trip_us", ping.wall * 1e6, "us"),
+        row("round_trip_us", ping.wall * 1e6, "us"),
     ])
 }
 
@@ -177,5 +184,20 @@ fn into_pz(e: iie_framework::Error) -> PettingZooError {
             op: "bench",
             reason: other.to_string(),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantile;
+
+    #[test]
+    fn quantiles_interpolate_and_skip_non_finite_values() {
+        let v = [4.0, 1.0, f64::NAN, 3.0, 2.0];
+        assert_eq!(quantile(&v, 0.5), 2.5);
+        assert_eq!(quantile(&v, 0.0), 1.0);
+        assert_eq!(quantile(&v, 1.0), 4.0);
+        assert_eq!(quantile(&v, 0.25), 1.75);
+        assert!(quantile(&[], 0.5).is_nan());
     }
 }
