@@ -11,12 +11,14 @@ fn bench_rows_have_the_documented_metrics() {
         "bridge_steps_per_s",
         "plain_python_steps_per_s",
         "overhead_us",
+        "overhead_p25_us",
+        "overhead_p75_us",
         "overhead_cpu_us",
         "round_trip_us",
     ];
     assert_eq!(metrics, [per_case, per_case].concat());
     for (i, r) in rows.iter().enumerate() {
-        let case = if i < 5 {
+        let case = if i < per_case.len() {
             "simple_spread_v3/N3"
         } else {
             "simple_spread_v3/N3/not_colocated"
@@ -24,8 +26,10 @@ fn bench_rows_have_the_documented_metrics() {
         assert_eq!((r.bench.as_str(), r.case.as_str()), ("pettingzoo", case));
         assert!(r.value.is_finite(), "{r:?}");
     }
-    for case in rows.chunks(5) {
-        assert!(case[0].value > 0.0 && case[1].value > 0.0 && case[4].value > 0.0);
+    for case in rows.chunks(per_case.len()) {
+        assert!(case[0].value > 0.0 && case[1].value > 0.0 && case[6].value > 0.0);
+        // the quartiles bracket the median
+        assert!(case[3].value <= case[2].value && case[2].value <= case[4].value, "{case:?}");
     }
     let json = rows[2].to_json();
     assert!(
