@@ -29,7 +29,10 @@ fn bench_rows_have_the_documented_metrics() {
     for case in rows.chunks(per_case.len()) {
         assert!(case[0].value > 0.0 && case[1].value > 0.0 && case[6].value > 0.0);
         // the quartiles bracket the median
-        assert!(case[3].value <= case[2].value && case[2].value <= case[4].value, "{case:?}");
+        assert!(
+            case[3].value <= case[2].value && case[2].value <= case[4].value,
+            "{case:?}"
+        );
     }
     let json = rows[2].to_json();
     assert!(
