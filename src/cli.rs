@@ -127,11 +127,7 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
             let (r, resolved) = Recipe::load(&recipe, &set)?;
             let trainer = Trainer::create(r, &resolved)?;
             eprintln!("run directory: {}", trainer.dir.display());
-            let dir = trainer.run(&TrainOptions {
-                quiet,
-                crash_at: None,
-                stop: Some(crate::signals::install()?),
-            })?;
+            let dir = trainer.run(&interruptible(quiet)?)?;
             println!("{}", dir.display());
         }
         Command::Resume {
@@ -160,11 +156,7 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
                 run_dir.display(),
                 trainer.state.t_env
             );
-            let dir = trainer.run(&TrainOptions {
-                quiet,
-                crash_at: None,
-                stop: Some(crate::signals::install()?),
-            })?;
+            let dir = trainer.run(&interruptible(quiet)?)?;
             println!("{}", dir.display());
         }
         Command::Eval {
@@ -307,6 +299,15 @@ pub fn main_with(adapters: &[Adapter]) -> ExitCode {
     }
 }
 
+/// Options for a CLI training: SIGTERM / SIGINT checkpoint and stop it.
+fn interruptible(quiet: bool) -> crate::Result<TrainOptions> {
+    Ok(TrainOptions {
+        quiet,
+        crash_at: None,
+        stop: Some(crate::signals::install()?),
+    })
+}
+
 /// One sweep entry in this process (a Slurm task): start, resume or skip it.
 fn sweep_task(sweep: &crate::sweep::SweepFile, n: usize) -> crate::Result<ExitCode> {
     let entries = sweep.entries();
@@ -316,11 +317,7 @@ fn sweep_task(sweep: &crate::sweep::SweepFile, n: usize) -> crate::Result<ExitCo
             entries.len()
         ))
     })?;
-    let options = TrainOptions {
-        quiet: true,
-        crash_at: None,
-        stop: Some(crate::signals::install()?),
-    };
+    let options = interruptible(true)?;
     let trainer = match crate::sweep::plan(entry)? {
         crate::sweep::Plan::Finished(dir) => {
             println!("{}: finished before ({})", entry.id, dir.display());

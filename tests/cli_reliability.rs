@@ -2,46 +2,24 @@
 //! stderr says, a second writer racing a live run, and kill -9 followed by resume.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const RECIPE: &str = r#"
-[env]
-kind = "predator_prey"
-grid = 5
-predators = 3
-prey = 1
-episode_limit = 25
+mod common;
 
-[algorithm]
-kind = "qmix"
-batch_size = 4
-buffer_size = 100
+use common::{iie, stderr};
 
-[run]
-name = "cli"
-seed = 1
-t_max = 400
-test_interval = 200
-test_episodes = 2
-checkpoint_interval = 50
-"#;
-
-fn iie(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_iie"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the iie binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+fn recipe() -> String {
+    common::predator_prey_recipe(
+        "",
+        "name = \"cli\"\nseed = 1\nt_max = 400\ntest_interval = 200\ntest_episodes = 2\n\
+         checkpoint_interval = 50",
+    )
 }
 
 fn write_recipe(dir: &Path) -> PathBuf {
     let path = dir.join("cli.toml");
-    std::fs::write(&path, RECIPE).expect("recipe written");
+    std::fs::write(&path, recipe()).expect("recipe written");
     path
 }
 

@@ -7,33 +7,22 @@ use std::path::{Path, PathBuf};
 use iie::checkpoint;
 use iie::metrics::read_csv;
 use iie::recipe::Recipe;
-use iie::train::{TrainOptions, Trainer};
+use iie::train::Trainer;
 
-const QMIX: &str = r#"
-[env]
-kind = "predator_prey"
-grid = 5
-predators = 3
-prey = 1
-episode_limit = 25
+mod common;
 
-[algorithm]
-kind = "qmix"
-batch_size = 4
-buffer_size = 100
-epsilon = { start = 1.0, finish = 0.05, anneal_steps = 500 }
+use common::quiet;
 
-[run]
-name = "reliability"
-seed = 3
-t_max = 600
-test_interval = 200
-test_episodes = 2
-checkpoint_interval = 40
-"#;
+fn qmix() -> String {
+    common::predator_prey_recipe(
+        "epsilon = { start = 1.0, finish = 0.05, anneal_steps = 500 }",
+        "name = \"reliability\"\nseed = 3\nt_max = 600\ntest_interval = 200\ntest_episodes = 2\n\
+         checkpoint_interval = 40",
+    )
+}
 
 fn parse(runs: &Path, overrides: &[&str]) -> Result<(Recipe, String), iie::recipe::RecipeError> {
-    parse_text(QMIX, runs, overrides)
+    parse_text(&qmix(), runs, overrides)
 }
 
 fn parse_text(
@@ -49,14 +38,6 @@ fn parse_text(
 fn trainer(runs: &Path, overrides: &[&str]) -> Trainer {
     let (recipe, resolved) = parse(runs, overrides).expect("recipe parses");
     Trainer::create(recipe, &resolved).expect("trainer builds")
-}
-
-fn quiet(crash_at: Option<u64>) -> TrainOptions {
-    TrainOptions {
-        quiet: true,
-        crash_at,
-        ..Default::default()
-    }
 }
 
 /// A run stopped (as if killed) at `at`, with its checkpoints.

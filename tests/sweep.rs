@@ -1,54 +1,26 @@
 //! `iie sweep` through the binary: a local sweep runs every entry, a second run skips finished
 //! ones and resumes a crashed one; `--task` runs one entry; the Slurm backend writes its script.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
 use iie::recipe::Recipe;
 use iie::sweep::SweepFile;
 use iie::train::{TrainOptions, Trainer};
 
-const RECIPE: &str = r#"
-[env]
-kind = "predator_prey"
-grid = 5
-predators = 3
-prey = 1
-episode_limit = 25
+mod common;
 
-[algorithm]
-kind = "qmix"
-batch_size = 4
-buffer_size = 100
-
-[run]
-t_max = 300
-test_interval = 150
-test_episodes = 2
-checkpoint_interval = 100
-"#;
-
-fn iie(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_iie"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the iie binary runs")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use common::{iie, text};
 
 #[test]
 fn a_local_sweep_runs_skips_finished_and_resumes_crashed_entries() {
     let tmp = tempfile::tempdir().unwrap();
     let cwd = tmp.path();
-    std::fs::write(cwd.join("pp.toml"), RECIPE).unwrap();
+    std::fs::write(
+        cwd.join("pp.toml"),
+        common::predator_prey_recipe(
+            "",
+            "t_max = 300\ntest_interval = 150\ntest_episodes = 2\ncheckpoint_interval = 100",
+        ),
+    )
+    .unwrap();
     let write_sweep = |seeds: &str| {
         let s = format!(
             "name = \"t\"\nout = \"out\"\nrecipes = [\"pp.toml\"]\nseeds = {seeds}\n[grid]\n\"algorithm.lr\" = [0.0005]\n"

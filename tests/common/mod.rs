@@ -1,0 +1,48 @@
+//! Shared by the end-to-end tests: a small predator-prey recipe, quiet training options and the
+//! `iie` binary.
+
+#![allow(dead_code)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use iie::train::TrainOptions;
+
+/// Predator-prey 5x5, 3 predators, 1 prey, 25 steps; QMIX with batch 4 from a buffer of 100.
+/// `algorithm` adds keys to `[algorithm]`; `run` is the `[run]` table's body.
+pub fn predator_prey_recipe(algorithm: &str, run: &str) -> String {
+    format!(
+        "[env]\nkind = \"predator_prey\"\ngrid = 5\npredators = 3\nprey = 1\nepisode_limit = 25\n\n\
+         [algorithm]\nkind = \"qmix\"\nbatch_size = 4\nbuffer_size = 100\n{algorithm}\n\n[run]\n{run}\n"
+    )
+}
+
+pub fn quiet(crash_at: Option<u64>) -> TrainOptions {
+    TrainOptions {
+        quiet: true,
+        crash_at,
+        ..Default::default()
+    }
+}
+
+/// Runs the `iie` binary in `cwd`.
+pub fn iie(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_iie"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the iie binary runs")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// stdout then stderr.
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
