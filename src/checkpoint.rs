@@ -28,6 +28,16 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> IieError + '_ {
     }
 }
 
+/// An error `"<context>: parameter `x` is not finite<advice>"` if any parameter is NaN or inf.
+fn finite_or(learner: &Learner, context: &str, advice: &str) -> Result<()> {
+    match learner.first_non_finite_parameter() {
+        Some(name) => Err(IieError::Run(format!(
+            "{context}: parameter `{name}` is not finite{advice}"
+        ))),
+        None => Ok(()),
+    }
+}
+
 pub fn write(
     run_dir: &Path,
     recipe: &str,
@@ -37,13 +47,15 @@ pub fn write(
     iie: Option<&mut IieState>,
 ) -> Result<()> {
     // Never let a non-finite network replace a good checkpoint (only KEEP are kept).
-    if let Some(name) = learner.first_non_finite_parameter() {
-        return Err(IieError::Run(format!(
-            "{}: not checkpointing at t_env {}: parameter `{name}` is not finite",
+    finite_or(
+        learner,
+        &format!(
+            "{}: not checkpointing at t_env {}",
             run_dir.display(),
             state.t_env
-        )));
-    }
+        ),
+        "",
+    )?;
     let root = run_dir.join("checkpoints");
     let name = format!("{:012}", state.t_env);
     let tmp = root.join(format!(".tmp-{name}"));
@@ -194,12 +206,11 @@ pub fn restore(
     expect_replay: bool,
 ) -> Result<()> {
     learner.load(ckpt)?;
-    if let Some(name) = learner.first_non_finite_parameter() {
-        return Err(IieError::Run(format!(
-            "{}: parameter `{name}` is not finite; resume from an earlier checkpoint",
-            ckpt.display()
-        )));
-    }
+    finite_or(
+        learner,
+        &ckpt.display().to_string(),
+        "; resume from an earlier checkpoint",
+    )?;
     if let Some(iie) = iie {
         iie.load(ckpt, &learner.shape)?;
     }

@@ -23,6 +23,13 @@ fn write_recipe(dir: &Path) -> PathBuf {
     path
 }
 
+/// `iie resume DIR --t-max T`, which must succeed.
+fn resume_to(dir: &Path, t_max: &str, cwd: &Path) {
+    let dir = dir.to_str().expect("utf-8 path");
+    let o = iie(&["resume", dir, "--quiet", "--t-max", t_max], cwd);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 fn run_dirs(cwd: &Path) -> Vec<PathBuf> {
     std::fs::read_dir(cwd.join("runs/cli"))
         .map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect())
@@ -104,17 +111,7 @@ fn a_live_run_refuses_a_second_writer_and_resumes_after_kill_9() {
         serde_json::from_slice(&std::fs::read(ckpt.join("state.json")).unwrap()).unwrap();
     let t_env = state["t_env"].as_u64().unwrap();
     let t_max = (t_env + 100).to_string();
-    let o = iie(
-        &[
-            "resume",
-            dir.to_str().unwrap(),
-            "--quiet",
-            "--t-max",
-            &t_max,
-        ],
-        tmp.path(),
-    );
-    assert!(o.status.success(), "{}", stderr(&o));
+    resume_to(&dir, &t_max, tmp.path());
     let o = iie(
         &["eval", dir.to_str().unwrap(), "--episodes", "2"],
         tmp.path(),
@@ -213,15 +210,5 @@ fn sigterm_checkpoints_and_exits_with_the_resume_code() {
     let t_env: u64 = latest.trim().parse().expect("a step");
     assert!(t_env > 0);
     let t_max = (t_env + 50).to_string();
-    let o = iie(
-        &[
-            "resume",
-            dir.to_str().unwrap(),
-            "--quiet",
-            "--t-max",
-            &t_max,
-        ],
-        tmp.path(),
-    );
-    assert!(o.status.success(), "{}", stderr(&o));
+    resume_to(&dir, &t_max, tmp.path());
 }
