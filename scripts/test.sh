@@ -8,11 +8,21 @@ step "cargo fmt --check"
 cargo fmt --all -- --check
 step "cargo clippy"
 cargo clippy --workspace --all-targets -- -D warnings
+# The facade's tests always build every adapter (a dev-dependency on itself with `full`); these
+# check the feature sets a user builds: the default, and none of the built-in adapters.
+step "cargo clippy: iie with default features, and without"
+cargo clippy -p iie -- -D warnings
+cargo clippy -p iie --no-default-features -- -D warnings
 step "cargo test"
 cargo test --workspace
 if [ -f book/book.toml ]; then
   step "mdbook build + test"
   mdbook build book
+  step "rustdoc for the book's API page"
+  RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p iie-framework
+  rm -rf book/book/api && cp -r target/doc book/book/api
   ./scripts/check-book-links.sh
 fi
+step "the tutorial env as an outside crate (clean target dir)"
+./scripts/check-outside-crate.sh
 step "all checks passed"

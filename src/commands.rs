@@ -121,6 +121,7 @@ pub fn list(recipes_dir: &Path) -> String {
         ));
     }
     out.push_str(&format!("algorithms:  {}\n", AlgorithmKind::ALL.join(", ")));
+    #[cfg(feature = "combat")]
     out.push_str(&format!(
         "combat maps: {}\n",
         iie_combat::map_names().join(", ")
@@ -199,15 +200,34 @@ pub fn conformance(path: &Path) -> Result<(bool, String)> {
 
 /// `iie bench <what>`.
 pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
+    let not_built = |feature: &str| {
+        IieError::Run(format!(
+            "bench {what}: this binary was built without the `{feature}` feature; \
+             rebuild with `cargo build --release --features {feature}` (or `--features full`)"
+        ))
+    };
     match what {
+        #[cfg(feature = "bench")]
         "qmix" => Ok(iie_models::bench::qmix_rows(quick, tch::Device::Cpu)?),
+        #[cfg(all(feature = "bench", feature = "combat"))]
         "train" => crate::bench_train::rows(quick),
+        #[cfg(not(all(feature = "bench", feature = "combat")))]
+        "train" => Err(not_built(if cfg!(feature = "bench") { "combat" } else { "bench" })),
+        #[cfg(feature = "bench")]
         "iie" => {
             let mut case = iie_models::iie::bench::IieBenchCase::three_m();
             if quick {
                 case.repeats = 1;
             }
             Ok(iie_models::iie::bench::bench_iie(case))
+        }
+        #[cfg(not(feature = "bench"))]
+        "qmix" | "iie" => Err(not_built("bench")),
+        kind if crate::registry::missing_feature(kind).is_some() => Err(not_built(
+            crate::registry::missing_feature(kind).unwrap_or(kind),
+        )),
+        kind if !cfg!(feature = "bench") && crate::registry::find(kind).is_some() => {
+            Err(not_built("bench"))
         }
         other => {
             let benches: Vec<&str> = crate::registry::adapters()

@@ -1,6 +1,7 @@
 //! `iie`: the facade. Re-exports the framework, the models and the adapters; holds the training
 //! runner (recipes, metrics, checkpoints, progress) behind the `iie` binary.
 
+#[cfg(all(feature = "bench", feature = "combat"))]
 pub mod bench_train;
 pub mod checkpoint;
 pub mod cli;
@@ -21,29 +22,36 @@ pub mod sweep;
 pub mod tfevents;
 pub mod train;
 
+#[cfg(feature = "combat")]
 pub use iie_combat as combat;
 pub use iie_framework as framework;
 pub use iie_framework::prelude;
 pub use iie_models as models;
+#[cfg(feature = "mujoco")]
 pub use iie_mujoco as mujoco;
+#[cfg(feature = "particles")]
 pub use iie_particles as particles;
+#[cfg(feature = "pettingzoo")]
 pub use iie_pettingzoo as pettingzoo;
 
 pub use error::{IieError, Result};
 
-/// Keeps every adapter crate's code in the final binary: typetag registers env kinds from the
-/// adapters' object files, which the linker drops when nothing in them is referenced.
+/// Keeps every linked adapter crate's code in the final binary: typetag registers env kinds from
+/// the adapters' object files, which the linker drops when nothing in them is referenced.
 pub fn link_adapters() -> usize {
-    let configs: [&dyn iie_framework::config::EnvConfig; 3] = [
-        &iie_framework::reference::PredatorPreyConfig::default(),
-        &iie_combat::CombatConfig::default(),
-        &iie_particles::ParticlesConfig::default(),
-    ];
-    // The other adapters' configs have required fields; a reference to each crate's code is
-    // enough to keep its object files (and their registrations).
-    let benches = [
-        iie_pettingzoo::bench_rows as *const () as usize,
-        iie_mujoco::bench::bench_rows as *const () as usize,
-    ];
-    std::hint::black_box(configs).len() + std::hint::black_box(benches).len()
+    use iie_framework::config::EnvConfig;
+    // A reference to each config's `build` (in the same module as its typetag registration) keeps
+    // those object files; the configs of mujoco and pettingzoo have required fields, so no value.
+    type Build<C> = fn(&C, u64) -> iie_framework::error::Result<Box<dyn iie_framework::env::ResettableMultiAgentEnv>>;
+    let mut kept: Vec<usize> = Vec::with_capacity(5);
+    kept.push(<iie_framework::reference::PredatorPreyConfig as EnvConfig>::build as Build<_> as usize);
+    #[cfg(feature = "combat")]
+    kept.push(<iie_combat::CombatConfig as EnvConfig>::build as Build<_> as usize);
+    #[cfg(feature = "particles")]
+    kept.push(<iie_particles::ParticlesConfig as EnvConfig>::build as Build<_> as usize);
+    #[cfg(feature = "mujoco")]
+    kept.push(<iie_mujoco::MujocoConfig as EnvConfig>::build as Build<_> as usize);
+    #[cfg(feature = "pettingzoo")]
+    kept.push(<iie_pettingzoo::PettingZooConfig as EnvConfig>::build as Build<_> as usize);
+    std::hint::black_box(kept).len()
 }

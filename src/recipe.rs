@@ -336,6 +336,15 @@ fn locate(file: &str, text: &str, e: &toml::de::Error) -> RecipeError {
         let table = offset.map(|o| table_at(text, o)).unwrap_or_default();
         if table == "env" || field == "kind" && table.is_empty() {
             message.push_str(&format!("; valid env kinds: {}", env_kinds().join(", ")));
+            if let Some(feature) = names
+                .first()
+                .and_then(|k| crate::registry::missing_feature(k))
+            {
+                message.push_str(&format!(
+                    "; `{feature}` is an adapter of this repository that this binary was built \
+                     without: rebuild with `--features {feature}` (or `--features full`)"
+                ));
+            }
         } else if table == "algorithm" {
             message.push_str(&format!(
                 "; valid algorithm kinds: {}",

@@ -26,55 +26,97 @@ pub struct Adapter {
     pub bench: Option<BenchFn>,
 }
 
-fn bench_combat(quick: bool) -> Result<Vec<BenchRow>, String> {
-    iie_combat::prelude::bench_rows(quick).map_err(|e| e.to_string())
+/// An adapter of this repository, with the facade feature that links it (`None`: always).
+#[derive(Debug, Clone, Copy)]
+struct Builtin {
+    adapter: Adapter,
+    feature: Option<&'static str>,
+    linked: bool,
 }
 
-fn bench_particles(quick: bool) -> Result<Vec<BenchRow>, String> {
-    iie_particles::prelude::bench_rows(quick).map_err(|e| e.to_string())
+/// Benchmarks need both the adapter and the `bench` feature; `None` otherwise.
+macro_rules! bench_of {
+    ($feature:literal, $path:path) => {{
+        #[cfg(all(feature = "bench", feature = $feature))]
+        let run: Option<BenchFn> = Some(|quick| $path(quick).map_err(|e| e.to_string()));
+        #[cfg(not(all(feature = "bench", feature = $feature)))]
+        let run: Option<BenchFn> = None;
+        run
+    }};
 }
 
-fn bench_pettingzoo(quick: bool) -> Result<Vec<BenchRow>, String> {
-    iie_pettingzoo::bench_rows(quick).map_err(|e| e.to_string())
+/// Every adapter in this repository, linked or not (in `iie list` order).
+fn repository_adapters() -> [Builtin; 5] {
+    [
+        Builtin {
+            adapter: Adapter {
+                kind: "predator_prey",
+                about: "the framework's reference grid world (exact reset_to)",
+                example: "grid = 5\npredators = 3\nprey = 1",
+                bench: None,
+            },
+            feature: None,
+            linked: true,
+        },
+        Builtin {
+            adapter: Adapter {
+                kind: "combat",
+                about: "SMAC-like combat simulator: every SMAC / SMACv2 map, dense or sparse reward",
+                example: "map = \"3m\"\nreward = \"dense\"",
+                bench: bench_of!("combat", iie_combat::bench::bench_rows),
+            },
+            feature: Some("combat"),
+            linked: cfg!(feature = "combat"),
+        },
+        Builtin {
+            adapter: Adapter {
+                kind: "particles",
+                about: "rapier2d particle world (MPE-style spread, with physics)",
+                example: "scenario = \"spread\"\nn_agents = 3",
+                bench: bench_of!("particles", iie_particles::bench::bench_rows),
+            },
+            feature: Some("particles"),
+            linked: cfg!(feature = "particles"),
+        },
+        Builtin {
+            adapter: Adapter {
+                kind: "mujoco",
+                about: "MuJoCo multi-agent scenes (box push)",
+                example: "scene = \"box_push\"",
+                bench: bench_of!("mujoco", iie_mujoco::bench::bench_rows),
+            },
+            feature: Some("mujoco"),
+            linked: cfg!(feature = "mujoco"),
+        },
+        Builtin {
+            adapter: Adapter {
+                kind: "pettingzoo",
+                about: "any PettingZoo parallel env, through a Python subprocess",
+                example: "env = \"mpe2.simple_spread_v3\"\nkwargs = { N = 3 }",
+                bench: bench_of!("pettingzoo", iie_pettingzoo::bench::bench_rows),
+            },
+            feature: Some("pettingzoo"),
+            linked: cfg!(feature = "pettingzoo"),
+        },
+    ]
 }
 
-fn bench_mujoco(quick: bool) -> Result<Vec<BenchRow>, String> {
-    iie_mujoco::bench::bench_rows(quick).map_err(|e| e.to_string())
+/// The adapters of this repository that this binary links (its cargo features).
+pub fn builtin() -> Vec<Adapter> {
+    repository_adapters()
+        .into_iter()
+        .filter(|b| b.linked)
+        .map(|b| b.adapter)
+        .collect()
 }
 
-/// The adapters of this repository.
-pub const BUILTIN: [Adapter; 5] = [
-    Adapter {
-        kind: "predator_prey",
-        about: "the framework's reference grid world (exact reset_to)",
-        example: "grid = 5\npredators = 3\nprey = 1",
-        bench: None,
-    },
-    Adapter {
-        kind: "combat",
-        about: "SMAC-like combat simulator: every SMAC / SMACv2 map, dense or sparse reward",
-        example: "map = \"3m\"\nreward = \"dense\"",
-        bench: Some(bench_combat),
-    },
-    Adapter {
-        kind: "particles",
-        about: "rapier2d particle world (MPE-style spread, with physics)",
-        example: "scenario = \"spread\"\nn_agents = 3",
-        bench: Some(bench_particles),
-    },
-    Adapter {
-        kind: "mujoco",
-        about: "MuJoCo multi-agent scenes (box push)",
-        example: "scene = \"box_push\"",
-        bench: Some(bench_mujoco),
-    },
-    Adapter {
-        kind: "pettingzoo",
-        about: "any PettingZoo parallel env, through a Python subprocess",
-        example: "env = \"mpe2.simple_spread_v3\"\nkwargs = { N = 3 }",
-        bench: Some(bench_pettingzoo),
-    },
-];
+/// For a kind of this repository that this build left out: the cargo feature that links it.
+pub fn missing_feature(kind: &str) -> Option<&'static str> {
+    repository_adapters()
+        .into_iter()
+        .find(|b| !b.linked && b.adapter.kind == kind)
+        .and_then(|b| b.feature)
+}
 
 static REGISTERED: Mutex<Vec<Adapter>> = Mutex::new(Vec::new());
 
@@ -92,10 +134,9 @@ pub fn adapters() -> Vec<Adapter> {
         .lock()
         .unwrap_or_else(PoisonError::into_inner)
         .clone();
-    let mut all: Vec<Adapter> = BUILTIN
-        .iter()
+    let mut all: Vec<Adapter> = builtin()
+        .into_iter()
         .filter(|b| registered.iter().all(|r| r.kind != b.kind))
-        .copied()
         .collect();
     all.extend(registered);
     all
@@ -134,12 +175,12 @@ mod tests {
 
     #[test]
     fn every_linked_kind_is_registered_and_every_example_parses() {
-        let mut registered: Vec<String> = BUILTIN.iter().map(|a| a.kind.to_string()).collect();
+        let mut registered: Vec<String> = builtin().iter().map(|a| a.kind.to_string()).collect();
         let mut linked = typetag_kinds();
         registered.sort();
         linked.sort();
         assert_eq!(registered, linked);
-        for a in BUILTIN {
+        for a in builtin() {
             let text = format!(
                 "[env]\nkind = \"{}\"\n{}\n[algorithm]\nkind = \"qmix\"\n",
                 a.kind, a.example
@@ -152,7 +193,7 @@ mod tests {
     #[test]
     fn iie_list_shows_every_kind_with_its_example() {
         let text = crate::commands::list(std::path::Path::new("recipes"));
-        for a in BUILTIN {
+        for a in builtin() {
             assert!(text.contains(a.kind) && text.contains(a.about), "{text}");
         }
         assert!(text.contains("map = \"3m\"; reward = \"dense\""), "{text}");
@@ -163,10 +204,12 @@ mod tests {
         let err = crate::commands::bench("predator_prey", true)
             .unwrap_err()
             .to_string();
-        assert!(
-            err.contains("valid: qmix, train, iie, combat, particles, mujoco, pettingzoo"),
-            "{err}"
-        );
+        let expected = if cfg!(feature = "full") {
+            "valid: qmix, train, iie, combat, particles, mujoco, pettingzoo"
+        } else {
+            "valid: qmix, train, iie, combat, particles"
+        };
+        assert!(err.contains(expected), "{err}");
     }
 
     #[test]
@@ -183,8 +226,9 @@ mod tests {
             ..mine
         });
         let all = adapters();
-        let first: Vec<&str> = all[..BUILTIN.len()].iter().map(|a| a.kind).collect();
-        assert_eq!(first, BUILTIN.map(|a| a.kind));
+        let builtin = builtin();
+        let first: Vec<&str> = all[..builtin.len()].iter().map(|a| a.kind).collect();
+        assert_eq!(first, builtin.iter().map(|a| a.kind).collect::<Vec<_>>());
         let found: Vec<_> = all.iter().filter(|a| a.kind == mine.kind).collect();
         assert_eq!(found.len(), 1);
         assert_eq!(found[0].about, "again");

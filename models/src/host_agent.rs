@@ -9,7 +9,7 @@
 use tch::Tensor;
 
 use crate::agent::RnnAgent;
-use crate::iie::host::host_values;
+use crate::tensors::host_values;
 
 /// `y = W x + b` with `W` stored transposed (`[in, out]`), computed as a sum of scaled columns:
 /// the inner loop runs over outputs, so it vectorises without a horizontal sum per output (the
@@ -116,7 +116,7 @@ impl HostAgent {
 mod tests {
     use super::*;
     use crate::agent::tests::shape;
-    use crate::learner::to_vec;
+    use crate::tensors::to_vec;
     use tch::{nn, Device, Kind};
 
     #[test]

@@ -8,12 +8,13 @@ use tch::{nn, Device, Kind, Tensor};
 use iie_framework::episode::{EpisodeBatch, EpisodeShape};
 
 use crate::agent::RnnAgent;
-use crate::config::{LearnerConfig, TargetKind};
+use crate::config::{LearnerConfig, OptimizerKind, TargetKind};
 use crate::error::{ModelError, Result};
 use crate::mixer::Mixer;
-use crate::optim::Optimizer;
+use crate::optim::{Optimizer, Params, Rule};
 use crate::policy::QPolicy;
 use crate::targets;
+use crate::tensors::to_vec;
 
 /// What one update measured.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -84,7 +85,14 @@ impl Learner {
                 target_vs.copy(&vs)?;
                 Ok((vs, target_vs, agent, mixer, target_agent, target_mixer))
             })?;
-        let optim = Optimizer::new(&vs, &config);
+        let rule = match config.optimizer {
+            OptimizerKind::Rmsprop => Rule::Rmsprop {
+                alpha: config.rms_alpha,
+                eps: config.rms_eps,
+            },
+            OptimizerKind::Adam => Rule::ADAM,
+        };
+        let optim = Optimizer::new(&vs, Params::ByName, rule, config.lr);
         let policy = QPolicy::new(agent, config.epsilon, seed ^ 0x9E37_79B9_7F4A_7C15);
         Ok(Self {
             config,
@@ -334,11 +342,7 @@ impl Learner {
             ("online.ot", &mut self.vs),
             ("target.ot", &mut self.target_vs),
         ] {
-            let path = dir.join(name);
-            vs.load(&path).map_err(|e| ModelError::Checkpoint {
-                path: path.display().to_string(),
-                reason: crate::error::torch_message(&e),
-            })?;
+            crate::tensors::load_var_store(vs, &dir.join(name))?;
         }
         self.policy.invalidate_weights();
         self.optim.load(&dir.join("optimizer.ot"))
@@ -376,19 +380,6 @@ fn machine_memory() -> Option<u64> {
     let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     kib.checked_mul(1024)
-}
-
-/// A float tensor's values, flattened, on the CPU.
-pub fn to_vec(t: &Tensor) -> Vec<f32> {
-    let t = t
-        .to_device(Device::Cpu)
-        .to_kind(Kind::Float)
-        .contiguous()
-        .view([-1]);
-    let n = t.numel();
-    let mut out = vec![0.0f32; n];
-    t.copy_data(&mut out, n);
-    out
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 //! TD targets and checkpointable optimizer, the acting policy, and the `iie bench qmix` rows.
 
 pub mod agent;
+#[cfg(feature = "bench")]
 pub mod bench;
 pub mod config;
 pub mod error;
@@ -14,6 +15,7 @@ pub mod optim;
 pub mod policy;
 pub mod seeding;
 pub mod targets;
+pub mod tensors;
 
 pub use error::{ModelError, Result};
 

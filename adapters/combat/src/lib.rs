@@ -6,6 +6,7 @@
 
 pub mod ai;
 pub mod audit;
+#[cfg(feature = "bench")]
 pub mod bench;
 pub mod config;
 mod damage;
@@ -32,6 +33,7 @@ pub use render::replay_html;
 
 /// The names most users need.
 pub mod prelude {
+    #[cfg(feature = "bench")]
     pub use crate::bench::bench_rows;
     pub use crate::config::CombatConfig;
     pub use crate::env::CombatEnv;

@@ -10,6 +10,7 @@
 //! with `mj_setState` and runs `mj_forward`, and is exact (see [`state_map`]).
 
 pub mod actions;
+#[cfg(feature = "bench")]
 pub mod bench;
 pub mod config;
 pub mod description;

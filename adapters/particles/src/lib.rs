@@ -7,6 +7,7 @@
 //! contacts; a bounded arena keeps everything in reach of the state layout. See `PARITY.md` for
 //! how the dynamics compare with MPE2.
 
+#[cfg(feature = "bench")]
 pub mod bench;
 pub mod config;
 pub mod encoder;
@@ -28,6 +29,7 @@ pub use physics::{Integrator, PhysicsMode, PhysicsStats};
 
 /// The names most users need.
 pub mod prelude {
+    #[cfg(feature = "bench")]
     pub use crate::bench::bench_rows;
     pub use crate::config::{ParticlesConfig, Scenario, TeamReward};
     pub use crate::env::Particles;

@@ -12,6 +12,7 @@
 //!
 //! [`ResettableMultiAgentEnv`]: iie_framework::env::ResettableMultiAgentEnv
 
+#[cfg(feature = "bench")]
 pub mod bench;
 mod colocate;
 pub mod config;
@@ -20,12 +21,14 @@ pub mod error;
 pub mod protocol;
 mod worker;
 
+#[cfg(feature = "bench")]
 pub use bench::bench_rows;
 pub use config::PettingZooConfig;
 pub use env::{ApiTestReport, ApiTestRun, PettingZooEnv, PlainLoop};
 pub use error::PettingZooError;
 
 pub mod prelude {
+    #[cfg(feature = "bench")]
     pub use crate::bench::bench_rows;
     pub use crate::config::PettingZooConfig;
     pub use crate::env::{ApiTestReport, PettingZooEnv, PlainLoop};

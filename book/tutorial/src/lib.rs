@@ -1,6 +1,8 @@
 //! Rendezvous: agents on a line must all stand on the same cell. The env the book's tutorial
 //! builds from an empty crate.
 
+pub mod cells;
+
 // ANCHOR: imports
 use iie_framework::prelude::*;
 use rand::{Rng, SeedableRng};

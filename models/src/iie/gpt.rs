@@ -4,8 +4,9 @@
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
-use crate::iie::host::{host_values, HostBlock, HostCache, HostGpt, HostNorm};
+use crate::iie::host::{HostBlock, HostCache, HostGpt, HostNorm};
 use crate::iie::layers::{layer_norm, Linear};
+use crate::tensors::host_values;
 
 #[derive(Debug)]
 struct Block {

@@ -7,21 +7,12 @@
 //! by appending, exact-erf GELU, LayerNorm with the eps of `layers::layer_norm`. Outputs agree
 //! with `Gpt::forward` up to float rounding (tests below and in `imagination_tests`).
 
-use tch::{nn, Device, Kind, Tensor};
+use tch::{nn, Tensor};
 
 use crate::iie::host_math::{dot, gelu, layer_norm, softmax};
 use crate::iie::layers::LAYER_NORM_EPS;
 
-/// A tensor's values on the host, row-major.
-pub(crate) fn host_values(t: &Tensor) -> Option<Vec<f32>> {
-    let t = t
-        .detach()
-        .to_device(Device::Cpu)
-        .to_kind(Kind::Float)
-        .contiguous()
-        .view([-1]);
-    Vec::<f32>::try_from(&t).ok()
-}
+use crate::tensors::host_values;
 
 /// `y = W x + b`, `W` row-major `[out, in]` (torch's layout).
 #[derive(Debug, Clone)]
@@ -343,6 +334,7 @@ fn attend(q: &[f32], kv: &KvRows<'_>, heads: usize, scores: &mut Vec<f32>, out: 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tch::{Device, Kind};
 
     fn random_gpt(layers: usize, embed: usize, heads: usize) -> HostGpt {
         let lin = |o: i64, i: i64| {

@@ -9,9 +9,10 @@ use std::collections::HashMap;
 use tch::Tensor;
 
 use crate::iie::gpt::KvCache;
-use crate::iie::host::{host_values, HostCache, HostGpt, HostLinear, HostNorm};
+use crate::iie::host::{HostCache, HostGpt, HostLinear, HostNorm};
 use crate::iie::imagination::ImaginationModel;
 use crate::iie::rollout::StepModel;
+use crate::tensors::host_values;
 
 /// Linear + LayerNorm (`layers::Embed`).
 #[derive(Debug)]

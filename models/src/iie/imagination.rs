@@ -21,11 +21,11 @@ use std::path::Path;
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
-use crate::iie::adamw::{load_network, save_network, AdamW, AdamWConfig};
 use crate::iie::config::ImaginationConfig;
 use crate::iie::gpt::Gpt;
 use crate::iie::layers::{Embed, Linear, NO_DECAY};
 use crate::iie::tokens::SegmentBatch;
+use crate::optim::{load_network, save_network, Optimizer, Params, Rule};
 
 /// The loss terms of one batch (means over real steps).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -44,7 +44,7 @@ pub struct ImaginationModel {
     pub space: PromptSpace,
     pub ablation: PromptAblation,
     vs: nn::VarStore,
-    opt: AdamW,
+    opt: Optimizer,
     state_embed: Embed,
     obs_embed: Embed,
     prompt_embed: Embed,
@@ -125,16 +125,13 @@ impl ImaginationModel {
             Linear::new(&(&root / "reward_head"), d, 1),
             Linear::new(&(&root / "state_head"), d, s),
         );
-        let opt = AdamW::new(
-            &vs,
-            AdamWConfig {
-                lr: config.lr,
-                beta1: config.beta1,
-                beta2: config.beta2,
-                eps: 1e-8,
-                weight_decay: config.weight_decay,
-            },
-        );
+        let rule = Rule::Adam {
+            beta1: config.beta1,
+            beta2: config.beta2,
+            eps: 1e-8,
+            weight_decay: config.weight_decay,
+        };
+        let opt = Optimizer::new(&vs, Params::InCreationOrder, rule, config.lr);
         Ok(Self {
             config,
             shape,

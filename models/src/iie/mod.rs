@@ -2,7 +2,7 @@
 //! model (training and autoregressive imagination), and the `Imaginer` that plugs them into
 //! `iie_framework::iie::IieExplorer`.
 
-pub mod adamw;
+#[cfg(feature = "bench")]
 pub mod bench;
 pub mod config;
 pub mod gpt;

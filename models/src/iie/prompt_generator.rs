@@ -11,15 +11,16 @@ use std::path::Path;
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
-use crate::iie::adamw::{load_network, save_network, AdamW, AdamWConfig};
 use crate::iie::config::PromptGeneratorConfig;
+use crate::optim::{load_network, save_network, Optimizer, Params, Rule};
+use crate::tensors::to_vec;
 
 pub struct PromptGenerator {
     pub config: PromptGeneratorConfig,
     pub space: PromptSpace,
     state_dim: usize,
     vs: nn::VarStore,
-    opt: AdamW,
+    opt: Optimizer,
     trunk: nn::Sequential,
     influence_head: nn::Linear,
     timestep_head: nn::Linear,
@@ -78,7 +79,7 @@ impl PromptGenerator {
         let influence_head = crate::init::linear(&root / "influence", width, ni);
         let timestep_head = crate::init::linear(&root / "timestep", width + ni, nt);
         let return_head = crate::init::linear(&root / "return", width + ni + nt, nr);
-        let opt = AdamW::new(&vs, AdamWConfig::adam(config.lr));
+        let opt = Optimizer::new(&vs, Params::InCreationOrder, Rule::ADAM, config.lr);
         Ok(Self {
             config,
             space,
@@ -166,13 +167,6 @@ impl PromptGenerator {
         load_network(&mut self.vs, &mut self.opt, dir, name)
     }
 
-    fn row(t: &Tensor) -> Vec<f32> {
-        let t = t.to_kind(Kind::Float).contiguous().view([-1]);
-        let mut out = vec![0f32; t.numel()];
-        t.copy_data(&mut out, t.numel());
-        out
-    }
-
     /// Algorithm 1 on one initial state: I, then T given I, then R given (I, T), each tilted by
     /// kappa.
     pub fn sample(&self, s0: &[f32], rng: &mut dyn RngCore) -> Prompt {
@@ -186,7 +180,7 @@ impl PromptGenerator {
             let dev = self.device();
             let s = Tensor::from_slice(s0).to_device(dev).view([1, -1]);
             let h = self.trunk.forward(&s);
-            let i_logits = Self::row(&self.influence_head.forward(&h));
+            let i_logits = to_vec(&self.influence_head.forward(&h));
             let onehot = |v: usize, k: usize| {
                 Tensor::from_slice(&[v as i64])
                     .to_device(dev)
@@ -198,11 +192,11 @@ impl PromptGenerator {
                 &i_logits,
                 |i| {
                     let x = Tensor::cat(&[&h, &onehot(i, INFLUENCE_LEVELS)], -1);
-                    Self::row(&self.timestep_head.forward(&x))
+                    to_vec(&self.timestep_head.forward(&x))
                 },
                 |i, t| {
                     let x = Tensor::cat(&[&h, &onehot(i, INFLUENCE_LEVELS), &onehot(t, nt)], -1);
-                    Self::row(&self.return_head.forward(&x))
+                    to_vec(&self.return_head.forward(&x))
                 },
                 self.config.kappa,
                 timestep_high,

@@ -10,12 +10,13 @@
 use iie_framework::episode::Episode;
 use iie_framework::iie::{sample_categorical, Prompt, PromptCursor, Segment};
 use rand::RngCore;
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
 use crate::iie::config::ActionChoice;
 use crate::iie::gpt::KvCache;
 use crate::iie::host_rollout::HostSteps;
 use crate::iie::imagination::ImaginationModel;
+use crate::tensors::to_vec;
 
 /// An imagined prefix and the prompt features the model saw at each step.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,13 +47,6 @@ pub struct RolloutStart<'a> {
     pub demo: Option<&'a Segment>,
     /// Env units; predicted rewards are clamped into it.
     pub reward_range: Option<(f32, f32)>,
-}
-
-fn to_vec(t: &Tensor) -> Vec<f32> {
-    let t = t.to_kind(Kind::Float).contiguous().reshape([-1]);
-    let mut out = vec![0f32; t.numel()];
-    t.copy_data(&mut out, t.numel());
-    out
 }
 
 /// One imagined step's model calls, in the order the rollout makes them. Each `feed_*`

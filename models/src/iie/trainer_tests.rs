@@ -12,7 +12,7 @@ fn values(model: &ImaginationModel) -> Vec<f32> {
     let mut vars: Vec<(String, Tensor)> = model.var_store().variables().into_iter().collect();
     vars.sort_by(|a, b| a.0.cmp(&b.0));
     vars.iter()
-        .flat_map(|(_, t)| crate::learner::to_vec(t))
+        .flat_map(|(_, t)| crate::tensors::to_vec(t))
         .collect()
 }
 
