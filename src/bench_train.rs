@@ -17,9 +17,9 @@ use crate::train::{TrainOptions, Trainer};
 fn recipe(map: &str, seed: u64, t_max: u64, test_interval: u64, runs: &Path) -> String {
     format!(
         "[env]\nkind = \"combat\"\nmap = \"{map}\"\nreward = \"dense\"\n\n[algorithm]\nkind = \
-         \"qmix\"\n\n[run]\nname = \"bench_{map}\"\nseed = {seed}\nt_max = {t_max}\n\
-         test_interval = {test_interval}\ntest_episodes = 32\ncheckpoint_interval = 0\n\
-         save_replay = false\nruns_dir = {:?}\n",
+         \"qmix\"\n\n[replay]\nsave_replay = false\n\n[run]\nname = \"bench_{map}\"\nseed = {seed}\n\
+         t_max = {t_max}\ntest_interval = {test_interval}\ntest_episodes = 32\n\
+         checkpoint_interval = 0\nruns_dir = {:?}\n",
         runs.display().to_string()
     )
 }

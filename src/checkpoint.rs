@@ -218,7 +218,7 @@ pub fn restore(
     if !path.exists() {
         if expect_replay {
             return Err(IieError::Run(format!(
-                "{}: missing, though run.save_replay = true wrote one; resuming with an empty \
+                "{}: missing, though replay.save_replay = true wrote one; resuming with an empty \
                  buffer would not be the same run (restore the file, or resume from an earlier \
                  checkpoint)",
                 path.display()
@@ -238,8 +238,8 @@ pub fn restore(
     let (was, now) = (decoded.config(), buffer.config());
     if was != now {
         return Err(IieError::Run(format!(
-            "{}: the run was trained with algorithm.buffer_size {} and batch_size {}, the \
-             recipe now says {} and {}; put the old values back in recipe.toml to resume",
+            "{}: the run was trained with replay.buffer_size {} and replay.batch_size {}, \
+             the recipe now says {} and {}; put the old values back in recipe.toml to resume",
             path.display(),
             was.capacity,
             was.batch_size,

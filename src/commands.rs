@@ -36,7 +36,7 @@ pub fn eval(run_dir: &Path, episodes: usize, replay: Option<&Path>) -> Result<Ev
     let mut env = recipe.env.build(mix_seed(seed, 0xE7A1))?;
     let shape = EpisodeShape::of(env.spec());
     let mut learner = Learner::new(
-        recipe.algorithm.clone(),
+        recipe.learner_config(),
         shape,
         recipe.run.device.to_tch()?,
         seed,
@@ -151,7 +151,7 @@ pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
         .map_err(|e| IieError::Run(format!("{}: env spec: {e}", path.display())))?;
     recipe.run.device.to_tch()?;
     preflight(&recipe).map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
-    iie_models::learner::check_fits(&recipe.algorithm, &EpisodeShape::of(s))
+    iie_models::learner::check_fits(&recipe.learner_config(), &EpisodeShape::of(s))
         .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
     if recipe.iie.is_some() {
         if let Some(why) = crate::iie_train::unsupported_reason(env.as_ref()) {

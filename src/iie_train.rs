@@ -15,195 +15,19 @@ use serde::{Deserialize, Serialize};
 use iie_framework::env::{ResetToSupport, ResettableMultiAgentEnv};
 use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::iie::{
-    AlphaSchedule, DemoStore, ExploreClock, IieDiagnostics, IieExplorer, InfluenceNorm,
-    InfluenceScale, InitializeConfig, InitializeSource, PromptAblation, PromptSpace, SegmentConfig,
+    DemoStore, ExploreClock, IieDiagnostics, IieExplorer, InfluenceScale, InitializeConfig,
+    PromptSpace,
 };
 use iie_framework::spec::StateLayout;
 use iie_models::iie::{
-    segments_from_episodes, ImaginationConfig, ImaginationModel, ImagineStats, Imaginer,
-    PromptGenerator, PromptGeneratorConfig, TrainReport, TrainSchedule,
+    segments_from_episodes, ImaginationModel, ImagineStats, Imaginer, PromptGenerator, TrainReport,
 };
 use iie_models::learner::Learner;
 
+pub use iie_models::iie::config::{IieConfig, PromptVariant};
+
 use crate::error::IieError;
 use crate::iie_init_stats::InitStats;
-
-/// Which prompt parts imagination uses (the paper's ablations).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PromptVariant {
-    /// Timestep-to-go, return-to-go, influence and the nearest demonstration.
-    #[default]
-    Full,
-    RtgOnly,
-    IvOnly,
-    /// IIE-wo-T: no demonstration.
-    WoT,
-    WoIv,
-    WoRtg,
-}
-
-impl PromptVariant {
-    pub fn ablation(self) -> PromptAblation {
-        let full = PromptAblation::default();
-        match self {
-            Self::Full => full,
-            Self::RtgOnly => PromptAblation {
-                influence: false,
-                demonstration: false,
-                ..full
-            },
-            Self::IvOnly => PromptAblation {
-                return_to_go: false,
-                demonstration: false,
-                ..full
-            },
-            Self::WoT => PromptAblation {
-                demonstration: false,
-                ..full
-            },
-            Self::WoIv => PromptAblation {
-                influence: false,
-                ..full
-            },
-            Self::WoRtg => PromptAblation {
-                return_to_go: false,
-                ..full
-            },
-        }
-    }
-}
-
-/// `[iie]`: present in a recipe, the run trains QMIX with imagine, initialize and explore.
-/// Defaults follow the paper where it gives a value (Algorithm 2's schedule: both networks
-/// train after every s0 episode, 5 epochs; K segments per s0 episode).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct IieConfig {
-    /// alpha = P(start from s0): 1 while pretraining, then annealed (paper: 50k / 50k, 1 -> 0.5).
-    pub alpha: AlphaSchedule,
-    /// K segments per `segment_batch` s0 episodes and the selection floor lambda.
-    pub segments: SegmentConfig,
-    /// s0 episodes pooled before segment selection (1: Algorithm 2's K per s0 episode).
-    pub segment_batch: usize,
-    /// Demonstration store capacity (segments).
-    pub store_capacity: usize,
-    /// Half-life, in stored segments, of the recency weighting of training draws (0: uniform).
-    pub store_half_life: f64,
-    pub imagination: ImaginationConfig,
-    pub prompt: PromptGeneratorConfig,
-    /// `imagined` (IIE) or `restore` (the control: start at a real stored segment's end).
-    pub initialize: InitializeSource,
-    /// `restart` (the paper: the real part gets the whole episode limit) or `continue`.
-    pub explore_clock: ExploreClock,
-    /// Largest accepted per-feature RMS of the decode projection; beyond it, start at s0.
-    pub max_projection_rms: f32,
-    /// Imagined steps enter the TD loss (the paper's stitched training data); false keeps
-    /// them only to warm the GRU.
-    pub imagined_in_loss: bool,
-    pub prompt_variant: PromptVariant,
-    pub influence_norm: InfluenceNorm,
-    /// Passes of both networks over each round's training set (the appendix's 5 epochs).
-    pub epochs: usize,
-    /// Stored segments drawn to join the segments just cut in each round's training set.
-    pub replay_segments: usize,
-    /// Segments per optimizer step (minibatches are grouped by length).
-    pub train_batch_size: usize,
-    /// Train the imagination model on a second thread (same results as inline).
-    pub background_training: bool,
-    /// With `explore_clock = "continue"` only: share of the episode limit kept for exploring
-    /// after `reset_to` (prompts ask for at most `E_max - ceil(f * E_max)` imagined steps,
-    /// and at most the longest stored segment).
-    pub min_explore_fraction: f64,
-    /// Clamp imagined rewards to the range of rewards in the stored segments.
-    pub clamp_imagined_rewards: bool,
-}
-
-impl Default for IieConfig {
-    fn default() -> Self {
-        Self {
-            alpha: AlphaSchedule::default(),
-            segments: SegmentConfig::default(),
-            segment_batch: 1,
-            store_capacity: 5000,
-            store_half_life: 1000.0,
-            imagination: ImaginationConfig::default(),
-            prompt: PromptGeneratorConfig::default(),
-            initialize: InitializeSource::Imagined,
-            explore_clock: ExploreClock::Restart,
-            max_projection_rms: InitializeConfig::default().max_projection_rms,
-            imagined_in_loss: true,
-            prompt_variant: PromptVariant::Full,
-            influence_norm: InfluenceNorm::StoreQuantile,
-            epochs: 5,
-            replay_segments: 8,
-            train_batch_size: 16,
-            background_training: true,
-            min_explore_fraction: 0.5,
-            clamp_imagined_rewards: true,
-        }
-    }
-}
-
-impl IieConfig {
-    /// `(field, message)` for the first invalid knob.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        self.imagination
-            .validate()
-            .map_err(|m| ("imagination", m))?;
-        self.prompt.validate().map_err(|m| ("prompt", m))?;
-        let a = &self.alpha;
-        for (name, p) in [("alpha.start", a.start), ("alpha.end", a.end)] {
-            if !(0.0..=1.0).contains(&p) {
-                return Err((name, format!("{p} must be in [0, 1]")));
-            }
-        }
-        if self.segments.k == 0 {
-            return Err(("segments.k", "must be at least 1".into()));
-        }
-        if !(0.0..=1.0).contains(&self.segments.lambda) {
-            return Err(("segments.lambda", "must be in [0, 1]".into()));
-        }
-        for (name, v) in [
-            ("segment_batch", self.segment_batch),
-            ("store_capacity", self.store_capacity),
-            ("epochs", self.epochs),
-            ("train_batch_size", self.train_batch_size),
-        ] {
-            if v == 0 {
-                return Err((name, "must be at least 1".into()));
-            }
-        }
-        let h = self.store_half_life;
-        if !(h.is_finite() && h >= 0.0) {
-            return Err((
-                "store_half_life",
-                format!("{h} must be finite and >= 0 (0: uniform draws)"),
-            ));
-        }
-        let f = self.min_explore_fraction;
-        if !(0.0..1.0).contains(&f) {
-            return Err((
-                "min_explore_fraction",
-                format!("{f} must be in [0, 1): the share of the episode limit left to explore"),
-            ));
-        }
-        let m = self.max_projection_rms;
-        if !(m.is_finite() && m >= 0.0) {
-            return Err(("max_projection_rms", format!("{m} must be finite and >= 0")));
-        }
-        Ok(())
-    }
-
-    /// The networks' training schedule.
-    pub fn schedule(&self) -> TrainSchedule {
-        TrainSchedule {
-            epochs: self.epochs,
-            replay_segments: self.replay_segments,
-            batch_size: self.train_batch_size,
-        }
-    }
-}
 
 /// Why an env cannot run IIE (`None`: it can).
 pub fn unsupported_reason(env: &dyn ResettableMultiAgentEnv) -> Option<String> {
@@ -677,32 +501,6 @@ pub const IIE_COLUMNS: [&str; 35] = [
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn variants_map_to_the_paper_ablations() {
-        let a = PromptVariant::RtgOnly.ablation();
-        assert!(a.return_to_go && !a.influence && !a.demonstration);
-        let a = PromptVariant::IvOnly.ablation();
-        assert!(!a.return_to_go && a.influence && !a.demonstration);
-        assert!(!PromptVariant::WoT.ablation().demonstration);
-        assert!(!PromptVariant::WoIv.ablation().influence);
-        assert!(!PromptVariant::WoRtg.ablation().return_to_go);
-        assert_eq!(PromptVariant::Full.ablation(), PromptAblation::default());
-    }
-
-    #[test]
-    fn validation_names_the_bad_field() {
-        let mut c = IieConfig::default();
-        assert!(c.validate().is_ok());
-        c.segments.k = 0;
-        assert_eq!(c.validate().unwrap_err().0, "segments.k");
-        let mut c = IieConfig::default();
-        c.alpha.end = 1.5;
-        assert_eq!(c.validate().unwrap_err().0, "alpha.end");
-        let mut c = IieConfig::default();
-        c.imagination.heads = 3;
-        assert_eq!(c.validate().unwrap_err().0, "imagination");
-    }
 
     /// Predator-prey with the trait's default capabilities (no `reset_to`).
     struct NoResetTo(Box<dyn ResettableMultiAgentEnv>);

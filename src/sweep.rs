@@ -58,6 +58,17 @@ impl SweepFile {
                 path.display()
             )));
         }
+        // Caught here, once, rather than by every entry's `iie train`.
+        let moved = sweep.grid.keys().find_map(|k| {
+            let to = crate::recipe::layout::moved_to(k)?;
+            Some((k, to, k.rsplit('.').next().unwrap_or(k)))
+        });
+        if let Some((k, to, key)) = moved {
+            return Err(IieError::Run(format!(
+                "{}: grid key `{k}` moved to [{to}]: write \"{to}.{key}\"",
+                path.display()
+            )));
+        }
         if let Some((k, _)) = sweep.grid.iter().find(|(_, v)| v.is_empty()) {
             return Err(IieError::Run(format!(
                 "{}: grid key `{k}` lists no values",
@@ -306,6 +317,26 @@ mod tests {
         assert_eq!(e[0].home, PathBuf::from("out/a__algorithm.lr=0.001/seed0"));
         let ids: std::collections::BTreeSet<_> = e.iter().map(|x| &x.id).collect();
         assert_eq!(ids.len(), 8);
+    }
+
+    #[test]
+    fn a_grid_key_from_the_old_layout_is_refused_with_its_new_table() {
+        let dir = std::env::temp_dir().join(format!("iie-sweep-moved-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.toml");
+        std::fs::write(
+            &path,
+            "name = \"s\"\nout = \"o\"\nrecipes = [\"a.toml\"]\nseeds = [0]\n\
+             [grid]\n\"algorithm.batch_size\" = [8]\n",
+        )
+        .unwrap();
+        let e = SweepFile::load(&path).unwrap_err().to_string();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(
+            e.contains("`algorithm.batch_size` moved to [replay]")
+                && e.contains("replay.batch_size"),
+            "{e}"
+        );
     }
 
     #[test]

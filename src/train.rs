@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use iie_framework::env::ResettableMultiAgentEnv;
 use iie_framework::episode::{Episode, EpisodeShape};
-use iie_framework::replay::{ReplayBuffer, ReplayConfig};
+use iie_framework::replay::ReplayBuffer;
 use iie_framework::runner::rollout;
 use iie_models::learner::{Learner, LearnerCounters, TrainStats};
 
@@ -154,7 +154,7 @@ impl Trainer {
         crate::commands::preflight(&recipe)?;
         let shape = EpisodeShape::of(env.spec());
         let device = recipe.run.device.to_tch()?;
-        let learner = Learner::new(recipe.algorithm.clone(), shape, device, seed)?;
+        let learner = Learner::new(recipe.learner_config(), shape, device, seed)?;
         let iie = match &recipe.iie {
             Some(c) => Some(
                 IieState::new(c.clone(), env.as_ref(), device, seed)
@@ -162,10 +162,7 @@ impl Trainer {
             ),
             None => None,
         };
-        let buffer = ReplayBuffer::new(ReplayConfig {
-            capacity: recipe.algorithm.buffer_size,
-            batch_size: recipe.algorithm.batch_size,
-        });
+        let buffer = ReplayBuffer::new(recipe.replay.buffer());
         let state = RunState {
             t_env: 0,
             episodes: 0,
@@ -259,7 +256,7 @@ impl Trainer {
             lock,
         )?;
         t.resume_warnings = warnings;
-        let expect_replay = t.recipe.run.save_replay;
+        let expect_replay = t.recipe.replay.save_replay;
         checkpoint::restore(
             &ckpt,
             &mut t.learner,
@@ -388,10 +385,10 @@ impl Trainer {
         progress.finish();
         if self.learner.counters.updates == 0 {
             eprintln!(
-                "warning: {}: no update ran: the buffer never held algorithm.batch_size = {} \
+                "warning: {}: no update ran: the buffer never held replay.batch_size = {} \
                  episodes ({} were played); raise run.t_max or lower batch_size",
                 self.dir.display(),
-                self.recipe.algorithm.batch_size,
+                self.recipe.replay.batch_size,
                 self.state.episodes
             );
         }
@@ -499,7 +496,7 @@ impl Trainer {
         self.state.last_checkpoint_t = self.state.t_env;
         self.state.window.elapsed_s += self.window_start.elapsed().as_secs_f64();
         self.window_start = Instant::now();
-        let replay = self.recipe.run.save_replay.then_some(&self.buffer);
+        let replay = self.recipe.replay.save_replay.then_some(&self.buffer);
         checkpoint::write(
             &self.dir,
             &self.resolved,

@@ -228,7 +228,7 @@ fn recipes_reference_lists_every_key_with_its_default() {
     let top = accepted_keys("run");
     assert!(top.contains("t_max"), "probe reads field lists: {top:?}");
     let mut todo: Vec<String> = env_kinds().iter().map(|k| format!("env.{k}")).collect();
-    todo.extend(["algorithm", "iie", "run"].map(String::from));
+    todo.extend(["algorithm", "model", "replay", "iie", "run"].map(String::from));
     let mut wanted = BTreeSet::new();
     while let Some(section) = todo.pop() {
         if !wanted.insert(section.clone()) {

@@ -59,7 +59,7 @@ fn a_blown_up_run_exits_non_zero_with_one_line_naming_where() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("algorithm.lr"), "{}", stderr(&o));
     let o = iie(
-        &["check", recipe, "--set", "algorithm.rnn_hidden=65536"],
+        &["check", recipe, "--set", "model.rnn_hidden=65536"],
         tmp.path(),
     );
     assert!(
@@ -152,7 +152,7 @@ fn a_run_that_never_fills_a_batch_says_so() {
             recipe.to_str().unwrap(),
             "--quiet",
             "--set",
-            "algorithm.batch_size=100",
+            "replay.batch_size=100",
             "--set",
             "run.t_max=100",
         ],

@@ -34,6 +34,8 @@ reward = "sparse"
 [algorithm]
 kind = "qmix"
 lr = 0.0005
+
+[replay]
 batch_size = 32
 
 [iie]

@@ -17,8 +17,6 @@ episode_limit = 10
 
 [algorithm]
 kind = "qmix"
-batch_size = 8
-buffer_size = 200
 target_update_episodes = 20
 epsilon = { start = 1.0, finish = 0.05, anneal_steps = 500 }
 
@@ -33,6 +31,10 @@ max_projection_rms = 10.0
 epochs = 2
 replay_segments = 2
 train_batch_size = 4
+
+[replay]
+batch_size = 8
+buffer_size = 200
 
 [run]
 name = "iie_e2e"

@@ -86,7 +86,7 @@ fn non_finite_and_out_of_range_numbers_are_refused_before_a_run_starts() {
 #[test]
 fn sizes_that_cannot_fit_fail_cleanly_and_leave_no_run_dir() {
     let tmp = tempfile::tempdir().unwrap();
-    let (recipe, resolved) = parse(tmp.path(), &["algorithm.rnn_hidden=65536"]).unwrap();
+    let (recipe, resolved) = parse(tmp.path(), &["model.rnn_hidden=65536"]).unwrap();
     let err = Trainer::create(recipe, &resolved).unwrap_err().to_string();
     assert!(err.contains("rnn_hidden") && err.contains("GiB"), "{err}");
     let left: Vec<_> = std::fs::read_dir(tmp.path().join("reliability"))
@@ -205,7 +205,7 @@ fn a_zeroed_iie_state_file_is_an_error_naming_it_not_a_panic() {
         "run.test_episodes=1".into(),
         "run.checkpoint_interval=150".into(),
         "env.episode_limit=15".into(),
-        "algorithm.batch_size=4".into(),
+        "replay.batch_size=4".into(),
         "iie.imagination={ layers = 1, heads = 2, embed = 16, obs_hidden = 16 }".into(),
         "iie.epochs=1".into(),
     ]
@@ -243,7 +243,42 @@ fn a_changed_buffer_size_is_refused_on_resume() {
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::write(&path, text.replace("buffer_size = 100", "buffer_size = 50")).unwrap();
     let err = Trainer::resume(&dir).unwrap_err().to_string();
-    assert!(err.contains("buffer_size"), "{err}");
+    assert!(err.contains("`replay.buffer_size` differs"), "{err}");
+}
+
+/// The resolved recipe of `text` written in the layout from before `[model]` and `[replay]`.
+fn old_layout(text: &str) -> String {
+    let mut t: toml::Table = toml::from_str(text).unwrap();
+    let mut moved = |from: &str, key: &str, to: &str| {
+        let v = t[from].as_table_mut().unwrap().remove(key).unwrap();
+        t[to].as_table_mut().unwrap().insert(key.into(), v);
+    };
+    for key in ["rnn_hidden", "mixing_embed", "hypernet_embed", "fused_gru"] {
+        moved("model", key, "algorithm");
+    }
+    moved("replay", "buffer_size", "algorithm");
+    moved("replay", "batch_size", "algorithm");
+    moved("replay", "save_replay", "run");
+    t.remove("model");
+    t.remove("replay");
+    toml::to_string(&t).unwrap()
+}
+
+#[test]
+fn a_run_from_before_the_table_split_says_where_keys_went_then_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = crashed_run(tmp.path(), 100);
+    let ckpt = checkpoint::latest(&dir).unwrap().unwrap();
+    let new = std::fs::read_to_string(dir.join("recipe.toml")).unwrap();
+    let old = old_layout(&new);
+    std::fs::write(ckpt.join(checkpoint::RECIPE_FILE), &old).unwrap();
+    iie::manifest::seal(&ckpt).expect("resealed");
+    std::fs::write(dir.join("recipe.toml"), &old).unwrap();
+    let err = Trainer::resume(&dir).unwrap_err().to_string();
+    assert!(err.contains("moved to [model]"), "{err}");
+    // The run's recipe rewritten in the new layout; the checkpoint keeps the old one.
+    std::fs::write(dir.join("recipe.toml"), &new).unwrap();
+    Trainer::resume(&dir).expect("same settings in the new layout resume");
 }
 
 #[test]

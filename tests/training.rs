@@ -17,10 +17,12 @@ episode_limit = 25
 
 [algorithm]
 kind = "qmix"
-batch_size = 8
-buffer_size = 200
 target_update_episodes = 20
 epsilon = { start = 1.0, finish = 0.05, anneal_steps = 1000 }
+
+[replay]
+batch_size = 8
+buffer_size = 200
 
 [run]
 name = "e2e"
@@ -173,7 +175,7 @@ fn iie_trainer(runs: &Path) -> Trainer {
         "run.test_episodes=2".into(),
         "run.checkpoint_interval=400".into(),
         "env.episode_limit=15".into(),
-        "algorithm.batch_size=8".into(),
+        "replay.batch_size=8".into(),
         "iie.alpha={ pretrain_steps = 200, anneal_steps = 200, start = 1.0, end = 0.3 }".into(),
         "iie.imagination={ layers = 1, heads = 2, embed = 16, obs_hidden = 16 }".into(),
         "iie.max_projection_rms=10.0".into(),
@@ -263,7 +265,7 @@ fn background_gpt_training_gives_the_same_run_as_inline_training() {
             "run.test_episodes=2".into(),
             "run.checkpoint_interval=0".into(),
             "env.episode_limit=15".into(),
-            "algorithm.batch_size=8".into(),
+            "replay.batch_size=8".into(),
             "iie.alpha={ pretrain_steps = 200, anneal_steps = 200, start = 1.0, end = 0.3 }".into(),
             "iie.imagination={ layers = 1, heads = 2, embed = 16, obs_hidden = 16 }".into(),
             "iie.max_projection_rms=10.0".into(),

@@ -38,7 +38,7 @@ fn main() -> Result<()> {
     let refs: Vec<_> = episodes.iter().collect();
     let batch = EpisodeBatch::from_episodes(&refs);
     let mut config = LearnerConfig::new(AlgorithmKind::Qmix);
-    config.fused_gru = fused;
+    config.model.fused_gru = fused;
     let mut learner = Learner::new(config, shape, Device::Cpu, 0)?;
     let mut last = TrainStats::default();
     for _ in 0..2 {

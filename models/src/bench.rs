@@ -123,7 +123,7 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
         let batch = EpisodeBatch::from_episodes(&refs);
         for fused in [true, false] {
             let mut config = LearnerConfig::new(AlgorithmKind::Qmix);
-            config.fused_gru = fused;
+            config.model.fused_gru = fused;
             let mut learner = Learner::new(config, shape, device, 0)?;
             let (ms, cpu_ms) = time_updates(&mut learner, &batch, iters)?;
             let suffix = if fused { "" } else { "_per_step_gru" };

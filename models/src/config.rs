@@ -1,8 +1,10 @@
-//! The `[algorithm]` table of a recipe: which learner, and its knobs. pymarl's QMIX defaults.
+//! The learner's recipe tables, `[algorithm]`, `[model]` and `[replay]`, with pymarl's QMIX
+//! defaults.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
+use crate::validate::{invalid, Validate};
 
 /// `kind = "qmix" | "vdn"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -79,10 +81,11 @@ impl EpsilonSchedule {
     }
 }
 
-/// Every learner knob; `[algorithm]` in a recipe.
+/// `[algorithm]`: which learner and how it learns (BenchMARL's algorithm config). Network
+/// sizes are in [`ModelConfig`] (`[model]`), replay in [`ReplaySettings`] (`[replay]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct LearnerConfig {
+pub struct AlgorithmConfig {
     pub kind: AlgorithmKind,
     #[serde(default = "d::gamma")]
     pub gamma: f64,
@@ -108,20 +111,69 @@ pub struct LearnerConfig {
     pub double_q: bool,
     #[serde(default)]
     pub epsilon: EpsilonSchedule,
-    #[serde(default = "d::batch")]
-    pub batch_size: usize,
-    /// Episodes kept in replay.
-    #[serde(default = "d::buffer")]
-    pub buffer_size: usize,
-    #[serde(default = "d::hidden")]
+}
+
+/// `[model]`: the networks' sizes and how the GRU runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
     pub rnn_hidden: i64,
-    #[serde(default = "d::embed")]
     pub mixing_embed: i64,
-    #[serde(default = "d::hyper")]
     pub hypernet_embed: i64,
     /// Run the GRU over whole sequences in one op (false: pymarl's per-step loop, for benches).
-    #[serde(default = "d::yes")]
     pub fused_gru: bool,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            rnn_hidden: 64,
+            mixing_embed: 32,
+            hypernet_embed: 64,
+            fused_gru: true,
+        }
+    }
+}
+
+/// `[replay]`: the episode buffer the learner samples from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReplaySettings {
+    /// Episodes kept in replay.
+    pub buffer_size: usize,
+    /// Episodes per update.
+    pub batch_size: usize,
+    /// Include the replay buffer in checkpoints, so a resumed run is the same run.
+    pub save_replay: bool,
+}
+
+impl Default for ReplaySettings {
+    fn default() -> Self {
+        Self {
+            buffer_size: 5000,
+            batch_size: 32,
+            save_replay: true,
+        }
+    }
+}
+
+impl ReplaySettings {
+    /// The framework buffer's sizes.
+    pub fn buffer(&self) -> iie_framework::replay::ReplayConfig {
+        iie_framework::replay::ReplayConfig {
+            capacity: self.buffer_size,
+            batch_size: self.batch_size,
+        }
+    }
+}
+
+/// What a [`Learner`](crate::learner::Learner) is built from: `[algorithm]`, `[model]` and the
+/// batch size from `[replay]` (it sizes the memory check).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerConfig {
+    pub algorithm: AlgorithmConfig,
+    pub model: ModelConfig,
+    pub batch_size: usize,
 }
 
 mod d {
@@ -156,24 +208,9 @@ mod d {
     pub fn yes() -> bool {
         true
     }
-    pub fn batch() -> usize {
-        32
-    }
-    pub fn buffer() -> usize {
-        5000
-    }
-    pub fn hidden() -> i64 {
-        64
-    }
-    pub fn embed() -> i64 {
-        32
-    }
-    pub fn hyper() -> i64 {
-        64
-    }
 }
 
-impl LearnerConfig {
+impl AlgorithmConfig {
     /// The defaults for `kind`.
     pub fn new(kind: AlgorithmKind) -> Self {
         Self {
@@ -189,22 +226,24 @@ impl LearnerConfig {
             td_lambda: d::lambda(),
             double_q: true,
             epsilon: EpsilonSchedule::default(),
-            batch_size: d::batch(),
-            buffer_size: d::buffer(),
-            rnn_hidden: d::hidden(),
-            mixing_embed: d::embed(),
-            hypernet_embed: d::hyper(),
-            fused_gru: true,
         }
     }
+}
 
-    pub fn validate(&self) -> Result<()> {
-        let bad = |field: &str, reason: &str| {
-            Err(ModelError::Config {
-                field: field.into(),
-                reason: reason.into(),
-            })
-        };
+impl LearnerConfig {
+    /// The defaults for `kind`.
+    pub fn new(kind: AlgorithmKind) -> Self {
+        Self {
+            algorithm: AlgorithmConfig::new(kind),
+            model: ModelConfig::default(),
+            batch_size: ReplaySettings::default().batch_size,
+        }
+    }
+}
+
+impl Validate for AlgorithmConfig {
+    fn validate(&self) -> Result<()> {
+        let bad = |field: &str, reason: &str| invalid(&format!("algorithm.{field}"), reason);
         // NaN fails every range test below, so each check is written as "not in the range".
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", "must be in [0, 1]");
@@ -224,24 +263,53 @@ impl LearnerConfig {
         if !(0.0..1.0).contains(&self.rms_alpha) {
             return bad("rms_alpha", "must be in [0, 1) (pymarl: 0.99)");
         }
-        if self.batch_size == 0 || self.buffer_size < self.batch_size {
-            return bad("batch_size", "must be positive and at most buffer_size");
-        }
-        for (field, v) in [
-            ("rnn_hidden", self.rnn_hidden),
-            ("mixing_embed", self.mixing_embed),
-            ("hypernet_embed", self.hypernet_embed),
-        ] {
-            if !(1..=MAX_WIDTH).contains(&v) {
-                return bad(field, &format!("must be in 1..={MAX_WIDTH}"));
-            }
-        }
         if self.target_update_episodes == 0 {
             return bad("target_update_episodes", "must be positive");
         }
         if !(0.0..=1.0).contains(&self.epsilon.start) || !(0.0..=1.0).contains(&self.epsilon.finish)
         {
             return bad("epsilon", "start and finish must be in [0, 1]");
+        }
+        Ok(())
+    }
+}
+
+impl Validate for ModelConfig {
+    fn validate(&self) -> Result<()> {
+        for (field, v) in [
+            ("rnn_hidden", self.rnn_hidden),
+            ("mixing_embed", self.mixing_embed),
+            ("hypernet_embed", self.hypernet_embed),
+        ] {
+            if !(1..=MAX_WIDTH).contains(&v) {
+                return invalid(
+                    &format!("model.{field}"),
+                    &format!("must be in 1..={MAX_WIDTH}"),
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Validate for ReplaySettings {
+    fn validate(&self) -> Result<()> {
+        if self.batch_size == 0 || self.buffer_size < self.batch_size {
+            return invalid(
+                "replay.batch_size",
+                "must be positive and at most replay.buffer_size",
+            );
+        }
+        Ok(())
+    }
+}
+
+impl Validate for LearnerConfig {
+    fn validate(&self) -> Result<()> {
+        self.algorithm.validate()?;
+        self.model.validate()?;
+        if self.batch_size == 0 {
+            return invalid("replay.batch_size", "must be positive");
         }
         Ok(())
     }
@@ -255,7 +323,7 @@ impl LearnerConfig {
     pub fn parameter_count(&self, shape: &iie_framework::episode::EpisodeShape) -> u64 {
         let u = |v: usize| v as u64;
         let (h, a, n) = (
-            self.rnn_hidden as u64,
+            self.model.rnn_hidden as u64,
             u(shape.n_actions),
             u(shape.n_agents),
         );
@@ -263,10 +331,10 @@ impl LearnerConfig {
         let agent = input * h + h + 6 * h * h + 6 * h + h * a + a;
         let (s, e, k) = (
             u(shape.state_dim),
-            self.mixing_embed as u64,
-            self.hypernet_embed as u64,
+            self.model.mixing_embed as u64,
+            self.model.hypernet_embed as u64,
         );
-        let mixer = match self.kind {
+        let mixer = match self.algorithm.kind {
             AlgorithmKind::Vdn => 0,
             // hyper_w1 (2 layers), hyper_b1, hyper_w_final (2 layers), V (2 layers).
             AlgorithmKind::Qmix => {
@@ -296,7 +364,7 @@ impl LearnerConfig {
         let activations = (self.batch_size as u64)
             .saturating_mul(shape.max_len as u64)
             .saturating_mul(shape.n_agents as u64)
-            .saturating_mul(self.rnn_hidden as u64)
+            .saturating_mul(self.model.rnn_hidden as u64)
             .saturating_mul(2 * 12 * 4);
         params.saturating_add(activations)
     }
@@ -309,16 +377,17 @@ mod tests {
     #[test]
     fn non_finite_and_out_of_range_numbers_are_refused_by_field() {
         type Edit = fn(&mut LearnerConfig);
-        let cases: [(&str, Edit); 9] = [
-            ("lr", |c| c.lr = f64::NAN),
-            ("lr", |c| c.lr = f64::INFINITY),
-            ("grad_clip", |c| c.grad_clip = f64::NAN),
-            ("grad_clip", |c| c.grad_clip = -1.0),
-            ("rms_eps", |c| c.rms_eps = -1.0),
-            ("rms_alpha", |c| c.rms_alpha = 5.0),
-            ("gamma", |c| c.gamma = f64::NAN),
-            ("rnn_hidden", |c| c.rnn_hidden = MAX_WIDTH + 1),
-            ("mixing_embed", |c| c.mixing_embed = 0),
+        let cases: [(&str, Edit); 10] = [
+            ("algorithm.lr", |c| c.algorithm.lr = f64::NAN),
+            ("algorithm.lr", |c| c.algorithm.lr = f64::INFINITY),
+            ("algorithm.grad_clip", |c| c.algorithm.grad_clip = f64::NAN),
+            ("algorithm.grad_clip", |c| c.algorithm.grad_clip = -1.0),
+            ("algorithm.rms_eps", |c| c.algorithm.rms_eps = -1.0),
+            ("algorithm.rms_alpha", |c| c.algorithm.rms_alpha = 5.0),
+            ("algorithm.gamma", |c| c.algorithm.gamma = f64::NAN),
+            ("model.rnn_hidden", |c| c.model.rnn_hidden = MAX_WIDTH + 1),
+            ("model.mixing_embed", |c| c.model.mixing_embed = 0),
+            ("replay.batch_size", |c| c.batch_size = 0),
         ];
         for (field, edit) in cases {
             let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
@@ -329,6 +398,21 @@ mod tests {
             }
         }
         assert!(LearnerConfig::new(AlgorithmKind::Qmix).validate().is_ok());
+    }
+
+    #[test]
+    fn a_batch_larger_than_the_buffer_is_refused_naming_both() {
+        let r = ReplaySettings {
+            buffer_size: 10,
+            batch_size: 11,
+            ..Default::default()
+        };
+        let e = r.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("`replay.batch_size`") && e.contains("replay.buffer_size"),
+            "{e}"
+        );
+        assert!(ReplaySettings::default().validate().is_ok());
     }
 
     #[test]
@@ -347,12 +431,26 @@ mod tests {
 
     #[test]
     fn defaults_are_pymarl_qmix() {
-        let c = LearnerConfig::new(AlgorithmKind::Qmix);
+        let c = AlgorithmConfig::new(AlgorithmKind::Qmix);
         assert_eq!((c.lr, c.rms_alpha, c.rms_eps), (5e-4, 0.99, 1e-5));
         assert_eq!((c.gamma, c.grad_clip), (0.99, 10.0));
         assert_eq!(c.target_update_episodes, 200);
         assert!(c.validate().is_ok());
-        let bad = LearnerConfig { gamma: 1.5, ..c };
-        assert!(bad.validate().unwrap_err().to_string().contains("gamma"));
+        let m = ModelConfig::default();
+        assert_eq!(
+            (m.rnn_hidden, m.mixing_embed, m.hypernet_embed),
+            (64, 32, 64)
+        );
+        let r = ReplaySettings::default();
+        assert_eq!(
+            (r.buffer_size, r.batch_size, r.save_replay),
+            (5000, 32, true)
+        );
+        let bad = AlgorithmConfig { gamma: 1.5, ..c };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("algorithm.gamma"));
     }
 }

@@ -17,7 +17,8 @@ pub enum ModelError {
     },
     #[error("{path}: {reason}")]
     Checkpoint { path: String, reason: String },
-    #[error("invalid algorithm setting `{field}`: {reason}")]
+    /// `field` is the dotted recipe path (`algorithm.lr`), see [`crate::validate::Validate`].
+    #[error("invalid setting `{field}`: {reason}")]
     Config { field: String, reason: String },
     /// A loss, gradient norm or parameter stopped being a finite number.
     #[error("update {update}: {what} is not finite, so training stopped (lower lr or grad_clip, or look for NaN/inf rewards or observations)")]

@@ -14,6 +14,7 @@ use crate::mixer::Mixer;
 use crate::optim::Optimizer;
 use crate::policy::QPolicy;
 use crate::targets;
+use crate::validate::Validate;
 
 /// What one update measured.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -68,14 +69,14 @@ impl Learner {
                 let vs = nn::VarStore::new(device);
                 let mut target_vs = nn::VarStore::new(device);
                 let build = |vs: &nn::VarStore| {
-                    let agent = RnnAgent::new(vs.root() / "agent", shape, config.rnn_hidden);
+                    let agent = RnnAgent::new(vs.root() / "agent", shape, config.model.rnn_hidden);
                     let mixer = Mixer::new(
-                        config.kind,
+                        config.algorithm.kind,
                         vs.root() / "mixer",
                         shape.n_agents as i64,
                         shape.state_dim as i64,
-                        config.mixing_embed,
-                        config.hypernet_embed,
+                        config.model.mixing_embed,
+                        config.model.hypernet_embed,
                     );
                     (agent, mixer)
                 };
@@ -85,7 +86,11 @@ impl Learner {
                 Ok((vs, target_vs, agent, mixer, target_agent, target_mixer))
             })?;
         let optim = Optimizer::new(&vs, &config);
-        let policy = QPolicy::new(agent, config.epsilon, seed ^ 0x9E37_79B9_7F4A_7C15);
+        let policy = QPolicy::new(
+            agent,
+            config.algorithm.epsilon,
+            seed ^ 0x9E37_79B9_7F4A_7C15,
+        );
         Ok(Self {
             config,
             shape,
@@ -116,7 +121,7 @@ impl Learner {
         let inputs = self.policy.agent.batch_inputs(batch);
         self.policy
             .agent
-            .forward_seq(&inputs, self.config.fused_gru)
+            .forward_seq(&inputs, self.config.model.fused_gru)
     }
 
     /// Target-network per-agent Qs `[B, T, N, A]` (no grad).
@@ -127,7 +132,10 @@ impl Learner {
     /// As [`target_agent_qs`](Self::target_agent_qs) from inputs built by `batch_inputs` (the
     /// online and target agents take the same inputs).
     fn target_agent_qs_from(&self, inputs: &Tensor) -> Tensor {
-        tch::no_grad(|| self.target_agent.forward_seq(inputs, self.config.fused_gru))
+        tch::no_grad(|| {
+            self.target_agent
+                .forward_seq(inputs, self.config.model.fused_gru)
+        })
     }
 
     /// Online mixer on arbitrary chosen-action Qs `[B, T, N]` and states `[B, T, S]` -> `[B, T]`.
@@ -155,7 +163,8 @@ impl Learner {
 
     /// Copies online weights into the targets if `target_update_episodes` have passed.
     pub fn maybe_update_targets(&mut self, episode: u64) -> Result<bool> {
-        if episode - self.counters.last_target_update_episode >= self.config.target_update_episodes
+        if episode - self.counters.last_target_update_episode
+            >= self.config.algorithm.target_update_episodes
         {
             self.target_vs.copy(&self.vs)?;
             self.counters.last_target_update_episode = episode;
@@ -182,7 +191,7 @@ impl Learner {
                 &[b as i64, t as i64, self.shape.n_agents as i64, na],
             );
             let unavailable = avail.eq(0.0);
-            let best = if self.config.double_q {
+            let best = if self.config.algorithm.double_q {
                 let masked = online_qs.detach().masked_fill(&unavailable, -1e9);
                 let argmax = masked.argmax(3, true);
                 target_qs.gather(3, &argmax, false).squeeze_dim(3)
@@ -192,8 +201,8 @@ impl Learner {
             self.target_mixer.forward(&best, states)
         });
         let q: Vec<f32> = to_vec(&target_tot);
-        let gamma = self.config.gamma as f32;
-        let y = match self.config.targets {
+        let gamma = self.config.algorithm.gamma as f32;
+        let y = match self.config.algorithm.targets {
             TargetKind::OneStep => {
                 targets::one_step(&batch.rewards, &batch.terminated, &q, b, t, gamma)
             }
@@ -205,7 +214,7 @@ impl Learner {
                 b,
                 t,
                 gamma,
-                self.config.td_lambda as f32,
+                self.config.algorithm.td_lambda as f32,
             ),
         };
         let mask: Vec<f32> = (0..b)
@@ -246,7 +255,7 @@ impl Learner {
         let states = self.batch_states(batch);
         let agent = &self.policy.agent;
         let inputs = agent.batch_inputs(batch);
-        let (qs, tape) = if self.config.fused_gru {
+        let (qs, tape) = if self.config.model.fused_gru {
             let (qs, tape) = agent.forward_train(&inputs);
             (qs, Some(tape))
         } else {
@@ -278,7 +287,7 @@ impl Learner {
         if let Some(tape) = tape {
             tape.backward();
         }
-        let grad_norm = self.optim.clip_grad_norm(self.config.grad_clip);
+        let grad_norm = self.optim.clip_grad_norm(self.config.algorithm.grad_clip);
         if !grad_norm.is_finite() {
             return Err(non_finite(&format!("the gradient norm ({grad_norm})")));
         }
@@ -352,13 +361,14 @@ pub fn check_fits(config: &LearnerConfig, shape: &EpisodeShape) -> Result<()> {
     let have = machine_memory().unwrap_or(u64::MAX);
     if need > have {
         return Err(ModelError::Config {
-            field: "rnn_hidden".into(),
+            field: "model.rnn_hidden".into(),
             reason: format!(
-                "rnn_hidden {}, mixing_embed {}, hypernet_embed {} and batch_size {} need about \
-                 {:.1} GiB for this env, more than this machine's {:.1} GiB",
-                config.rnn_hidden,
-                config.mixing_embed,
-                config.hypernet_embed,
+                "model.rnn_hidden {}, model.mixing_embed {}, model.hypernet_embed {} and \
+                 replay.batch_size {} need about {:.1} GiB for this env, more than this \
+                 machine's {:.1} GiB",
+                config.model.rnn_hidden,
+                config.model.mixing_embed,
+                config.model.hypernet_embed,
                 config.batch_size,
                 need as f64 / GIB,
                 have as f64 / GIB
@@ -399,9 +409,9 @@ mod tests {
 
     fn learner(kind: AlgorithmKind) -> Learner {
         let mut c = LearnerConfig::new(kind);
-        c.rnn_hidden = 8;
-        c.mixing_embed = 4;
-        c.hypernet_embed = 8;
+        c.model.rnn_hidden = 8;
+        c.model.mixing_embed = 4;
+        c.model.hypernet_embed = 8;
         Learner::new(c, shape(), Device::Cpu, 7).unwrap()
     }
 
@@ -492,10 +502,10 @@ mod tests {
     #[test]
     fn a_huge_learning_rate_is_caught_at_the_first_non_finite_value() {
         let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
-        c.rnn_hidden = 8;
-        c.mixing_embed = 4;
-        c.hypernet_embed = 8;
-        c.lr = 1e30;
+        c.model.rnn_hidden = 8;
+        c.model.mixing_embed = 4;
+        c.model.hypernet_embed = 8;
+        c.algorithm.lr = 1e30;
         let mut l = Learner::new(c, shape(), Device::Cpu, 7).unwrap();
         let batch = EpisodeBatch::from_episodes(&[&episode(4, 1.0), &episode(3, 2.0)]);
         let failed = (0..50).map(|_| l.train(&batch)).find_map(|r| r.err());
@@ -508,13 +518,16 @@ mod tests {
     #[test]
     fn sizes_that_cannot_fit_in_memory_are_refused_before_allocating() {
         let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
-        c.rnn_hidden = crate::config::MAX_WIDTH;
-        c.hypernet_embed = crate::config::MAX_WIDTH;
-        c.mixing_embed = crate::config::MAX_WIDTH;
+        c.model.rnn_hidden = crate::config::MAX_WIDTH;
+        c.model.hypernet_embed = crate::config::MAX_WIDTH;
+        c.model.mixing_embed = crate::config::MAX_WIDTH;
         let err = Learner::new(c, shape(), Device::Cpu, 7)
             .unwrap_err()
             .to_string();
-        assert!(err.contains("rnn_hidden") && err.contains("GiB"), "{err}");
+        assert!(
+            err.contains("model.rnn_hidden") && err.contains("GiB"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -542,9 +555,9 @@ mod tests {
         // The only consistent Q_tot at slot t is sum_{k<5-t} gamma^k; an overestimating learner
         // (wrong bootstrap, masking, or optimizer) drifts above it.
         let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
-        c.rnn_hidden = 16;
-        c.mixing_embed = 8;
-        c.hypernet_embed = 16;
+        c.model.rnn_hidden = 16;
+        c.model.mixing_embed = 8;
+        c.model.hypernet_embed = 16;
         let mut l = Learner::new(c, shape(), Device::Cpu, 3).unwrap();
         let eps: Vec<_> = (0..8)
             .map(|i| {

@@ -14,8 +14,10 @@ pub mod optim;
 pub mod policy;
 pub mod seeding;
 pub mod targets;
+pub mod validate;
 
 pub use error::{ModelError, Result};
+pub use validate::Validate;
 
 /// Pins libtorch to one intra-op thread: on two cores the default makes small ops 5-10x slower.
 pub fn init_torch_threads() {
@@ -26,10 +28,12 @@ pub fn init_torch_threads() {
 pub mod prelude {
     pub use crate::agent::RnnAgent;
     pub use crate::config::{
-        AlgorithmKind, DeviceSetting, EpsilonSchedule, LearnerConfig, OptimizerKind, TargetKind,
+        AlgorithmConfig, AlgorithmKind, DeviceSetting, EpsilonSchedule, LearnerConfig, ModelConfig,
+        OptimizerKind, ReplaySettings, TargetKind,
     };
     pub use crate::error::{ModelError, Result};
     pub use crate::learner::{Learner, LearnerCounters, TrainStats};
     pub use crate::mixer::{Mixer, QmixMixer};
     pub use crate::policy::QPolicy;
+    pub use crate::validate::Validate;
 }

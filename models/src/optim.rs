@@ -31,10 +31,10 @@ impl Optimizer {
             })
             .collect();
         Self {
-            kind: config.optimizer,
-            lr: config.lr,
-            alpha: config.rms_alpha,
-            eps: config.rms_eps,
+            kind: config.algorithm.optimizer,
+            lr: config.algorithm.lr,
+            alpha: config.algorithm.rms_alpha,
+            eps: config.algorithm.rms_eps,
             params,
             step: 0,
         }

@@ -13,7 +13,7 @@ use iie::train::TrainOptions;
 pub fn predator_prey_recipe(algorithm: &str, run: &str) -> String {
     format!(
         "[env]\nkind = \"predator_prey\"\ngrid = 5\npredators = 3\nprey = 1\nepisode_limit = 25\n\n\
-         [algorithm]\nkind = \"qmix\"\nbatch_size = 4\nbuffer_size = 100\n{algorithm}\n\n[run]\n{run}\n"
+         [algorithm]\nkind = \"qmix\"\n{algorithm}\n\n[replay]\nbatch_size = 4\nbuffer_size = 100\n\n[run]\n{run}\n"
     )
 }
 

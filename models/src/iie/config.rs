@@ -1,6 +1,144 @@
-//! Hyperparameters of the IIE networks, defaults from the paper's appendix tables.
+//! `[iie]` of a recipe: when to imagine, the store, and the hyperparameters of the IIE
+//! networks, with defaults from the paper's appendix tables. The facade embeds it as is.
 
 use serde::{Deserialize, Serialize};
+
+use iie_framework::iie::{
+    AlphaSchedule, ExploreClock, InfluenceNorm, InitializeConfig, InitializeSource, PromptAblation,
+    SegmentConfig,
+};
+
+use crate::error::Result;
+use crate::iie::imaginer::TrainSchedule;
+use crate::validate::{invalid, Validate};
+
+/// Which prompt parts imagination uses (the paper's ablations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PromptVariant {
+    /// Timestep-to-go, return-to-go, influence and the nearest demonstration.
+    #[default]
+    Full,
+    RtgOnly,
+    IvOnly,
+    /// IIE-wo-T: no demonstration.
+    WoT,
+    WoIv,
+    WoRtg,
+}
+
+impl PromptVariant {
+    pub fn ablation(self) -> PromptAblation {
+        let full = PromptAblation::default();
+        match self {
+            Self::Full => full,
+            Self::RtgOnly => PromptAblation {
+                influence: false,
+                demonstration: false,
+                ..full
+            },
+            Self::IvOnly => PromptAblation {
+                return_to_go: false,
+                demonstration: false,
+                ..full
+            },
+            Self::WoT => PromptAblation {
+                demonstration: false,
+                ..full
+            },
+            Self::WoIv => PromptAblation {
+                influence: false,
+                ..full
+            },
+            Self::WoRtg => PromptAblation {
+                return_to_go: false,
+                ..full
+            },
+        }
+    }
+}
+
+/// `[iie]`: present in a recipe, the run trains QMIX with imagine, initialize and explore.
+/// Defaults follow the paper where it gives a value (Algorithm 2's schedule: both networks
+/// train after every s0 episode, 5 epochs; K segments per s0 episode).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IieConfig {
+    /// alpha = P(start from s0): 1 while pretraining, then annealed (paper: 50k / 50k, 1 -> 0.5).
+    pub alpha: AlphaSchedule,
+    /// K segments per `segment_batch` s0 episodes and the selection floor lambda.
+    pub segments: SegmentConfig,
+    /// s0 episodes pooled before segment selection (1: Algorithm 2's K per s0 episode).
+    pub segment_batch: usize,
+    /// Demonstration store capacity (segments).
+    pub store_capacity: usize,
+    /// Half-life, in stored segments, of the recency weighting of training draws (0: uniform).
+    pub store_half_life: f64,
+    pub imagination: ImaginationConfig,
+    pub prompt: PromptGeneratorConfig,
+    /// `imagined` (IIE) or `restore` (the control: start at a real stored segment's end).
+    pub initialize: InitializeSource,
+    /// `restart` (the paper: the real part gets the whole episode limit) or `continue`.
+    pub explore_clock: ExploreClock,
+    /// Largest accepted per-feature RMS of the decode projection; beyond it, start at s0.
+    pub max_projection_rms: f32,
+    /// Imagined steps enter the TD loss (the paper's stitched training data); false keeps
+    /// them only to warm the GRU.
+    pub imagined_in_loss: bool,
+    pub prompt_variant: PromptVariant,
+    pub influence_norm: InfluenceNorm,
+    /// Passes of both networks over each round's training set (the appendix's 5 epochs).
+    pub epochs: usize,
+    /// Stored segments drawn to join the segments just cut in each round's training set.
+    pub replay_segments: usize,
+    /// Segments per optimizer step (minibatches are grouped by length).
+    pub train_batch_size: usize,
+    /// Train the imagination model on a second thread (same results as inline).
+    pub background_training: bool,
+    /// With `explore_clock = "continue"` only: share of the episode limit kept for exploring
+    /// after `reset_to` (prompts ask for at most `E_max - ceil(f * E_max)` imagined steps,
+    /// and at most the longest stored segment).
+    pub min_explore_fraction: f64,
+    /// Clamp imagined rewards to the range of rewards in the stored segments.
+    pub clamp_imagined_rewards: bool,
+}
+
+impl Default for IieConfig {
+    fn default() -> Self {
+        Self {
+            alpha: AlphaSchedule::default(),
+            segments: SegmentConfig::default(),
+            segment_batch: 1,
+            store_capacity: 5000,
+            store_half_life: 1000.0,
+            imagination: ImaginationConfig::default(),
+            prompt: PromptGeneratorConfig::default(),
+            initialize: InitializeSource::Imagined,
+            explore_clock: ExploreClock::Restart,
+            max_projection_rms: InitializeConfig::default().max_projection_rms,
+            imagined_in_loss: true,
+            prompt_variant: PromptVariant::Full,
+            influence_norm: InfluenceNorm::StoreQuantile,
+            epochs: 5,
+            replay_segments: 8,
+            train_batch_size: 16,
+            background_training: true,
+            min_explore_fraction: 0.5,
+            clamp_imagined_rewards: true,
+        }
+    }
+}
+
+impl IieConfig {
+    /// The networks' training schedule.
+    pub fn schedule(&self) -> TrainSchedule {
+        TrainSchedule {
+            epochs: self.epochs,
+            replay_segments: self.replay_segments,
+            batch_size: self.train_batch_size,
+        }
+    }
+}
 
 /// How imagined actions are chosen from the action head.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -57,75 +195,6 @@ impl Default for ImaginationConfig {
     }
 }
 
-impl ImaginationConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.layers == 0 || self.heads == 0 || self.embed == 0 {
-            return Err("layers, heads and embed must be positive".into());
-        }
-        if !self.embed.is_multiple_of(self.heads) {
-            return Err(format!(
-                "embed ({}) must be divisible by heads ({})",
-                self.embed, self.heads
-            ));
-        }
-        for (name, p) in [
-            ("dropout", self.dropout),
-            ("attention_dropout", self.attention_dropout),
-        ] {
-            if !(0.0..1.0).contains(&p) {
-                return Err(format!("{name} {p} must be in [0, 1)"));
-            }
-        }
-        // Wider or deeper than this cannot train on one machine; refusing here avoids an
-        // allocation failure (an abort) deep in libtorch.
-        for (name, v, max) in [
-            ("layers", self.layers, 64),
-            ("embed", self.embed, 8192),
-            ("obs_hidden", self.obs_hidden, 65_536),
-        ] {
-            if v > max {
-                return Err(format!("{name} {v} must be at most {max}"));
-            }
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(format!("lr {} must be a finite number > 0", self.lr));
-        }
-        for (name, b) in [("beta1", self.beta1), ("beta2", self.beta2)] {
-            if !(0.0..1.0).contains(&b) {
-                return Err(format!("{name} {b} must be in [0, 1)"));
-            }
-        }
-        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
-            return Err(format!(
-                "weight_decay {} must be finite and >= 0",
-                self.weight_decay
-            ));
-        }
-        if !(self.grad_clip.is_finite() && self.grad_clip > 0.0) {
-            return Err(format!(
-                "grad_clip {} must be a finite number > 0",
-                self.grad_clip
-            ));
-        }
-        Ok(())
-    }
-}
-
-impl PromptGeneratorConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        if let Some(h) = self.hidden.iter().find(|&&h| !(1..=65_536).contains(&h)) {
-            return Err(format!("hidden size {h} must be in 1..=65536"));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(format!("lr {} must be a finite number > 0", self.lr));
-        }
-        if !(self.kappa.is_finite() && self.kappa >= 0.0) {
-            return Err(format!("kappa {} must be finite and >= 0", self.kappa));
-        }
-        Ok(())
-    }
-}
-
 /// The prompt generator: an MLP on s0 with hidden sizes {64, 32} and categorical heads. The
 /// paper gives no optimiser; Adam with lr 1e-3 is this implementation's choice.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -144,5 +213,188 @@ impl Default for PromptGeneratorConfig {
             lr: 1e-3,
             kappa: iie_framework::iie::KAPPA,
         }
+    }
+}
+
+impl Validate for ImaginationConfig {
+    fn validate(&self) -> Result<()> {
+        let bad =
+            |field: &str, reason: String| invalid(&format!("iie.imagination.{field}"), &reason);
+        for (name, v) in [
+            ("layers", self.layers),
+            ("heads", self.heads),
+            ("embed", self.embed),
+        ] {
+            if v == 0 {
+                return bad(name, "layers, heads and embed must be positive".into());
+            }
+        }
+        if !self.embed.is_multiple_of(self.heads) {
+            return bad(
+                "embed",
+                format!(
+                    "embed ({}) must be divisible by heads ({})",
+                    self.embed, self.heads
+                ),
+            );
+        }
+        for (name, p) in [
+            ("dropout", self.dropout),
+            ("attention_dropout", self.attention_dropout),
+        ] {
+            if !(0.0..1.0).contains(&p) {
+                return bad(name, format!("{p} must be in [0, 1)"));
+            }
+        }
+        // Wider or deeper than this cannot train on one machine; refusing here avoids an
+        // allocation failure (an abort) deep in libtorch.
+        for (name, v, max) in [
+            ("layers", self.layers, 64),
+            ("embed", self.embed, 8192),
+            ("obs_hidden", self.obs_hidden, 65_536),
+        ] {
+            if v > max {
+                return bad(name, format!("{v} must be at most {max}"));
+            }
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", format!("{} must be a finite number > 0", self.lr));
+        }
+        for (name, b) in [("beta1", self.beta1), ("beta2", self.beta2)] {
+            if !(0.0..1.0).contains(&b) {
+                return bad(name, format!("{b} must be in [0, 1)"));
+            }
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return bad(
+                "weight_decay",
+                format!("{} must be finite and >= 0", self.weight_decay),
+            );
+        }
+        if !(self.grad_clip.is_finite() && self.grad_clip > 0.0) {
+            return bad(
+                "grad_clip",
+                format!("{} must be a finite number > 0", self.grad_clip),
+            );
+        }
+        Ok(())
+    }
+}
+
+impl Validate for PromptGeneratorConfig {
+    fn validate(&self) -> Result<()> {
+        let bad = |field: &str, reason: String| invalid(&format!("iie.prompt.{field}"), &reason);
+        if let Some(h) = self.hidden.iter().find(|&&h| !(1..=65_536).contains(&h)) {
+            return bad("hidden", format!("hidden size {h} must be in 1..=65536"));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", format!("{} must be a finite number > 0", self.lr));
+        }
+        if !(self.kappa.is_finite() && self.kappa >= 0.0) {
+            return bad("kappa", format!("{} must be finite and >= 0", self.kappa));
+        }
+        Ok(())
+    }
+}
+
+impl Validate for IieConfig {
+    fn validate(&self) -> Result<()> {
+        let bad = |field: &str, reason: String| invalid(&format!("iie.{field}"), &reason);
+        self.imagination.validate()?;
+        self.prompt.validate()?;
+        let a = &self.alpha;
+        for (name, p) in [("alpha.start", a.start), ("alpha.end", a.end)] {
+            if !(0.0..=1.0).contains(&p) {
+                return bad(name, format!("{p} must be in [0, 1]"));
+            }
+        }
+        if self.segments.k == 0 {
+            return bad("segments.k", "must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&self.segments.lambda) {
+            return bad("segments.lambda", "must be in [0, 1]".into());
+        }
+        for (name, v) in [
+            ("segment_batch", self.segment_batch),
+            ("store_capacity", self.store_capacity),
+            ("epochs", self.epochs),
+            ("train_batch_size", self.train_batch_size),
+        ] {
+            if v == 0 {
+                return bad(name, "must be at least 1".into());
+            }
+        }
+        let h = self.store_half_life;
+        if !(h.is_finite() && h >= 0.0) {
+            return bad(
+                "store_half_life",
+                format!("{h} must be finite and >= 0 (0: uniform draws)"),
+            );
+        }
+        let f = self.min_explore_fraction;
+        if !(0.0..1.0).contains(&f) {
+            return bad(
+                "min_explore_fraction",
+                format!("{f} must be in [0, 1): the share of the episode limit left to explore"),
+            );
+        }
+        let m = self.max_projection_rms;
+        if !(m.is_finite() && m >= 0.0) {
+            return bad("max_projection_rms", format!("{m} must be finite and >= 0"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::ModelError;
+
+    fn field(c: &impl Validate) -> String {
+        match c.validate() {
+            Err(ModelError::Config { field, .. }) => field,
+            other => panic!("expected a config error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn variants_map_to_the_paper_ablations() {
+        let a = PromptVariant::RtgOnly.ablation();
+        assert!(a.return_to_go && !a.influence && !a.demonstration);
+        let a = PromptVariant::IvOnly.ablation();
+        assert!(!a.return_to_go && a.influence && !a.demonstration);
+        assert!(!PromptVariant::WoT.ablation().demonstration);
+        assert!(!PromptVariant::WoIv.ablation().influence);
+        assert!(!PromptVariant::WoRtg.ablation().return_to_go);
+        assert_eq!(PromptVariant::Full.ablation(), PromptAblation::default());
+    }
+
+    #[test]
+    fn validation_names_the_bad_field_by_its_recipe_path() {
+        let mut c = IieConfig::default();
+        assert!(c.validate().is_ok());
+        c.segments.k = 0;
+        assert_eq!(field(&c), "iie.segments.k");
+        let mut c = IieConfig::default();
+        c.alpha.end = 1.5;
+        assert_eq!(field(&c), "iie.alpha.end");
+        let mut c = IieConfig::default();
+        c.imagination.heads = 3;
+        assert_eq!(field(&c), "iie.imagination.embed");
+        assert!(c.validate().unwrap_err().to_string().contains("divisible"));
+        let mut c = IieConfig::default();
+        c.imagination.layers = 65;
+        assert_eq!(field(&c), "iie.imagination.layers");
+        let mut c = IieConfig::default();
+        c.prompt.lr = f64::NAN;
+        assert_eq!(field(&c), "iie.prompt.lr");
+        let mut c = IieConfig::default();
+        c.min_explore_fraction = 1.0;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("iie.min_explore_fraction") && e.contains("[0, 1)"),
+            "{e}"
+        );
     }
 }

@@ -26,6 +26,7 @@ use crate::iie::config::ImaginationConfig;
 use crate::iie::gpt::Gpt;
 use crate::iie::layers::{Embed, Linear, NO_DECAY};
 use crate::iie::tokens::SegmentBatch;
+use crate::validate::Validate;
 
 /// The loss terms of one batch (means over real steps).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -82,7 +83,7 @@ impl ImaginationModel {
         config: ImaginationConfig,
         device: Device,
     ) -> Result<Self, String> {
-        config.validate()?;
+        config.validate().map_err(|e| e.to_string())?;
         let vs = nn::VarStore::new(device);
         let root = vs.root();
         let d = config.embed;

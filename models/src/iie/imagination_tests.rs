@@ -78,7 +78,11 @@ fn config_rejects_heads_that_do_not_divide_embed() {
         heads: 5,
         ..Default::default()
     };
-    assert!(bad.validate().unwrap_err().contains("divisible"));
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("divisible"));
     let paper = ImaginationConfig::default();
     assert_eq!((paper.layers, paper.heads, paper.embed), (6, 8, 64));
     assert_eq!(

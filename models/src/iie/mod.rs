@@ -20,7 +20,9 @@ pub mod rollout;
 pub mod tokens;
 pub mod trainer;
 
-pub use config::{ActionChoice, ImaginationConfig, PromptGeneratorConfig};
+pub use config::{
+    ActionChoice, IieConfig, ImaginationConfig, PromptGeneratorConfig, PromptVariant,
+};
 pub use imagination::{ImaginationLosses, ImaginationModel};
 pub use imaginer::{ImagineStats, Imaginer, TrainSchedule};
 pub use influence::{influence, JointQ};
