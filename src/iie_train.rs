@@ -20,11 +20,10 @@ use iie_framework::iie::{
 };
 use iie_framework::spec::StateLayout;
 use iie_models::iie::{
-    segments_from_episodes, ImaginationModel, ImagineStats, Imaginer, PromptGenerator, TrainReport,
+    segments_from_episodes, IieConfig, ImaginationModel, ImagineStats, Imaginer, PromptGenerator,
+    TrainReport,
 };
 use iie_models::learner::Learner;
-
-pub use iie_models::iie::config::{IieConfig, PromptVariant};
 
 use crate::error::IieError;
 use crate::iie_init_stats::InitStats;

@@ -248,10 +248,11 @@ fn a_changed_buffer_size_is_refused_on_resume() {
 
 /// The resolved recipe of `text` written in the layout from before `[model]` and `[replay]`.
 fn old_layout(text: &str) -> String {
-    let mut t: toml::Table = toml::from_str(text).unwrap();
+    let mut t: toml::Table = toml::from_str(text).expect("resolved recipe is TOML");
     let mut moved = |from: &str, key: &str, to: &str| {
-        let v = t[from].as_table_mut().unwrap().remove(key).unwrap();
-        t[to].as_table_mut().unwrap().insert(key.into(), v);
+        let v = t[from].as_table_mut().and_then(|f| f.remove(key));
+        let dest = t[to].as_table_mut().expect("resolved tables are tables");
+        dest.insert(key.into(), v.expect("the resolved recipe sets every key"));
     };
     for key in ["rnn_hidden", "mixing_embed", "hypernet_embed", "fused_gru"] {
         moved("model", key, "algorithm");
@@ -261,7 +262,7 @@ fn old_layout(text: &str) -> String {
     moved("replay", "save_replay", "run");
     t.remove("model");
     t.remove("replay");
-    toml::to_string(&t).unwrap()
+    toml::to_string(&t).expect("a table serializes")
 }
 
 #[test]

@@ -389,8 +389,10 @@ mod tests {
         let mut c = IieConfig::default();
         c.prompt.lr = f64::NAN;
         assert_eq!(field(&c), "iie.prompt.lr");
-        let mut c = IieConfig::default();
-        c.min_explore_fraction = 1.0;
+        let c = IieConfig {
+            min_explore_fraction: 1.0,
+            ..Default::default()
+        };
         let e = c.validate().unwrap_err().to_string();
         assert!(
             e.contains("iie.min_explore_fraction") && e.contains("[0, 1)"),
