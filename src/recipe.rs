@@ -199,11 +199,14 @@ impl Recipe {
                     message,
                 })?;
             }
+            // An override may set a whole old-layout table (`algorithm={ batch_size = 8 }`).
+            let after = format!("{file} (after --set {})", overrides.join(", "));
+            layout::check_table(&after, "", &table)?;
             recipe = toml::Value::Table(table)
                 .try_into()
                 .map_err(|e: toml::de::Error| {
                     let mut err = locate(file, "", &e);
-                    err.file = format!("{file} (after --set {})", overrides.join(", "));
+                    err.file = after;
                     // Name the override's full dotted key when the error is about it.
                     let key = overrides
                         .iter()

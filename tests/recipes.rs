@@ -21,6 +21,9 @@ fn every_recipe_parses_and_its_kinds_resolve() {
                 let (again, _) =
                     Recipe::parse("resolved", &resolved, &[]).expect("resolved recipe parses");
                 assert_eq!(again.algorithm, recipe.algorithm);
+                assert_eq!(again.model, recipe.model);
+                assert_eq!(again.replay, recipe.replay);
+                assert_eq!(again.iie, recipe.iie);
                 assert_eq!(again.run, recipe.run);
             }
             Err(e) => failures.push(e.to_string()),

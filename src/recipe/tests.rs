@@ -135,6 +135,10 @@ fn an_old_layout_override_is_refused_with_its_new_table() {
     assert_eq!(e.field, "algorithm.batch_size");
     assert!(e.message.starts_with("moved to [replay]"), "{e}");
     assert!(e.message.contains("replay.batch_size"), "{e}");
+    let whole = "algorithm={ kind = \"qmix\", buffer_size = 8 }".to_string();
+    let e = Recipe::parse("r.toml", GOOD, &[whole]).unwrap_err();
+    assert_eq!(e.field, "algorithm.buffer_size", "{e}");
+    assert!(e.file.contains("after --set"), "{e}");
     assert_eq!(layout::moved_to("algorithm.fused_gru"), Some("model"));
     assert_eq!(layout::moved_to("algorithm.lr"), None);
 }

@@ -284,6 +284,9 @@ impl Validate for ImaginationConfig {
 impl Validate for PromptGeneratorConfig {
     fn validate(&self) -> Result<()> {
         let bad = |field: &str, reason: String| invalid(&format!("iie.prompt.{field}"), &reason);
+        if self.hidden.is_empty() {
+            return bad("hidden", "must list at least one hidden size".into());
+        }
         if let Some(h) = self.hidden.iter().find(|&&h| !(1..=65_536).contains(&h)) {
             return bad("hidden", format!("hidden size {h} must be in 1..=65536"));
         }
@@ -389,6 +392,9 @@ mod tests {
         let mut c = IieConfig::default();
         c.prompt.lr = f64::NAN;
         assert_eq!(field(&c), "iie.prompt.lr");
+        let mut c = IieConfig::default();
+        c.prompt.hidden.clear();
+        assert_eq!(field(&c), "iie.prompt.hidden");
         let c = IieConfig {
             min_explore_fraction: 1.0,
             ..Default::default()
