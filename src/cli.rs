@@ -73,8 +73,13 @@ enum Command {
     },
     /// Run a sweep file (recipes x seeds x --set grid): here, `--jobs` at a time, resuming
     /// unfinished runs and skipping finished ones; or as a Slurm array job (`--backend slurm`).
+    /// `iie sweep status FILE` shows where each entry stands.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Sweep {
-        file: PathBuf,
+        #[command(subcommand)]
+        action: Option<SweepAction>,
+        #[arg(required = true)]
+        file: Option<PathBuf>,
         /// `local` or `slurm`.
         #[arg(long, default_value = "local")]
         backend: String,
@@ -119,6 +124,13 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
+}
+
+#[derive(Subcommand, Debug)]
+enum SweepAction {
+    /// One line per entry: pending / running / done / failed / interrupted, t_env of t_max,
+    /// last test win rate (from the run dirs, and squeue / sacct for a submitted Slurm sweep).
+    Status { file: PathBuf },
 }
 
 fn run(cli: Cli) -> crate::Result<ExitCode> {
@@ -187,6 +199,14 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
             println!("written to {}", out.display());
         }
         Command::Sweep {
+            action: Some(SweepAction::Status { file }),
+            ..
+        } => {
+            let sweep = crate::sweep::SweepFile::load(&file)?;
+            print!("{}", crate::sweep::status::report(&sweep)?);
+        }
+        Command::Sweep {
+            action: None,
             file,
             backend,
             jobs,
@@ -196,6 +216,7 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
             gpus,
             dry_run,
         } => {
+            let file = file.ok_or_else(|| IieError::Run("iie sweep: give a sweep file".into()))?;
             let sweep = crate::sweep::SweepFile::load(&file)?;
             if let Some(n) = task {
                 return sweep_task(&sweep, n);
@@ -219,31 +240,14 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
                         time.as_deref(),
                         gpus,
                     );
-                    let path = sweep.out.join("sweep.sbatch");
-                    let logs = sweep.out.join("slurm");
-                    std::fs::create_dir_all(&logs)
-                        .and_then(|()| std::fs::write(&path, script))
-                        .map_err(|source| IieError::Io {
-                            path: path.display().to_string(),
-                            source,
-                        })?;
+                    let (path, job) =
+                        crate::sweep::slurm::write_and_submit(&sweep, &script, dry_run)?;
                     println!("{}", path.display());
-                    if !dry_run {
-                        let status = std::process::Command::new("sbatch")
-                            .arg(&path)
-                            .status()
-                            .map_err(|e| {
-                                IieError::Run(format!(
-                                    "sbatch: {e} (is Slurm installed? --dry-run only writes \
-                                     the script)"
-                                ))
-                            })?;
-                        if !status.success() {
-                            return Err(IieError::Run(format!(
-                                "sbatch {}: {status}",
-                                path.display()
-                            )));
-                        }
+                    if let Some(id) = job {
+                        println!(
+                            "submitted array job {id}; `iie sweep status {}` shows its entries",
+                            file.display()
+                        );
                     }
                 }
                 other => {
@@ -308,7 +312,8 @@ fn interruptible(quiet: bool) -> crate::Result<TrainOptions> {
     })
 }
 
-/// One sweep entry in this process (a Slurm task): start, resume or skip it.
+/// One sweep entry in this process (a Slurm task): start, resume or skip it, and record how it
+/// ended for `iie sweep status`.
 fn sweep_task(sweep: &crate::sweep::SweepFile, n: usize) -> crate::Result<ExitCode> {
     let entries = sweep.entries();
     let entry = entries.get(n).ok_or_else(|| {
@@ -317,13 +322,29 @@ fn sweep_task(sweep: &crate::sweep::SweepFile, n: usize) -> crate::Result<ExitCo
             entries.len()
         ))
     })?;
+    let result = run_entry(entry);
+    let code = match &result {
+        Ok(_) => "0".to_string(),
+        Err(IieError::Interrupted { .. }) => crate::signals::INTERRUPTED_EXIT.to_string(),
+        Err(_) => "1".to_string(),
+    };
+    if let Err(e) = crate::sweep::record_exit(entry, &code) {
+        eprintln!("warning: {}", render(&e));
+    }
+    result
+}
+
+fn run_entry(entry: &crate::sweep::Entry) -> crate::Result<ExitCode> {
     let options = interruptible(true)?;
     let trainer = match crate::sweep::plan(entry)? {
         crate::sweep::Plan::Finished(dir) => {
             println!("{}: finished before ({})", entry.id, dir.display());
             return Ok(ExitCode::SUCCESS);
         }
-        crate::sweep::Plan::Resume(dir) => Trainer::resume(&dir)?,
+        crate::sweep::Plan::Resume(dir) => {
+            println!("{}: resuming {}", entry.id, dir.display());
+            Trainer::resume(&dir)?
+        }
         crate::sweep::Plan::Start => {
             let (recipe, resolved) = Recipe::load(&entry.recipe, &entry.overrides)?;
             Trainer::create(recipe, &resolved)?

@@ -11,6 +11,9 @@
 //! [grid]                       # optional: every combination is one more entry
 //! "algorithm.lr" = [0.0005, 0.001]
 //! ```
+//!
+//! [`slurm`] writes and submits the array job and asks Slurm about it; [`status`] is
+//! `iie sweep status`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -19,6 +22,15 @@ use std::process::{Child, Command, Stdio};
 use serde::Deserialize;
 
 use crate::error::{IieError, Result};
+
+pub mod slurm;
+pub mod status;
+
+pub use slurm::slurm_script;
+
+/// Where the last `iie` process that ran an entry left its exit status (`0`, `75`, `signal 9`),
+/// for `iie sweep status`: a run dir alone cannot tell "failed" from "stopped".
+pub const EXIT_FILE: &str = "last_exit";
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -122,30 +134,61 @@ pub enum Plan {
     Finished(PathBuf),
 }
 
-/// The entry's existing run dir (`<home>/run/<timestamp>/`) with a checkpoint, if any.
-pub fn plan(entry: &Entry) -> Result<Plan> {
-    let parent = entry.home.join("run");
-    let Ok(dirs) = std::fs::read_dir(&parent) else {
-        return Ok(Plan::Start);
-    };
+/// The entry's newest run dir (`<home>/run/<timestamp>/`), with or without a checkpoint.
+pub fn run_dir(entry: &Entry) -> Option<PathBuf> {
+    newest_run(entry, |_| true)
+}
+
+fn newest_run(entry: &Entry, keep: impl Fn(&Path) -> bool) -> Option<PathBuf> {
+    let dirs = std::fs::read_dir(entry.home.join("run")).ok()?;
     let mut runs: Vec<PathBuf> = dirs
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.join("checkpoints/latest").exists())
+        .filter(|p| p.is_dir() && keep(p))
         .collect();
     runs.sort();
-    let Some(dir) = runs.pop() else {
-        return Ok(Plan::Start);
-    };
-    let finished = crate::checkpoint::latest(&dir)?
+    runs.pop()
+}
+
+/// Whether the run in `dir` reached its `t_max` and ran its final test there.
+pub fn finished(dir: &Path) -> Result<bool> {
+    Ok(crate::checkpoint::latest(dir)?
         .map(|c| crate::checkpoint::read_state(&c))
         .transpose()?
         .zip(crate::recipe::Recipe::load(&dir.join("recipe.toml"), &[]).ok())
-        .is_some_and(|(s, (r, _))| s.t_env >= r.run.t_max && s.last_test_t == Some(s.t_env));
-    Ok(if finished {
+        .is_some_and(|(s, (r, _))| s.t_env >= r.run.t_max && s.last_test_t == Some(s.t_env)))
+}
+
+/// The entry's existing run dir (`<home>/run/<timestamp>/`) with a checkpoint, if any.
+pub fn plan(entry: &Entry) -> Result<Plan> {
+    let Some(dir) = newest_run(entry, |p| p.join("checkpoints/latest").exists()) else {
+        return Ok(Plan::Start);
+    };
+    Ok(if finished(&dir)? {
         Plan::Finished(dir)
     } else {
         Plan::Resume(dir)
     })
+}
+
+/// Records how the process that ran `entry` ended (see [`EXIT_FILE`]).
+pub fn record_exit(entry: &Entry, status: &str) -> Result<()> {
+    let path = entry.home.join(EXIT_FILE);
+    std::fs::create_dir_all(&entry.home)
+        .and_then(|()| std::fs::write(&path, format!("{status}\n")))
+        .map_err(|source| IieError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+}
+
+/// [`record_exit`]'s text for a child's exit status.
+pub fn exit_text(status: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(code), _) => code.to_string(),
+        (None, Some(sig)) => format!("signal {sig}"),
+        (None, None) => "unknown".into(),
+    }
 }
 
 /// The `iie` command that carries out `plan` for `entry` (`None`: nothing to do).
@@ -222,6 +265,7 @@ pub fn run_local(sweep: &SweepFile, jobs: usize, exe: &Path) -> Result<usize> {
         for (i, entry, mut child) in running {
             match child.try_wait() {
                 Ok(Some(status)) => {
+                    record_exit(&entry, &exit_text(status))?;
                     let ok = status.success();
                     failed += usize::from(!ok);
                     println!(
@@ -242,44 +286,6 @@ pub fn run_local(sweep: &SweepFile, jobs: usize, exe: &Path) -> Result<usize> {
         }
         running = still;
     }
-}
-
-/// A Slurm array script with one task per entry; each task runs its entry through
-/// `iie sweep FILE --task N`, which resumes the entry's run when the task is requeued.
-pub fn slurm_script(
-    sweep: &SweepFile,
-    file: &Path,
-    exe: &Path,
-    partition: Option<&str>,
-    time: Option<&str>,
-    gpus: u32,
-) -> String {
-    let n = sweep.entries().len();
-    let logs = sweep.out.join("slurm");
-    let mut s = format!(
-        "#!/bin/bash\n#SBATCH --job-name={}\n#SBATCH --array=0-{}\n#SBATCH --output={}/%A_%a.out\n\
-         #SBATCH --error={}/%A_%a.err\n#SBATCH --requeue\n# SIGTERM two minutes before the \
-         limit: iie checkpoints and exits 75.\n#SBATCH --signal=TERM@120\n#SBATCH --cpus-per-task=2\n",
-        sweep.name,
-        n.saturating_sub(1),
-        logs.display(),
-        logs.display()
-    );
-    if let Some(p) = partition {
-        s.push_str(&format!("#SBATCH --partition={p}\n"));
-    }
-    if let Some(t) = time {
-        s.push_str(&format!("#SBATCH --time={t}\n"));
-    }
-    if gpus > 0 {
-        s.push_str(&format!("#SBATCH --gpus={gpus}\n"));
-    }
-    s.push_str(&format!(
-        "set -euo pipefail\nexec {} sweep {} --task \"$SLURM_ARRAY_TASK_ID\"\n",
-        exe.display(),
-        file.display()
-    ));
-    s
 }
 
 #[cfg(test)]
@@ -306,28 +312,5 @@ mod tests {
         assert_eq!(e[0].home, PathBuf::from("out/a__algorithm.lr=0.001/seed0"));
         let ids: std::collections::BTreeSet<_> = e.iter().map(|x| &x.id).collect();
         assert_eq!(ids.len(), 8);
-    }
-
-    #[test]
-    fn the_slurm_script_is_an_array_with_requeue_and_a_term_signal() {
-        let s = slurm_script(
-            &sweep(),
-            Path::new("s.toml"),
-            Path::new("/bin/iie"),
-            Some("gpu"),
-            Some("1:00:00"),
-            1,
-        );
-        for line in [
-            "#SBATCH --array=0-7",
-            "#SBATCH --requeue",
-            "#SBATCH --signal=TERM@120",
-            "#SBATCH --partition=gpu",
-            "#SBATCH --time=1:00:00",
-            "#SBATCH --gpus=1",
-            "exec /bin/iie sweep s.toml --task \"$SLURM_ARRAY_TASK_ID\"",
-        ] {
-            assert!(s.contains(line), "{line} missing:\n{s}");
-        }
     }
 }
