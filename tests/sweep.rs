@@ -1,5 +1,6 @@
 //! `iie sweep` through the binary: a local sweep runs every entry, a second run skips finished
-//! ones and resumes a crashed one; `--task` runs one entry; the Slurm backend writes its script.
+//! ones and resumes a crashed one; `--task` runs one entry; the Slurm backend writes its script;
+//! `iie sweep status` follows the entries through all of it.
 
 use iie::recipe::Recipe;
 use iie::sweep::SweepFile;
@@ -32,8 +33,22 @@ fn a_local_sweep_runs_skips_finished_and_resumes_crashed_entries() {
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(text(&o).matches(": done").count(), 2, "{}", text(&o));
 
+    let status = |cwd: &std::path::Path| {
+        let o = iie(&["sweep", "status", "sweep.toml"], cwd);
+        assert!(o.status.success(), "{}", text(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+
     // Seed 2 crashed before the sweep gets to it: the sweep resumes its run.
     write_sweep("[0, 1, 2]");
+    let s = status(cwd);
+    assert!(s.contains("1 pending, 2 done"), "{s}");
+    assert!(s.contains("t_env 300/300"), "{s}");
+    assert!(
+        s.lines()
+            .any(|l| l.contains("seed2") && l.contains("pending") && l.contains("t_env -/300")),
+        "{s}"
+    );
     let sweep = SweepFile::load(&cwd.join("sweep.toml")).unwrap();
     let entry = sweep.entries().pop().unwrap();
     let (recipe, resolved) = Recipe::load(&cwd.join("pp.toml"), &entry.overrides).unwrap();
@@ -46,9 +61,17 @@ fn a_local_sweep_runs_skips_finished_and_resumes_crashed_entries() {
             ..Default::default()
         })
         .unwrap();
+    let s = status(cwd);
+    assert!(s.contains("2 done, 1 interrupted"), "{s}");
+    assert!(
+        s.lines()
+            .any(|l| l.contains("seed2") && l.contains("interrupted") && !l.contains("t_env -/")),
+        "{s}"
+    );
     let o = iie(&["sweep", "sweep.toml", "--jobs", "2"], cwd);
     let out = text(&o);
     assert!(o.status.success(), "{out}");
+    assert!(status(cwd).contains("3 done"), "{}", status(cwd));
     assert_eq!(out.matches("finished before, skipped").count(), 2, "{out}");
     assert!(out.contains("seed2: resuming"), "{out}");
     let state = iie::checkpoint::read_state(
