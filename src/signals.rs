@@ -1,6 +1,6 @@
 //! SIGTERM / SIGINT for training: the first one asks the run to checkpoint and stop at the end
 //! of the current episode (what Slurm sends before preemption or the time limit; pair it with
-//! `#SBATCH --signal=TERM@120`); a second one exits at once, as an impatient Ctrl-C expects.
+//! `#SBATCH --signal=B:TERM@120`); a second one exits at once, as an impatient Ctrl-C expects.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;

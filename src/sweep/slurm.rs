@@ -24,8 +24,9 @@ pub fn slurm_script(
     let mut s = format!(
         "#!/bin/bash\n#SBATCH --job-name={}\n#SBATCH --array=0-{}\n#SBATCH --output={}/%A_%a.out\n\
          #SBATCH --error={}/%A_%a.err\n#SBATCH --open-mode=append\n#SBATCH --requeue\n\
-         # SIGTERM two minutes before the limit: iie checkpoints and exits 75.\n\
-         #SBATCH --signal=TERM@120\n#SBATCH --cpus-per-task=2\n",
+         # SIGTERM two minutes before the limit: iie checkpoints and exits 75. B: because iie is\n\
+         # the batch shell itself (exec, no srun step), which a plain --signal does not reach.\n\
+         #SBATCH --signal=B:TERM@120\n#SBATCH --cpus-per-task=2\n",
         sweep.name,
         n.saturating_sub(1),
         logs.display(),
@@ -265,7 +266,7 @@ mod tests {
             "#SBATCH --array=0-7",
             "#SBATCH --requeue",
             "#SBATCH --open-mode=append",
-            "#SBATCH --signal=TERM@120",
+            "#SBATCH --signal=B:TERM@120",
             "#SBATCH --partition=gpu",
             "#SBATCH --time=1:00:00",
             "#SBATCH --gpus=1",
