@@ -10,6 +10,8 @@ step "cargo clippy"
 cargo clippy --workspace --all-targets -- -D warnings
 step "cargo test"
 cargo test --workspace
+step "slurm test (one-node cluster on localhost; IIE_SLURM_TEST=skip skips it)"
+./scripts/slurm-test.sh
 if [ -f book/book.toml ]; then
   step "mdbook build + test"
   mdbook build book
