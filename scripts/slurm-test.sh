@@ -217,7 +217,7 @@ wait_for() { # seconds, what, condition...
 checkpointed() { compgen -G "$long/run/*/checkpoints/latest" >/dev/null && [ "$(task_state 1)" = RUNNING ]; }
 wait_for 90 "task 1's first checkpoint" checkpointed
 run_dir=$(dirname "$(dirname "$(compgen -G "$long/run/*/checkpoints/latest" | head -n 1)")")
-before=$(($(cat "$run_dir/checkpoints/latest" | sed 's/^0*//') + 0))
+before=$(($(sed 's/^0*//' "$run_dir/checkpoints/latest") + 0))
 status=$("$iie" sweep status sweep.toml) || fail "iie sweep status"
 echo "$status" >&2
 grep -q "pp__run.t_max=8000/seed0 *running" <<<"$status" || fail "status does not show task 1 running"
@@ -232,6 +232,9 @@ status=$("$iie" sweep status sweep.toml) || fail "iie sweep status"
 echo "$status" >&2
 grep -q "pp__run.t_max=8000/seed0 *pending .*resumes its run" <<<"$status" ||
   fail "status does not show task 1 pending to resume"
+at=$(($(sed 's/^0*//' "$run_dir/checkpoints/latest") + 0))
+[ "$at" -gt "$before" ] || fail "no checkpoint was written on SIGTERM (latest: t_env $at)"
+say "task 1 checkpointed at t_env $at on SIGTERM and is pending"
 # A requeued job waits two minutes (BeginTime) before it may start again; not here.
 scontrol update JobId="${job}_1" StartTime=now || fail "scontrol update StartTime"
 
@@ -267,4 +270,4 @@ rows=$(($(wc -l <report/report.csv) - 1))
 [ "$rows" = 2 ] || fail "report.csv has $rows groups, not 2"
 
 failed=0
-say "passed in $(($(date +%s) - started_at)) s (requeued at t_env $before, resumed to the end)"
+say "passed in $(($(date +%s) - started_at)) s (requeued at t_env $at, resumed to the end)"

@@ -149,13 +149,14 @@ pub fn classify(info: &RunInfo, task: Option<&Task>) -> (State, String) {
         return (State::Running, String::new());
     }
     match info.exit.as_deref() {
-        Some("75") => (State::Interrupted, "exit 75 (checkpointed on a signal)".into()),
-        Some("0") if info.started => (State::Interrupted, "exited 0 before t_max".into()),
-        Some(e) if e != "0" => (State::Failed, format!("exit {e}")),
-        _ if info.started => (
+        Some("75") => (
             State::Interrupted,
-            "stopped without an exit status".into(),
+            "exit 75 (checkpointed on a signal)".into(),
         ),
+        Some("0") if info.started => (State::Interrupted, "exited 0 before t_max".into()),
+        Some(e) if e.starts_with("signal") => (State::Failed, format!("killed by {e}")),
+        Some(e) if e != "0" => (State::Failed, format!("exit {e}")),
+        _ if info.started => (State::Interrupted, "stopped without an exit status".into()),
         _ => (State::Pending, String::new()),
     }
 }
@@ -290,7 +291,10 @@ mod tests {
         };
         assert_eq!(classify(&exit("75"), None).0, State::Interrupted);
         assert_eq!(classify(&exit("1"), None).0, State::Failed);
-        assert_eq!(classify(&exit("signal 9"), None).0, State::Failed);
+        assert_eq!(
+            classify(&exit("signal 9"), None),
+            (State::Failed, "killed by signal 9".into())
+        );
         assert_eq!(classify(&started(), None).0, State::Interrupted);
         // A task that failed before making its run dir.
         let early = RunInfo {
