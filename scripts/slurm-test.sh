@@ -123,7 +123,8 @@ munged --socket="$tmp/run/munge.sock" --key-file="$tmp/munge/munge.key" \
   { dump_logs; skip "munged does not start here"; }
 
 # Ports away from a real Slurm's 6817/6818; the node claims 8 CPUs whatever the machine has, so
-# both tasks (2 CPUs each) run at once.
+# both tasks (2 CPUs each) run at once. MinJobAge keeps finished tasks in squeue (there is no
+# accounting database for sacct).
 port=$((20000 + RANDOM % 20000))
 cat >"$SLURM_CONF" <<EOF
 ClusterName=iietest
@@ -153,6 +154,7 @@ SlurmdParameters=config_overrides
 ReturnToService=2
 MpiDefault=none
 KillWait=20
+MinJobAge=600
 InactiveLimit=0
 NodeName=iienode NodeAddr=127.0.0.1 CPUs=8 State=UNKNOWN
 PartitionName=iie Nodes=iienode Default=YES MaxTime=INFINITE State=UP
