@@ -15,6 +15,8 @@ cargo clippy -p iie -- -D warnings
 cargo clippy -p iie --no-default-features -- -D warnings
 step "cargo test"
 cargo test --workspace
+step "slurm test (one-node cluster on localhost; IIE_SLURM_TEST=skip skips it)"
+./scripts/slurm-test.sh
 if [ -f book/book.toml ]; then
   step "mdbook build + test"
   mdbook build book
