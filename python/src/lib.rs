@@ -1,0 +1,75 @@
+//! `iie_envs._native`: the Rust side of the `iie_envs` Python package. The PettingZoo and
+//! SMAC-style faces are thin Python classes over [`env::Env`]; [`vec_env::VecEnv`] steps many
+//! envs per call with the GIL released.
+
+mod core;
+mod env;
+mod vec_env;
+
+use iie_framework::error::Error;
+use numpy::{PyArray1, PyArrayMethods};
+use pyo3::exceptions::{PyNotImplementedError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// Maps a Rust error to the Python exception a caller would expect, keeping the Rust message;
+/// `context` (e.g. "env 3") goes in front.
+pub(crate) fn to_py(e: &Error, context: Option<&str>) -> PyErr {
+    let msg = match context {
+        Some(c) => format!("{c}: {e}"),
+        None => e.to_string(),
+    };
+    match e {
+        Error::WrongActionCount { .. }
+        | Error::IllegalAction { .. }
+        | Error::InvalidTarget { .. }
+        | Error::Decode(_)
+        | Error::Config { .. } => PyValueError::new_err(msg),
+        Error::ResetToUnsupported { .. } => PyNotImplementedError::new_err(msg),
+        _ => PyRuntimeError::new_err(msg),
+    }
+}
+
+pub(crate) fn poisoned<T>(_: T) -> PyErr {
+    PyRuntimeError::new_err("the env is unusable: an earlier call panicked while holding it")
+}
+
+/// Reads actions from a 1-D integer numpy array or any sequence of ints.
+pub(crate) fn extract_actions(actions: &Bound<'_, PyAny>) -> PyResult<Vec<i64>> {
+    if let Ok(array) = actions.cast::<PyArray1<i64>>() {
+        return Ok(array.readonly().as_slice()?.to_vec());
+    }
+    actions.extract::<Vec<i64>>().map_err(|_| {
+        PyValueError::new_err("actions must be a 1-D sequence of ints (one per agent)")
+    })
+}
+
+/// A projection report (what `reset_to` had to change) as a dict.
+pub(crate) fn report_dict<'py>(
+    py: Python<'py>,
+    report: &iie_framework::encoder::ProjectionReport,
+    tolerance: f32,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("distance", report.distance)?;
+    d.set_item("max_abs", report.max_abs)?;
+    d.set_item("clamped", report.clamped)?;
+    d.set_item("infinite", report.infinite)?;
+    d.set_item("snapped", report.snapped)?;
+    d.set_item("tolerance", tolerance)?;
+    Ok(d)
+}
+
+/// The env kinds `make` accepts.
+#[pyfunction]
+fn kinds() -> Vec<&'static str> {
+    core::KINDS.to_vec()
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<env::Env>()?;
+    m.add_class::<vec_env::VecEnv>()?;
+    m.add_function(wrap_pyfunction!(kinds, m)?)?;
+    Ok(())
+}
