@@ -60,6 +60,40 @@ pub(crate) fn report_dict<'py>(
     Ok(d)
 }
 
+/// Plays `actions` (`(steps, n_agents)`) on an env built straight from the config, with the
+/// trait called directly (no `Slot`, no Python face): the tests' independent source of the
+/// Rust env's numbers. Returns per-step `(reward, done)` and the obs, state and masks after
+/// reset and after each step, flattened.
+#[pyfunction]
+fn reference_rollout(
+    kind: &str,
+    config: &str,
+    seed: u64,
+    actions: Vec<Vec<usize>>,
+) -> PyResult<(Vec<f32>, Vec<bool>, Vec<f32>, Vec<f32>, Vec<bool>)> {
+    let cfg = core::parse_config(kind, config).map_err(|e| to_py(&e, None))?;
+    let mut env = cfg.build(seed).map_err(|e| to_py(&e, None))?;
+    env.reset(seed).map_err(|e| to_py(&e, None))?;
+    let (mut rewards, mut dones) = (Vec::new(), Vec::new());
+    let (mut obs, mut state, mut avail) = (Vec::new(), Vec::new(), Vec::new());
+    let mut record = |env: &dyn iie_framework::env::ResettableMultiAgentEnv| {
+        obs.extend_from_slice(env.obs());
+        state.extend_from_slice(env.state());
+        avail.extend_from_slice(env.avail_actions());
+    };
+    record(env.as_ref());
+    for a in &actions {
+        let r = env.step(a).map_err(|e| to_py(&e, None))?;
+        rewards.push(r.reward);
+        dones.push(r.done());
+        record(env.as_ref());
+        if r.done() {
+            break;
+        }
+    }
+    Ok((rewards, dones, obs, state, avail))
+}
+
 /// The env kinds `make` accepts.
 #[pyfunction]
 fn kinds() -> Vec<&'static str> {
@@ -71,5 +105,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::Env>()?;
     m.add_class::<vec_env::VecEnv>()?;
     m.add_function(wrap_pyfunction!(kinds, m)?)?;
+    m.add_function(wrap_pyfunction!(reference_rollout, m)?)?;
     Ok(())
 }
