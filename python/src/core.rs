@@ -38,7 +38,10 @@ pub fn parse_config(kind: &str, config: &str) -> Result<Box<dyn EnvConfig>> {
         "predator_prey" => parse::<PredatorPreyConfig>(kind, config),
         other => Err(Error::Config {
             field: "kind".into(),
-            reason: format!("unknown env kind `{other}`; valid kinds: {}", KINDS.join(", ")),
+            reason: format!(
+                "unknown env kind `{other}`; valid kinds: {}",
+                KINDS.join(", ")
+            ),
         }),
     }
 }
@@ -84,20 +87,29 @@ pub fn reset_to_state(
     Ok((decoded.report, tolerance))
 }
 
-/// Runs `f`, turning a panic into an error so none crosses into Python (or out of a rayon task).
-fn guarded<T>(env: &str, step: usize, f: impl FnOnce() -> Result<T>) -> Result<T> {
-    catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|panic| {
-        let what = panic
-            .downcast_ref::<&str>()
-            .map(|s| (*s).to_string())
-            .or_else(|| panic.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "unknown panic".into());
-        Err(Error::BadStep {
-            env: env.into(),
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+/// Runs `f` on the env, turning a panic into an error so none crosses into Python (or out of
+/// a rayon task).
+fn guarded<T>(
+    env: &mut Box<dyn ResettableMultiAgentEnv>,
+    step: usize,
+    f: impl FnOnce(&mut Box<dyn ResettableMultiAgentEnv>) -> Result<T>,
+) -> Result<T> {
+    match catch_unwind(AssertUnwindSafe(|| f(env))) {
+        Ok(out) => out,
+        Err(panic) => Err(Error::BadStep {
+            env: env.spec().name.clone(),
             step,
-            what: format!("internal panic: {what}"),
-        })
-    })
+            what: format!("internal panic: {}", panic_message(panic.as_ref())),
+        }),
+    }
 }
 
 /// One env with its seed schedule and its own RNG (never shared across threads).
@@ -126,7 +138,12 @@ impl std::fmt::Debug for Slot {
 
 impl Slot {
     pub fn new(config: &dyn EnvConfig, seed: u64) -> Result<Self> {
-        let env = guarded("build", 0, || config.build(seed))?;
+        let env = catch_unwind(AssertUnwindSafe(|| config.build(seed))).unwrap_or_else(|p| {
+            Err(Error::Config {
+                field: "env".into(),
+                reason: format!("building the env panicked: {}", panic_message(p.as_ref())),
+            })
+        })?;
         env.spec().validate().map_err(|reason| Error::Config {
             field: "spec".into(),
             reason,
@@ -155,9 +172,8 @@ impl Slot {
         }
         let s = episode_seed(self.seed, self.episodes);
         self.episodes += 1;
-        let name = self.spec().name.clone();
         self.started = false;
-        guarded(&name, 0, || self.env.reset(s))?;
+        guarded(&mut self.env, 0, |e| e.reset(s))?;
         self.started = true;
         self.episode_return = 0.0;
         self.episode_length = 0;
@@ -165,12 +181,11 @@ impl Slot {
     }
 
     pub fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
-        let name = self.spec().name.clone();
         let t = self.env.timestep();
-        let result = guarded(&name, t, || self.env.step(actions))?;
+        let result = guarded(&mut self.env, t, |e| e.step(actions))?;
         if !result.reward.is_finite() {
             return Err(Error::BadStep {
-                env: name,
+                env: self.spec().name.clone(),
                 step: t,
                 what: format!("non-finite reward {}", result.reward),
             });
@@ -182,9 +197,8 @@ impl Slot {
     }
 
     pub fn reset_to(&mut self, state: &[f32], timestep: usize) -> Result<(ProjectionReport, f32)> {
-        let name = self.spec().name.clone();
-        let out = guarded(&name, timestep, || {
-            reset_to_state(self.env.as_mut(), state, timestep)
+        let out = guarded(&mut self.env, timestep, |e| {
+            reset_to_state(e.as_mut(), state, timestep)
         })?;
         self.started = true;
         self.episode_return = 0.0;

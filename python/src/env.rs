@@ -45,9 +45,10 @@ impl Env {
     #[new]
     fn new(kind: &str, config: &str, seed: u64) -> PyResult<Self> {
         let cfg = parse_config(kind, config).map_err(|e| to_py(&e, None))?;
-        let slot = Slot::new(cfg.as_ref(), seed).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        let spec_json = serde_json::to_string(slot.spec())
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let slot =
+            Slot::new(cfg.as_ref(), seed).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let spec_json =
+            serde_json::to_string(slot.spec()).map_err(|e| PyValueError::new_err(e.to_string()))?;
         let n = slot.spec().n_agents;
         Ok(Self {
             inner: Mutex::new(Inner {
@@ -113,7 +114,13 @@ impl Env {
     fn avail_actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<i8>>> {
         self.with(|i| {
             let s = i.slot.spec();
-            let mask: Vec<i8> = i.slot.env.avail_actions().iter().map(|&m| i8::from(m)).collect();
+            let mask: Vec<i8> = i
+                .slot
+                .env
+                .avail_actions()
+                .iter()
+                .map(|&m| i8::from(m))
+                .collect();
             PyArray1::from_vec(py, mask).reshape([s.n_agents, s.n_actions])
         })
     }
@@ -133,7 +140,10 @@ impl Env {
         self.with(|i| {
             let mut out = vec![0usize; i.slot.spec().n_agents];
             i.slot.sample_actions(&mut out);
-            Ok(PyArray1::from_vec(py, out.into_iter().map(|a| a as i64).collect()))
+            Ok(PyArray1::from_vec(
+                py,
+                out.into_iter().map(|a| a as i64).collect(),
+            ))
         })
     }
 
@@ -167,7 +177,9 @@ impl Env {
         let state = state.as_slice()?.to_vec();
         let (report, tolerance) = self.with(|i| {
             i.last = StepResult::default();
-            i.slot.reset_to(&state, timestep).map_err(|e| to_py(&e, None))
+            i.slot
+                .reset_to(&state, timestep)
+                .map_err(|e| to_py(&e, None))
         })?;
         report_dict(py, &report, tolerance)
     }

@@ -60,6 +60,9 @@ pub(crate) fn report_dict<'py>(
     Ok(d)
 }
 
+/// `(rewards, dones, obs, state, avail)`, see [`reference_rollout`].
+type Rollout = (Vec<f32>, Vec<bool>, Vec<f32>, Vec<f32>, Vec<bool>);
+
 /// Plays `actions` (`(steps, n_agents)`) on an env built straight from the config, with the
 /// trait called directly (no `Slot`, no Python face): the tests' independent source of the
 /// Rust env's numbers. Returns per-step `(reward, done)` and the obs, state and masks after
@@ -70,7 +73,7 @@ fn reference_rollout(
     config: &str,
     seed: u64,
     actions: Vec<Vec<usize>>,
-) -> PyResult<(Vec<f32>, Vec<bool>, Vec<f32>, Vec<f32>, Vec<bool>)> {
+) -> PyResult<Rollout> {
     let cfg = core::parse_config(kind, config).map_err(|e| to_py(&e, None))?;
     let mut env = cfg.build(seed).map_err(|e| to_py(&e, None))?;
     env.reset(seed).map_err(|e| to_py(&e, None))?;
@@ -94,6 +97,32 @@ fn reference_rollout(
     Ok((rewards, dones, obs, state, avail))
 }
 
+/// Steps per second of a pure Rust loop over one env (random available actions, resetting when
+/// an episode ends), with the GIL released: the ceiling the Python loops are measured against.
+#[pyfunction]
+fn native_steps_per_second(
+    py: Python<'_>,
+    kind: &str,
+    config: &str,
+    steps: usize,
+) -> PyResult<f64> {
+    let cfg = core::parse_config(kind, config).map_err(|e| to_py(&e, None))?;
+    let mut slot = core::Slot::new(cfg.as_ref(), 0).map_err(|e| to_py(&e, None))?;
+    py.detach(|| {
+        slot.reset(None)?;
+        let mut actions = vec![0usize; slot.spec().n_agents];
+        let start = std::time::Instant::now();
+        for _ in 0..steps {
+            slot.sample_actions(&mut actions);
+            if slot.step(&actions)?.done() {
+                slot.reset(None)?;
+            }
+        }
+        Ok(steps as f64 / start.elapsed().as_secs_f64().max(1e-9))
+    })
+    .map_err(|e: Error| to_py(&e, None))
+}
+
 /// The env kinds `make` accepts.
 #[pyfunction]
 fn kinds() -> Vec<&'static str> {
@@ -106,5 +135,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<vec_env::VecEnv>()?;
     m.add_function(wrap_pyfunction!(kinds, m)?)?;
     m.add_function(wrap_pyfunction!(reference_rollout, m)?)?;
+    m.add_function(wrap_pyfunction!(native_steps_per_second, m)?)?;
     Ok(())
 }

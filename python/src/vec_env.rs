@@ -141,7 +141,9 @@ impl VecEnv {
     #[pyo3(signature = (kind, config, seeds, num_threads=0))]
     fn new(kind: &str, config: &str, seeds: Vec<u64>, num_threads: usize) -> PyResult<Self> {
         if seeds.is_empty() {
-            return Err(PyValueError::new_err("VecEnv needs at least one seed (one per env)"));
+            return Err(PyValueError::new_err(
+                "VecEnv needs at least one seed (one per env)",
+            ));
         }
         let cfg = parse_config(kind, config).map_err(|e| to_py(&e, None))?;
         let mut lanes = Vec::with_capacity(seeds.len());
@@ -264,7 +266,10 @@ impl VecEnv {
         let lanes = &inner.lanes;
         let (na, od, sd, nx) = (self.n_agents, self.obs_dim, self.state_dim, self.n_actions);
         let info = PyDict::new(py);
-        info.set_item("next_obs", self.stack(py, lanes, na, od, |l| &l.next_obs, |v| v)?)?;
+        info.set_item(
+            "next_obs",
+            self.stack(py, lanes, na, od, |l| &l.next_obs, |v| v)?,
+        )?;
         let next_state = self.stack(py, lanes, 1, sd, |l| &l.next_state, |v| v)?;
         info.set_item("next_state", next_state.reshape([n, sd])?)?;
         let next_avail = self.stack(py, lanes, na, nx, |l| &l.next_avail, i8::from)?;
