@@ -21,12 +21,13 @@ import iie_envs
 from iie_envs import _native
 from iie_envs.spec import config_json
 
+# (kind, config, case name, share of the step budget: slow envs get fewer steps)
 ENVS = [
-    ("combat", {"map": "3m"}, "3m"),
-    ("combat", {"map": "8m"}, "8m"),
-    ("particles", {"scenario": "spread"}, "particles_spread"),
-    ("predator_prey", {}, "predator_prey"),
-    ("mujoco", {"scene": "box_push"}, "mujoco_box_push"),
+    ("combat", {"map": "3m"}, "3m", 1.0),
+    ("combat", {"map": "8m"}, "8m", 0.3),
+    ("particles", {"scenario": "spread"}, "particles_spread", 1.0),
+    ("predator_prey", {}, "predator_prey", 1.0),
+    ("mujoco", {"scene": "box_push"}, "mujoco_box_push", 0.05),
 ]
 
 
@@ -107,19 +108,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a tenth of the steps")
     parser.add_argument("--only", help="only envs whose case name contains this")
+    parser.add_argument("--n-envs", type=int, default=256, help="envs per VecEnv")
     args = parser.parse_args()
-    steps = 5_000 if args.quick else 50_000
+    budget = 5_000 if args.quick else 50_000
     cores = os.cpu_count() or 1
-    for kind, config, name in ENVS:
+    for kind, config, name, share in ENVS:
         if args.only and args.only not in name:
             continue
+        steps = max(int(budget * share), 500)
         native = best(lambda n: _native.native_steps_per_second(kind, config_json(config), n), steps, 3)
         print(row(f"{name}/native", native), flush=True)
         for face, make in [("raw_loop", raw_loop), ("smac_loop", smac_loop), ("parallel_loop", parallel_loop)]:
             print(row(f"{name}/{face}", best(make(kind, config), steps, 3)), flush=True)
         for threads in sorted({1, cores}):
-            value = best(vec_loop(kind, config, 256, threads), 4 * steps, 3)
-            print(row(f"{name}/vec_env_n256_t{threads}", value), flush=True)
+            value = best(vec_loop(kind, config, args.n_envs, threads), 4 * steps, 3)
+            print(row(f"{name}/vec_env_n{args.n_envs}_t{threads}", value), flush=True)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ struct Lane {
     slot: Slot,
     actions: Vec<usize>,
     result: StepResult,
-    /// The views right after the step, before an auto-reset replaced them.
+    /// The views an ending step left, before the auto-reset replaced them.
     next_obs: Vec<f32>,
     next_state: Vec<f32>,
     next_avail: Vec<bool>,
@@ -35,22 +35,47 @@ struct Lane {
 }
 
 impl Lane {
+    fn next_obs(&self) -> &[f32] {
+        if self.result.done() {
+            &self.next_obs
+        } else {
+            self.slot.env.obs()
+        }
+    }
+
+    fn next_state(&self) -> &[f32] {
+        if self.result.done() {
+            &self.next_state
+        } else {
+            self.slot.env.state()
+        }
+    }
+
+    fn next_avail(&self) -> &[bool] {
+        if self.result.done() {
+            &self.next_avail
+        } else {
+            self.slot.env.avail_actions()
+        }
+    }
+
     /// Steps, keeps the next views, and starts the next episode if this one ended.
     fn advance(&mut self) {
         self.error = None;
         match self.slot.step(&self.actions) {
             Ok(r) => {
                 self.result = r;
-                let env = &self.slot.env;
-                self.next_obs.clear();
-                self.next_obs.extend_from_slice(env.obs());
-                self.next_state.clear();
-                self.next_state.extend_from_slice(env.state());
-                self.next_avail.clear();
-                self.next_avail.extend_from_slice(env.avail_actions());
                 self.episode_return = self.slot.episode_return;
                 self.episode_length = self.slot.episode_length;
                 if r.done() {
+                    // Only an ending step needs its views kept: the reset replaces them.
+                    let env = &self.slot.env;
+                    self.next_obs.clear();
+                    self.next_obs.extend_from_slice(env.obs());
+                    self.next_state.clear();
+                    self.next_state.extend_from_slice(env.state());
+                    self.next_avail.clear();
+                    self.next_avail.extend_from_slice(env.avail_actions());
                     if let Err(e) = self.slot.reset(None) {
                         self.error = Some(e);
                     }
@@ -93,8 +118,9 @@ type Views<'py> = (
 impl VecEnv {
     fn run(inner: &mut Inner, f: impl Fn(&mut Lane) + Sync + Send) {
         match &inner.pool {
-            Some(pool) => pool.install(|| inner.lanes.par_iter_mut().for_each(&f)),
-            None => inner.lanes.par_iter_mut().for_each(&f),
+            // Small jobs: on a busy machine a descheduled thread then holds back little work.
+            Some(pool) => pool.install(|| inner.lanes.par_iter_mut().with_max_len(4).for_each(&f)),
+            None => inner.lanes.par_iter_mut().with_max_len(4).for_each(&f),
         }
     }
 
@@ -266,13 +292,12 @@ impl VecEnv {
         let lanes = &inner.lanes;
         let (na, od, sd, nx) = (self.n_agents, self.obs_dim, self.state_dim, self.n_actions);
         let info = PyDict::new(py);
-        info.set_item(
-            "next_obs",
-            self.stack(py, lanes, na, od, |l| &l.next_obs, |v| v)?,
-        )?;
-        let next_state = self.stack(py, lanes, 1, sd, |l| &l.next_state, |v| v)?;
+        // A lane that did not end is still in the episode its step ended in.
+        let next_obs = self.stack(py, lanes, na, od, Lane::next_obs, |v| v)?;
+        info.set_item("next_obs", next_obs)?;
+        let next_state = self.stack(py, lanes, 1, sd, Lane::next_state, |v| v)?;
         info.set_item("next_state", next_state.reshape([n, sd])?)?;
-        let next_avail = self.stack(py, lanes, na, nx, |l| &l.next_avail, i8::from)?;
+        let next_avail = self.stack(py, lanes, na, nx, Lane::next_avail, i8::from)?;
         info.set_item("next_avail_actions", next_avail)?;
         let col = |f: fn(&Lane) -> bool| lanes.iter().map(f).collect::<Vec<bool>>();
         info.set_item("won", PyArray1::from_vec(py, col(|l| l.result.won)))?;
