@@ -15,6 +15,12 @@ cargo clippy -p iie -- -D warnings
 cargo clippy -p iie --no-default-features -- -D warnings
 step "cargo test"
 cargo test --workspace
+step "python package: pip install ./python + pytest"
+cargo fmt --manifest-path python/Cargo.toml -- --check
+# The pinned maturin from setup.sh builds it (no isolated build env to download); deps are
+# setup.sh's too.
+python -m pip install -q --disable-pip-version-check --no-build-isolation --no-deps --force-reinstall ./python
+python -m pytest -q python/tests
 if [ -f book/book.toml ]; then
   step "mdbook build + test"
   mdbook build book
