@@ -24,10 +24,12 @@ def train(steps: int = 3000, n_envs: int = 16, seed: int = 0, map_name: str = "3
     vec = iie_envs.VecEnv("combat", n_envs=n_envs, seed=seed, map=map_name)
     spec = vec.spec
     na, nx = spec.n_agents, spec.n_actions
-    eye = torch.eye(na).expand(n_envs, na, na)
+    eye = torch.eye(na)
 
     def inputs(obs: np.ndarray) -> torch.Tensor:
-        return torch.cat([torch.from_numpy(obs), eye[: obs.shape[0]]], -1)
+        # Parameter sharing: the agent's one-hot tells the shared network who is acting.
+        ids = eye.expand(obs.shape[0], na, na)
+        return torch.cat([torch.from_numpy(obs), ids], -1)
 
     q = nn.Sequential(nn.Linear(spec.obs_dim + na, 64), nn.ReLU(), nn.Linear(64, nx))
     target = nn.Sequential(nn.Linear(spec.obs_dim + na, 64), nn.ReLU(), nn.Linear(64, nx))

@@ -125,16 +125,6 @@ impl Env {
         })
     }
 
-    /// Which agents still act, `(n_agents,)` bool.
-    fn agent_alive<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
-        self.with(|i| {
-            let alive: Vec<bool> = (0..i.slot.spec().n_agents)
-                .map(|a| i.slot.env.agent_alive(a))
-                .collect();
-            Ok(PyArray1::from_vec(py, alive))
-        })
-    }
-
     /// One random available action per agent, `(n_agents,)` int64, from this env's own RNG.
     fn sample_actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
         self.with(|i| {

@@ -70,6 +70,8 @@ def test_bad_actions_raise_and_change_nothing():
         vec.step(np.zeros((2, 3), dtype=np.int64))
     with pytest.raises(ValueError, match="negative"):
         vec.step(-np.ones((2, 3), dtype=np.int64))
+    with pytest.raises(ValueError, match="must be integers"):
+        vec.step(np.ones((2, 3)) * 1.5)
     np.testing.assert_array_equal(vec.views_now()[1], before)
 
 

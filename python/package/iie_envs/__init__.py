@@ -25,7 +25,7 @@ class Env(_native.Env):
     """One env: the fast method set the other faces build on.
 
     `reset(seed=None)`, `step(actions) -> (reward, terminated, truncated, won)`, `obs()`,
-    `state()`, `avail_actions()`, `agent_alive()`, `sample_actions()`, `metrics()`,
+    `state()`, `avail_actions()`, `sample_actions()`, `metrics()`,
     `timestep()`, `render_svg()`, `reset_to(state, timestep)`; `spec` holds sizes and layout.
     """
 

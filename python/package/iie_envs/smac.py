@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from . import Env
+from .spec import as_actions
 
 # epymarl adds these to every env's env_args; the team reward here is already common.
 _EPYMARL_ARGS = ("common_reward", "reward_scalarisation")
@@ -51,7 +52,7 @@ class SmacEnv:
         return self.raw.reset_to(np.asarray(state, dtype=np.float32), int(timestep))
 
     def step(self, actions):
-        joint = np.asarray(actions, dtype=np.int64).reshape(-1)
+        joint = as_actions(actions).reshape(-1)
         reward, terminated, truncated, won = self.raw.step(joint)
         info = {"battle_won": won, **self.raw.metrics()}
         if terminated or truncated:

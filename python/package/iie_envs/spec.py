@@ -24,6 +24,14 @@ def config_json(config: dict[str, Any]) -> str:
     return json.dumps(config, default=plain, allow_nan=False)
 
 
+def as_actions(actions: Any) -> np.ndarray:
+    """Actions as a contiguous int64 array; floats are refused rather than truncated."""
+    array = np.asarray(actions)
+    if array.dtype.kind not in "iub":
+        raise ValueError(f"actions must be integers, got dtype {array.dtype}")
+    return np.ascontiguousarray(array, dtype=np.int64)
+
+
 @dataclass(frozen=True)
 class FeatureGroup:
     """A named run of state features, e.g. `ally[0].health` at `start:start+len`."""

@@ -7,7 +7,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _native
-from .spec import Spec, config_json
+from .spec import Spec, as_actions, config_json
 
 
 class VecEnv(_native.VecEnv):
@@ -52,7 +52,7 @@ class VecEnv(_native.VecEnv):
         pass
 
     def step(self, actions):
-        return super().step(np.ascontiguousarray(actions, dtype=np.int64))
+        return super().step(as_actions(actions))
 
     def reset_to(self, index: int, state, timestep: int = 0) -> dict:
         return super().reset_to(int(index), np.asarray(state, dtype=np.float32), int(timestep))
