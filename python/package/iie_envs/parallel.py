@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numpy as np
@@ -44,11 +43,11 @@ class ParallelEnv(_PzParallelEnv):
         self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
         self.action_spaces = {a: spaces.Discrete(spec.n_actions) for a in self.possible_agents}
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 (PettingZoo asks for the same object)
+    # The dicts hold one space object per agent, so every call returns the same object (as
+    # PettingZoo's API test requires) without an lru_cache keeping envs alive.
     def observation_space(self, agent: str) -> spaces.Space:
         return self.observation_spaces[agent]
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
     def action_space(self, agent: str) -> spaces.Space:
         return self.action_spaces[agent]
 
