@@ -26,6 +26,8 @@ def config_json(config: dict[str, Any]) -> str:
 
 def as_actions(actions: Any) -> np.ndarray:
     """Actions as a contiguous int64 array; floats are refused rather than truncated."""
+    if hasattr(actions, "detach"):  # a torch tensor, possibly on a GPU (pymarl's runners)
+        actions = actions.detach().cpu().numpy()
     array = np.asarray(actions)
     if array.dtype.kind not in "iub":
         raise ValueError(f"actions must be integers, got dtype {array.dtype}")
