@@ -1,9 +1,9 @@
-"""Pointing (e)pymarl at an iie env: register `SmacEnv` in the runner's env REGISTRY.
+"""Pointing EPyMARL (or pymarl) at an iie env: one line in the runner's env REGISTRY.
 
-In an epymarl checkout, add to `src/envs/__init__.py`:
+In an EPyMARL checkout, add to `src/envs/__init__.py`:
 
-    from iie_envs import SmacEnv
-    REGISTRY["iie"] = partial(env_fn, env=SmacEnv)
+    import iie_envs
+    REGISTRY["iie"] = iie_envs.epymarl_env
 
 and create `src/config/envs/iie.yaml`:
 
@@ -12,45 +12,53 @@ and create `src/config/envs/iie.yaml`:
       kind: combat
       map: 3m
       reward: dense
-      step_api: epymarl   # pymarl (SMAC's 3-tuple step) is the default
     t_max: 2050000
 
-then `python src/main.py --config=qmix --env-config=iie`. This file plays the runner's part
-with a stand-in REGISTRY, the way the runners call the env, so the tests keep it honest.
+then `python src/main.py --config=qmix --env-config=iie`. pymarl (SMAC's 3-tuple `step`) takes
+`REGISTRY["iie"] = partial(env_fn, env=iie_envs.SmacEnv)` instead. This file plays the
+runner's part with a stand-in REGISTRY, calling the env the way the runners do, so the tests
+keep it honest.
 """
 
 from functools import partial
 
 import numpy as np
 
-from iie_envs import SmacEnv
+import iie_envs
 
 
-def env_fn(env, **kwargs):  # epymarl's own helper, verbatim in spirit
+def env_fn(env, **kwargs):  # pymarl's helper
     return env(**kwargs)
 
 
-REGISTRY = {"iie": partial(env_fn, env=SmacEnv)}
+REGISTRY = {
+    "iie": iie_envs.epymarl_env,
+    "iie_pymarl": partial(env_fn, env=iie_envs.SmacEnv),
+}
 
 
-def run_episode(env_args: dict, seed: int = 0) -> dict:
-    # The runner passes env_args plus the run's seed (and epymarl's reward options).
-    env = REGISTRY["iie"](**env_args, seed=seed, common_reward=True, reward_scalarisation="sum")
+def run_episode(name: str, env_args: dict, seed: int = 0) -> dict:
+    # The runner passes env_args with the run's seed; EPyMARL adds its reward options.
+    extra = {"common_reward": True, "reward_scalarisation": "sum"} if name == "iie" else {}
+    env = REGISTRY[name](**env_args, seed=seed, **extra)
     info = env.get_env_info()
     rng = np.random.default_rng(seed)
     env.reset()
-    terminated = truncated = False
-    while not (terminated or truncated):
+    terminated = False
+    while not terminated:
         state, obs, avail = env.get_state(), env.get_obs(), env.get_avail_actions()
         assert len(obs) == info["n_agents"] and len(state) == info["state_shape"]
         actions = [rng.choice(np.flatnonzero(a)) for a in avail]
-        if env.step_api == "epymarl":
+        if name == "iie":
             _, reward, terminated, truncated, step_info = env.step(actions)
+            terminated = terminated or truncated
         else:
             reward, terminated, step_info = env.step(actions)
+        # What the runners store as "terminated": a step-limit ending is not terminal.
+        _ = terminated != step_info.get("episode_limit", False)
     return env.get_stats()
 
 
 if __name__ == "__main__":
-    print(run_episode({"kind": "combat", "map": "3m", "step_api": "epymarl"}))
-    print(run_episode({"kind": "combat", "map": "3m"}))
+    print(run_episode("iie", {"kind": "combat", "map": "3m"}))
+    print(run_episode("iie_pymarl", {"kind": "combat", "map": "3m"}))

@@ -32,6 +32,6 @@ def test_iql_loop():
 
 def test_epymarl_registration():
     m = load("epymarl_register")
-    for api in ("epymarl", "pymarl"):
-        stats = m.run_episode({"kind": "combat", "map": "3m", "step_api": api})
+    for name in ("iie", "iie_pymarl"):
+        stats = m.run_episode(name, {"kind": "combat", "map": "3m"})
         assert stats["battles_game"] == 1

@@ -73,4 +73,11 @@ def test_epymarl_step_api_and_its_extra_args():
     obs, info = env.reset(seed=0)
     assert len(obs) == 3 and info == {}
     out = env.step(env.raw.sample_actions())
-    assert len(out) == 5
+    assert len(out) == 5 and "episode_limit" in out[4]
+    with pytest.raises(ValueError, match="common_reward"):
+        iie_envs.epymarl_env(kind="combat", common_reward=False, reward_scalarisation="sum")
+    limited = iie_envs.epymarl_env(kind="predator_prey", episode_limit=2)
+    limited.reset()
+    limited.step([0] * 4)
+    _, _, terminated, truncated, info = limited.step([0] * 4)
+    assert (terminated, truncated, info["episode_limit"]) == (False, True, True)

@@ -68,7 +68,7 @@ def make_smac(kind: str, *, seed: int = 0, **config: Any):
 
 
 from .parallel import ParallelEnv  # noqa: E402
-from .smac import SmacEnv  # noqa: E402
+from .smac import SmacEnv, epymarl_env  # noqa: E402
 from .vector import VecEnv  # noqa: E402
 
 __all__ = [
@@ -78,6 +78,7 @@ __all__ = [
     "SmacEnv",
     "Spec",
     "VecEnv",
+    "epymarl_env",
     "kinds",
     "make",
     "make_raw",

@@ -13,6 +13,12 @@ from .spec import as_actions
 _EPYMARL_ARGS = ("common_reward", "reward_scalarisation")
 
 
+def epymarl_env(**kwargs: Any) -> "SmacEnv":
+    """What EPyMARL's env REGISTRY holds: `REGISTRY["iie"] = iie_envs.epymarl_env`."""
+    kwargs.setdefault("step_api", "epymarl")
+    return SmacEnv(**kwargs)
+
+
 class SmacEnv:
     """`SmacEnv(kind, seed=0, step_api="pymarl", **config)`.
 
@@ -26,6 +32,8 @@ class SmacEnv:
     def __init__(self, kind: str = "combat", seed: int = 0, step_api: str = "pymarl", **config: Any):
         if step_api not in ("pymarl", "epymarl"):
             raise ValueError(f"step_api must be 'pymarl' or 'epymarl', got {step_api!r}")
+        if not config.get("common_reward", True):
+            raise ValueError("iie envs give one team reward: set common_reward=True")
         for key in _EPYMARL_ARGS:
             config.pop(key, None)
         self.raw = Env(kind, seed, **config)
@@ -59,9 +67,11 @@ class SmacEnv:
             self.battles_game += 1
             self.battles_won += int(won)
             self.timeouts += int(truncated and not terminated)
-        if self.step_api == "epymarl":
-            return self.get_obs(), float(reward), terminated, truncated and not terminated, info
+        # Runners mark a step terminal with `terminated != info["episode_limit"]`, so the flag
+        # is set in both APIs: a step-limit ending still bootstraps.
         info["episode_limit"] = truncated and not terminated
+        if self.step_api == "epymarl":
+            return self.get_obs(), float(reward), terminated, info["episode_limit"], info
         return float(reward), terminated or truncated, info
 
     def get_obs(self) -> list[np.ndarray]:
