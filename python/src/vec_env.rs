@@ -198,7 +198,18 @@ impl VecEnv {
                     .map_err(|e| PyValueError::new_err(e.to_string()))?,
             ),
         };
-        let spec = lanes[0].slot.spec().clone();
+        let spec = lanes
+            .first()
+            .map(|l| l.slot.spec().clone())
+            .ok_or_else(|| PyValueError::new_err("VecEnv needs at least one env"))?;
+        // The stacked arrays need one shape: an env whose build seed changed its sizes cannot
+        // share a VecEnv.
+        if let Some(i) = lanes.iter().position(|l| *l.slot.spec() != spec) {
+            return Err(PyValueError::new_err(format!(
+                "env {i} (seed {}) has a different spec from env 0; use one VecEnv per shape",
+                seeds[i]
+            )));
+        }
         Ok(Self {
             spec_json: serde_json::to_string(&spec)
                 .map_err(|e| PyValueError::new_err(e.to_string()))?,
