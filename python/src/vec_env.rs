@@ -117,6 +117,15 @@ type Views<'py> = (
 
 impl VecEnv {
     fn run(inner: &mut Inner, f: impl Fn(&mut Lane) + Sync + Send) {
+        let threads = inner
+            .pool
+            .as_ref()
+            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads());
+        if threads <= 1 || inner.lanes.len() == 1 {
+            // Waking a pool thread costs more than it brings with nothing to share.
+            inner.lanes.iter_mut().for_each(f);
+            return;
+        }
         match &inner.pool {
             // Small jobs: on a busy machine a descheduled thread then holds back little work.
             Some(pool) => pool.install(|| inner.lanes.par_iter_mut().with_max_len(4).for_each(&f)),
