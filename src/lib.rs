@@ -38,6 +38,7 @@ pub use error::{IieError, Result};
 
 /// Keeps every linked adapter crate's code in the final binary: typetag registers env kinds from
 /// the adapters' object files, which the linker drops when nothing in them is referenced.
+#[allow(clippy::vec_init_then_push)] // the pushes are cfg'd per feature
 pub fn link_adapters() -> usize {
     use iie_framework::config::EnvConfig;
     // A reference to each config's `build` (in the same module as its typetag registration) keeps
