@@ -61,12 +61,22 @@ pub fn column(name: &str) -> Option<usize> {
     COLUMNS.iter().position(|c| *c == name)
 }
 
+/// The columns an env adds after [`COLUMNS`]: the episode mean of each declared metric, for
+/// training and for test episodes.
+pub fn env_columns(metric_names: &[&str]) -> Vec<String> {
+    let train = metric_names.iter().map(|n| format!("env_{n}"));
+    let test = metric_names.iter().map(|n| format!("test_env_{n}"));
+    train.chain(test).collect()
+}
+
 #[derive(Debug)]
 pub struct MetricsLog {
     dir: PathBuf,
     csv: File,
     jsonl: File,
     tb: EventWriter,
+    /// Env columns this run's files carry (none for a run resumed from before they existed).
+    extra: Vec<String>,
     pub rows: u64,
 }
 
@@ -81,7 +91,13 @@ impl MetricsLog {
     /// Opens the run's logs, keeping only the first `keep_rows` rows already there (rows
     /// written after the checkpoint a resume starts from are dropped). `resumed_at`: the
     /// checkpoint's step, after which TensorBoard is told to drop what earlier files logged.
-    pub fn open(dir: &Path, keep_rows: u64, resumed_at: Option<u64>) -> Result<Self> {
+    /// `extra`: the env's columns ([`env_columns`]), written after [`COLUMNS`].
+    pub fn open(
+        dir: &Path,
+        keep_rows: u64,
+        resumed_at: Option<u64>,
+        extra: &[String],
+    ) -> Result<Self> {
         let csv_path = dir.join("metrics.csv");
         let jsonl_path = dir.join("metrics.jsonl");
         truncate_lines(&csv_path, keep_rows + 1)?;
@@ -99,8 +115,17 @@ impl MetricsLog {
         }
         // Also when a resumed run's metrics.csv was deleted: a file without its header
         // cannot be plotted.
+        let header: Vec<&str> = COLUMNS
+            .iter()
+            .copied()
+            .chain(extra.iter().map(String::as_str))
+            .collect();
+        let mut extra = extra.to_vec();
         if csv.metadata().map_err(io(&csv_path))?.len() == 0 {
-            writeln!(csv, "{}", COLUMNS.join(",")).map_err(io(&csv_path))?;
+            writeln!(csv, "{}", header.join(",")).map_err(io(&csv_path))?;
+        } else if first_line(&csv_path)? == COLUMNS.join(",") {
+            // Written before env columns existed: keep its layout rather than mix two.
+            extra.clear();
         }
         let jsonl = open(&jsonl_path)?;
         let tb_dir = dir.join("tb");
@@ -115,11 +140,23 @@ impl MetricsLog {
             csv,
             jsonl,
             tb,
+            extra,
             rows: keep_rows,
         })
     }
 
-    pub fn write(&mut self, row: &Row) -> Result<()> {
+    /// One row: the fixed columns, then `extra` in [`open`](Self::open)'s order (missing ones
+    /// are NaN, so a row without env metrics is still complete).
+    pub fn write(&mut self, row: &Row, extra: &[f64]) -> Result<()> {
+        let extra: Vec<f64> = (0..self.extra.len())
+            .map(|i| extra.get(i).copied().unwrap_or(f64::NAN))
+            .collect();
+        let names: Vec<&str> = COLUMNS
+            .iter()
+            .copied()
+            .chain(self.extra.iter().map(String::as_str))
+            .collect();
+        let values: Vec<f64> = row.iter().copied().chain(extra).collect();
         let cell = |v: f64| {
             if v.is_finite() {
                 format!("{v}")
@@ -127,12 +164,12 @@ impl MetricsLog {
                 String::new()
             }
         };
-        let line: Vec<String> = row.iter().map(|&v| cell(v)).collect();
+        let line: Vec<String> = values.iter().map(|&v| cell(v)).collect();
         let csv_path = self.dir.join("metrics.csv");
         writeln!(self.csv, "{}", line.join(",")).map_err(io(&csv_path))?;
-        let obj: serde_json::Map<String, serde_json::Value> = COLUMNS
+        let obj: serde_json::Map<String, serde_json::Value> = names
             .iter()
-            .zip(row)
+            .zip(&values)
             .map(|(k, &v)| {
                 let val = serde_json::Number::from_f64(v)
                     .map_or(serde_json::Value::Null, serde_json::Value::Number);
@@ -141,9 +178,9 @@ impl MetricsLog {
             .collect();
         let jsonl_path = self.dir.join("metrics.jsonl");
         writeln!(self.jsonl, "{}", serde_json::Value::Object(obj)).map_err(io(&jsonl_path))?;
-        let scalars: Vec<(&str, f32)> = COLUMNS
+        let scalars: Vec<(&str, f32)> = names
             .iter()
-            .zip(row)
+            .zip(&values)
             .skip(1)
             .filter(|(_, v)| v.is_finite())
             .map(|(k, &v)| (*k, v as f32))
@@ -154,6 +191,13 @@ impl MetricsLog {
         self.rows += 1;
         Ok(())
     }
+}
+
+fn first_line(path: &Path) -> Result<String> {
+    let file = File::open(path).map_err(io(path))?;
+    let mut line = String::new();
+    BufReader::new(file).read_line(&mut line).map_err(io(path))?;
+    Ok(line.trim_end().to_string())
 }
 
 fn truncate_lines(path: &Path, keep: u64) -> Result<()> {
@@ -211,14 +255,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut row = [f64::NAN; COLUMNS.len()];
         {
-            let mut log = MetricsLog::open(dir.path(), 0, None).unwrap();
+            let mut log = MetricsLog::open(dir.path(), 0, None, &[]).unwrap();
             for t in 0..3 {
                 row[0] = t as f64 * 100.0;
                 row[2] = 1.5;
-                log.write(&row).unwrap();
+                log.write(&row, &[]).unwrap();
             }
         }
-        let log = MetricsLog::open(dir.path(), 2, Some(100)).unwrap();
+        let log = MetricsLog::open(dir.path(), 2, Some(100), &[]).unwrap();
         assert_eq!(log.rows, 2);
         let (header, rows) = read_csv(&dir.path().join("metrics.csv")).unwrap();
         assert_eq!(header.len(), COLUMNS.len());
@@ -233,12 +277,40 @@ mod tests {
     #[test]
     fn a_deleted_metrics_file_comes_back_with_its_header() {
         let dir = tempfile::tempdir().unwrap();
-        drop(MetricsLog::open(dir.path(), 0, None).unwrap());
+        drop(MetricsLog::open(dir.path(), 0, None, &[]).unwrap());
         std::fs::remove_file(dir.path().join("metrics.csv")).unwrap();
-        let mut log = MetricsLog::open(dir.path(), 3, Some(300)).unwrap();
-        log.write(&[1.0; COLUMNS.len()]).unwrap();
+        let mut log = MetricsLog::open(dir.path(), 3, Some(300), &[]).unwrap();
+        log.write(&[1.0; COLUMNS.len()], &[]).unwrap();
         let (header, rows) = read_csv(&dir.path().join("metrics.csv")).unwrap();
         assert_eq!(header[0], COLUMNS[0]);
         assert_eq!(rows.len(), 1);
+    }
+
+    #[test]
+    fn env_columns_follow_the_fixed_ones_and_an_old_file_keeps_its_layout() {
+        let dir = tempfile::tempdir().unwrap();
+        let extra = env_columns(&["goal_dist"]);
+        assert_eq!(extra, ["env_goal_dist", "test_env_goal_dist"]);
+        let row = [f64::NAN; COLUMNS.len()];
+        {
+            let mut log = MetricsLog::open(dir.path(), 0, None, &extra).unwrap();
+            log.write(&row, &[0.25, 0.5]).unwrap();
+            log.write(&row, &[]).unwrap();
+        }
+        let (header, rows) = read_csv(&dir.path().join("metrics.csv")).unwrap();
+        assert_eq!(header.len(), COLUMNS.len() + 2);
+        assert_eq!(header[COLUMNS.len()], "env_goal_dist");
+        assert_eq!(rows[0][COLUMNS.len() + 1], 0.5);
+        assert!(rows[1][COLUMNS.len()].is_nan(), "a row without env metrics is NaN there");
+        let jsonl = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
+        assert!(jsonl.contains("\"test_env_goal_dist\":0.5"), "{jsonl}");
+
+        let old = tempfile::tempdir().unwrap();
+        drop(MetricsLog::open(old.path(), 0, None, &[]).unwrap());
+        let mut log = MetricsLog::open(old.path(), 1, Some(0), &extra).unwrap();
+        log.write(&row, &[0.25, 0.5]).unwrap();
+        let (header, rows) = read_csv(&old.path().join("metrics.csv")).unwrap();
+        assert_eq!(header.len(), COLUMNS.len());
+        assert_eq!(rows[0].len(), COLUMNS.len());
     }
 }

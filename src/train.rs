@@ -47,6 +47,41 @@ pub struct Window {
     /// a resume divides the restored sums by the time they took, not by the time since).
     #[serde(default)]
     elapsed_s: f64,
+    /// Per declared env metric: sum of episode means, and episodes that reported it.
+    #[serde(default)]
+    env: MetricSums,
+}
+
+/// Episode means of the env's metrics, summed (see `ResettableMultiAgentEnv::metric_names`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct MetricSums {
+    sums: Vec<f64>,
+    episodes: Vec<u64>,
+}
+
+impl MetricSums {
+    fn add(&mut self, means: &[f64]) {
+        if self.sums.len() < means.len() {
+            self.sums.resize(means.len(), 0.0);
+            self.episodes.resize(means.len(), 0);
+        }
+        for (i, &v) in means.iter().enumerate() {
+            if v.is_finite() {
+                self.sums[i] += v;
+                self.episodes[i] += 1;
+            }
+        }
+    }
+
+    /// The mean over episodes of each metric, `n` of them (NaN where none reported it).
+    fn means(&self, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| match (self.sums.get(i), self.episodes.get(i)) {
+                (Some(&s), Some(&k)) if k > 0 => s / k as f64,
+                _ => f64::NAN,
+            })
+            .collect()
+    }
 }
 
 impl Window {
@@ -55,6 +90,7 @@ impl Window {
         self.returns += e.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
         self.wins += f64::from(u8::from(e.won));
         self.lengths += e.len() as f64;
+        self.env.add(&e.env_metrics);
     }
 
     fn add_stats(&mut self, s: &TrainStats) {
@@ -177,7 +213,8 @@ impl Trainer {
             last_test_win_rate: f64::NAN,
             last_return: f64::NAN,
         };
-        let log = MetricsLog::open(&dir, keep_rows, resumed_at)?;
+        let extra = crate::metrics::env_columns(env.metric_names());
+        let log = MetricsLog::open(&dir, keep_rows, resumed_at, &extra)?;
         Ok(Self {
             recipe,
             dir,
@@ -412,9 +449,11 @@ impl Trainer {
         ))
     }
 
-    /// Plays `n` greedy episodes on the test env; (mean return, win rate, mean length).
-    pub fn test(&mut self, n: usize) -> Result<(f64, f64, f64)> {
+    /// Plays `n` greedy episodes on the test env; (mean return, win rate, mean length) and the
+    /// env metrics' means.
+    pub fn test(&mut self, n: usize) -> Result<((f64, f64, f64), Vec<f64>)> {
         let (mut ret, mut wins, mut len) = (0.0, 0.0, 0.0);
+        let mut env_metrics = MetricSums::default();
         for i in 0..n {
             let seed = mix_seed(
                 self.recipe.run.seed ^ TEST_STREAM,
@@ -430,17 +469,19 @@ impl Trainer {
             ret += e.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
             wins += f64::from(u8::from(e.won));
             len += e.len() as f64;
+            env_metrics.add(&e.env_metrics);
         }
+        let env_means = env_metrics.means(self.test_env.metric_names().len());
         if n == 0 {
             // No test episodes: nothing measured, so nothing is logged (not a 0% win rate).
-            return Ok((f64::NAN, f64::NAN, f64::NAN));
+            return Ok(((f64::NAN, f64::NAN, f64::NAN), env_means));
         }
         let n = n as f64;
-        Ok((ret / n, wins / n, len / n))
+        Ok(((ret / n, wins / n, len / n), env_means))
     }
 
     fn test_and_log(&mut self) -> Result<()> {
-        let (test_ret, test_win, test_len) = self.test(self.recipe.run.test_episodes)?;
+        let ((test_ret, test_win, test_len), test_env) = self.test(self.recipe.run.test_episodes)?;
         self.state.test_rounds += 1;
         self.state.last_test_t = Some(self.state.t_env);
         let w = std::mem::take(&mut self.state.window);
@@ -482,7 +523,9 @@ impl Trainer {
                 set(name, v);
             }
         }
-        self.log.write(&row)?;
+        let mut extra = w.env.means(self.env.metric_names().len());
+        extra.extend(test_env);
+        self.log.write(&row, &extra)?;
         self.state.metric_rows = self.log.rows;
         self.state.last_test_win_rate = test_win;
         self.state.last_return = test_ret;

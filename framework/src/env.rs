@@ -145,6 +145,14 @@ pub trait ResettableMultiAgentEnv: Send {
     }
 
     /// A self-contained HTML or SVG rendering of the current state, if rendering is supported.
+    /// Names of the per-step [`Metrics`] this env reports (at most [`Metrics::CAPACITY`]).
+    /// Training logs each one's mean over an episode's steps, averaged over episodes, as the
+    /// metrics column `env_<name>` (`test_env_<name>` for test episodes); the conformance suite
+    /// checks that steps report no undeclared name.
+    fn metric_names(&self) -> &[&'static str] {
+        &[]
+    }
+
     fn render_svg(&self) -> Option<String> {
         None
     }

@@ -52,6 +52,11 @@ pub struct Episode {
     /// `[len]`, true for transitions imagined rather than played
     pub imagined: Vec<bool>,
     pub won: bool,
+    /// Mean over the played steps of each of the env's declared metrics, in
+    /// `metric_names()` order (NaN for one never reported). Filled by the runner; replay and
+    /// checkpoints do not keep it.
+    #[serde(skip)]
+    pub env_metrics: Vec<f64>,
 }
 
 impl Episode {
@@ -67,6 +72,7 @@ impl Episode {
             terminated: Vec::new(),
             imagined: Vec::new(),
             won: false,
+            env_metrics: Vec::new(),
         };
         e.push_observation(obs, state, avail);
         e
@@ -186,6 +192,8 @@ impl Episode {
         prefix.terminated.extend_from_slice(&rest.terminated);
         prefix.imagined.extend_from_slice(&rest.imagined);
         prefix.won = rest.won;
+        // Only played steps report env metrics.
+        prefix.env_metrics.clone_from(&rest.env_metrics);
         prefix
     }
 }

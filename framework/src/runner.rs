@@ -105,6 +105,46 @@ pub fn check_views(
     Ok(())
 }
 
+/// Sums of the env's declared per-step metrics over one episode.
+struct MetricMeans {
+    names: Vec<&'static str>,
+    sums: Vec<f64>,
+    counts: Vec<u32>,
+}
+
+impl MetricMeans {
+    fn new(names: &[&'static str]) -> Self {
+        Self {
+            names: names.to_vec(),
+            sums: vec![0.0; names.len()],
+            counts: vec![0; names.len()],
+        }
+    }
+
+    /// Adds one step's values; a non-finite one is an error naming it (it would poison the
+    /// logged means silently).
+    fn add(&mut self, step: &crate::env::Metrics) -> std::result::Result<(), String> {
+        for (i, name) in self.names.iter().enumerate() {
+            if let Some(v) = step.get(name) {
+                if !v.is_finite() {
+                    return Err(format!("metric `{name}` is {v}"));
+                }
+                self.sums[i] += v;
+                self.counts[i] += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn means(&self) -> Vec<f64> {
+        self.sums
+            .iter()
+            .zip(&self.counts)
+            .map(|(&s, &n)| if n == 0 { f64::NAN } else { s / f64::from(n) })
+            .collect()
+    }
+}
+
 /// Plays from the env's current state to the end of the episode. The policy's
 /// `begin_episode` is not called, so a warmed recurrent state carries over.
 pub fn play(
@@ -116,6 +156,7 @@ pub fn play(
     check_views(env, &shape, 0, 0.0)?;
     let mut episode = Episode::new(shape, env.obs(), env.state(), env.avail_actions());
     let mut actions = vec![0usize; shape.n_agents];
+    let mut metrics = MetricMeans::new(env.metric_names());
     loop {
         policy.act(env.obs(), env.avail_actions(), explore, &mut actions);
         let StepResult {
@@ -123,9 +164,16 @@ pub fn play(
             terminated,
             truncated,
             won,
-            ..
+            metrics: step_metrics,
         } = env.step(&actions)?;
         check_views(env, &shape, episode.len() + 1, reward)?;
+        metrics
+            .add(&step_metrics)
+            .map_err(|what| Error::BadStep {
+                env: env.spec().name.clone(),
+                step: episode.len() + 1,
+                what,
+            })?;
         episode.push(
             &actions,
             reward,
@@ -137,6 +185,7 @@ pub fn play(
         );
         if terminated || truncated {
             episode.won = won;
+            episode.env_metrics = metrics.means();
             return Ok(episode);
         }
     }
