@@ -3,41 +3,18 @@
 //! Observations, state and action masks are read through slices the environment owns, so a step
 //! needs no allocation; an adapter author never sees a tensor.
 
-use crate::encoder::{ResetTarget, StateResetEncoder};
+use crate::env_core::EnvCore;
 use crate::error::{Error, Result};
+use crate::reset_support::ResetSupport;
 use crate::spec::EnvSpec;
 
-/// How faithfully [`ResettableMultiAgentEnv::reset_to`] restores a state.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ResetToSupport {
-    Unsupported,
-    /// `state()` after `reset_to(decode(s))` equals `s` within `tolerance` (max abs difference).
-    Exact {
-        tolerance: f32,
-    },
-    /// The env gets close to the target (within `tolerance`) but hidden variables may differ.
-    Approximate {
-        tolerance: f32,
-    },
-}
-
-/// Optional abilities. The defaults say "unsupported".
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Optional abilities. The defaults say "unsupported"; resetting to a state is its own
+/// capability, [`ResettableMultiAgentEnv::reset_support`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Capabilities {
-    pub reset_to: ResetToSupport,
     /// The same state and actions always give the same next state (no hidden randomness).
     pub deterministic_transitions: bool,
     pub render: bool,
-}
-
-impl Default for Capabilities {
-    fn default() -> Self {
-        Self {
-            reset_to: ResetToSupport::Unsupported,
-            deterministic_transitions: false,
-            render: false,
-        }
-    }
 }
 
 /// A few named numbers an env reports per step (dead counts, distances) without allocating.
@@ -97,29 +74,43 @@ impl StepResult {
 /// A cooperative multi-agent environment that can be reset to a seed and, optionally, to a
 /// given state.
 ///
-/// Required: `spec`, `reset`, `step` and the three views. Everything else has a default that
-/// says "unsupported".
+/// Required: `core`, `reset` and `step`. The views and the timestep default from the
+/// [`EnvCore`]; everything else has a default that says "unsupported".
 pub trait ResettableMultiAgentEnv: Send {
-    fn spec(&self) -> &EnvSpec;
+    /// The env's spec, view buffers, timestep and phase.
+    fn core(&self) -> &EnvCore;
 
     /// Starts a new episode; the same seed gives the same episode.
     fn reset(&mut self, seed: u64) -> Result<()>;
 
-    /// Applies one action per agent. Errors (never panics) on a wrong count, an unavailable
-    /// action, or a finished episode.
+    /// Applies one action per agent. Errors (never panics) before the first reset, on a wrong
+    /// count, an unavailable action, or a finished episode
+    /// ([`EnvCore::begin_step`] checks all of these).
     fn step(&mut self, actions: &[usize]) -> Result<StepResult>;
 
+    fn spec(&self) -> &EnvSpec {
+        self.core().spec()
+    }
+
     /// Per-agent observations, `n_agents * obs_dim`, row-major by agent.
-    fn obs(&self) -> &[f32];
+    fn obs(&self) -> &[f32] {
+        &self.core().obs
+    }
 
     /// Global state, `state_dim` features laid out as `spec().state_layout` says.
-    fn state(&self) -> &[f32];
+    fn state(&self) -> &[f32] {
+        &self.core().state
+    }
 
     /// Available-action mask, `n_agents * n_actions`, row-major by agent.
-    fn avail_actions(&self) -> &[bool];
+    fn avail_actions(&self) -> &[bool] {
+        &self.core().avail
+    }
 
     /// Steps taken in the current episode (after `reset_to`, the target's timestep).
-    fn timestep(&self) -> usize;
+    fn timestep(&self) -> usize {
+        self.core().timestep()
+    }
 
     /// Whether agent `agent` is still acting; finished agents may only take `noop_action`.
     fn agent_alive(&self, agent: usize) -> bool {
@@ -131,17 +122,10 @@ pub trait ResettableMultiAgentEnv: Send {
         Capabilities::default()
     }
 
-    /// Turns state vectors into reset targets, if `reset_to` is supported.
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
+    /// Resetting to a given state (encoder, fidelity and `reset_to` together), if supported.
+    /// Envs that implement [`ResetSupport`] return `Some(self)`.
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
         None
-    }
-
-    /// Puts the env into the target's state and continues the episode from its timestep.
-    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
-        let _ = target;
-        Err(Error::ResetToUnsupported {
-            env: self.spec().name.clone(),
-        })
     }
 
     /// A self-contained HTML or SVG rendering of the current state, if rendering is supported.

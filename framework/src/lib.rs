@@ -9,12 +9,14 @@ pub mod config;
 pub mod conformance;
 pub mod encoder;
 pub mod env;
+pub mod env_core;
 pub mod episode;
 pub mod error;
 pub mod iie;
 pub mod reference;
 pub mod replay;
 pub mod replay_html;
+pub mod reset_support;
 pub mod runner;
 pub mod spec;
 
@@ -28,11 +30,13 @@ pub mod prelude {
         project_to_layout, Decoded, LayoutEncoder, ProjectionReport, ResetTarget, StateResetEncoder,
     };
     pub use crate::env::{
-        check_actions, Capabilities, Metrics, ResetToSupport, ResettableMultiAgentEnv, StepResult,
+        check_actions, Capabilities, Metrics, ResettableMultiAgentEnv, StepResult,
     };
+    pub use crate::env_core::{EnvCore, Phase};
     pub use crate::episode::{Episode, EpisodeBatch, EpisodeShape};
     pub use crate::error::{DecodeError, Error, Result};
     pub use crate::replay::{ReplayBuffer, ReplayConfig};
+    pub use crate::reset_support::{Fidelity, ResetSupport};
     pub use crate::runner::{play, rollout, sample_available, Policy, RandomPolicy};
     pub use crate::spec::{EnvSpec, FeatureGroup, FeatureKind, StateLayout};
 }

@@ -61,7 +61,7 @@ fn report_prints_pass_and_fail_lines() {
     let text = run_all(&factory, &Options::default()).to_string();
     assert!(text.contains("pass  spec_is_consistent"), "{text}");
     assert!(text.contains("FAIL  same_seed_same_rollout"), "{text}");
-    assert!(text.contains("11 passed, 1 failed"), "{text}");
+    assert!(text.contains("12 passed, 1 failed"), "{text}");
 }
 
 #[test]
@@ -78,10 +78,10 @@ fn preflight_catches_the_fast_defects_and_passes_the_reference_env() {
             .expect_err("preflight must catch it");
         assert_eq!(failure.check, defect.caught_by(), "{defect:?}");
     }
-    let claims = broken(Defect::ClaimsResetWithoutEncoder);
-    assert!(iie_framework::conformance::preflight(&claims, false).is_ok());
-    let failure = iie_framework::conformance::preflight(&claims, true).expect_err("IIE needs it");
-    assert_eq!(failure.check, "capabilities_are_consistent");
+    let nan = broken(Defect::NanTolerance);
+    assert!(iie_framework::conformance::preflight(&nan, false).is_ok());
+    let failure = iie_framework::conformance::preflight(&nan, true).expect_err("IIE needs it");
+    assert_eq!(failure.check, "reset_tolerance_is_valid");
     let good = || -> Result<Box<dyn ResettableMultiAgentEnv>> {
         Ok(Box::new(PredatorPrey::new(PredatorPreyConfig::default())?))
     };

@@ -7,8 +7,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{Check, EnvFactory, Options};
-use crate::env::{ResetToSupport, ResettableMultiAgentEnv, StepResult};
+use crate::encoder::ResetTarget;
+use crate::env::{ResettableMultiAgentEnv, StepResult};
 use crate::error::Error;
+use crate::reset_support::ResetSupport;
 use crate::runner::sample_available;
 
 type Env = Box<dyn ResettableMultiAgentEnv>;
@@ -46,6 +48,11 @@ pub const CHECKS: &[Check] = &[
         run: step_after_end_is_error,
     },
     Check {
+        name: "step_before_reset_is_error",
+        rule: "stepping an env that was never reset is an error",
+        run: step_before_reset_is_error,
+    },
+    Check {
         name: "episodes_end_by_limit",
         rule: "episodes end by episode_limit, with truncated set when the limit ends them",
         run: episodes_end_by_limit,
@@ -56,9 +63,9 @@ pub const CHECKS: &[Check] = &[
         run: same_seed_same_rollout,
     },
     Check {
-        name: "capabilities_are_consistent",
-        rule: "reset_to support, the encoder and the reset_to method agree",
-        run: capabilities_are_consistent,
+        name: "reset_tolerance_is_valid",
+        rule: "a declared reset_to tolerance is finite and non-negative",
+        run: reset_tolerance_is_valid,
     },
     Check {
         name: "reset_to_round_trip",
@@ -341,6 +348,18 @@ fn step_after_end_is_error(factory: &EnvFactory<'_>, o: &Options) -> CheckResult
     Ok(())
 }
 
+fn step_before_reset_is_error(factory: &EnvFactory<'_>, _: &Options) -> CheckResult {
+    let mut env = build(factory)?;
+    // The masks mean nothing before a reset, so the probe is the no-op (or action 0) for all.
+    let spec = env.spec();
+    let actions = vec![spec.noop_action.unwrap_or(0); spec.n_agents];
+    match env.step(&actions) {
+        Err(Error::NotReset) => Ok(()),
+        Err(e) => Err(format!("step() before any reset gave `{e}`; return Error::NotReset (EnvCore::begin_step does).")),
+        Ok(_) => Err("step() before any reset was accepted. Refuse it with Error::NotReset until reset(seed) or reset_to(target) starts an episode (EnvCore::begin_step does).".into()),
+    }
+}
+
 fn episodes_end_by_limit(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     let mut env = build(factory)?;
     let limit = env.spec().episode_limit;
@@ -424,40 +443,25 @@ fn same_seed_same_rollout(factory: &EnvFactory<'_>, o: &Options) -> CheckResult 
     Ok(())
 }
 
-fn capabilities_are_consistent(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
+fn reset_tolerance_is_valid(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     let mut env = build(factory)?;
     reset(&mut env, o.seeds[0])?;
-    let caps = env.capabilities();
-    let has_encoder = env.encoder().is_some();
-    match caps.reset_to {
-        ResetToSupport::Unsupported => {
-            if let Some(enc) = env.encoder() {
-                let target = enc
-                    .decode(env.state())
-                    .map_err(|e| format!("decode(state()) failed: {e}"))?;
-                if env.reset_to(&target.target).is_ok() {
-                    return Err("reset_to works but capabilities() says Unsupported. Declare ResetToSupport::Exact or Approximate.".into());
-                }
-            }
-        }
-        ResetToSupport::Exact { tolerance } | ResetToSupport::Approximate { tolerance } => {
-            if !has_encoder {
-                return Err("capabilities() declares reset_to support but encoder() is None. Return the env's StateResetEncoder from encoder().".into());
-            }
-            if !(tolerance.is_finite() && tolerance >= 0.0) {
-                return Err(format!(
-                    "reset_to tolerance {tolerance} must be finite and non-negative."
-                ));
-            }
-        }
+    let Some(support) = env.reset_support() else {
+        return Ok(());
+    };
+    let tolerance = support.fidelity().tolerance();
+    if !(tolerance.is_finite() && tolerance >= 0.0) {
+        return Err(format!(
+            "reset_to tolerance {tolerance} must be finite and non-negative; with it the round-trip checks cannot fail. Declare the largest difference reset_to can leave in Fidelity."
+        ));
     }
     Ok(())
 }
 
 /// The decoded target of `env`'s current state, continuing at its timestep.
-fn decode_current(env: &Env) -> Result<crate::encoder::ResetTarget, String> {
-    let enc = env.encoder().ok_or("no encoder")?;
-    let mut target = enc
+fn decode_current(env: &dyn ResetSupport) -> Result<ResetTarget, String> {
+    let mut target = env
+        .encoder()
         .decode(env.state())
         .map_err(|e| format!("decode(state()) of a state the env itself produced failed: {e}. decode must accept every reachable state."))?
         .target;
@@ -467,18 +471,11 @@ fn decode_current(env: &Env) -> Result<crate::encoder::ResetTarget, String> {
 
 fn reset_to_round_trip(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     let mut a = build(factory)?;
-    let caps = a.capabilities();
-    let tolerance = match caps.reset_to {
-        ResetToSupport::Unsupported => return Ok(()),
-        ResetToSupport::Exact { tolerance } | ResetToSupport::Approximate { tolerance } => {
-            tolerance
-        }
+    let Some(fidelity) = a.reset_support().map(|s| s.fidelity()) else {
+        return Ok(());
     };
-    if a.encoder().is_none() {
-        return Ok(()); // capabilities_are_consistent reports this
-    }
-    let exact =
-        matches!(caps.reset_to, ResetToSupport::Exact { .. }) && caps.deterministic_transitions;
+    let tolerance = fidelity.tolerance();
+    let exact = fidelity.is_exact() && a.capabilities().deterministic_transitions;
     let mut b = build(factory)?;
     for &seed in &o.seeds {
         for &warmup in &o.warmup_steps {
@@ -487,11 +484,14 @@ fn reset_to_round_trip(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
             if play(&mut a, &mut rng, warmup)?.is_some() {
                 continue;
             }
-            let target = decode_current(&a)?;
+            let target = decode_current(a.reset_support().ok_or("reset support vanished")?)?;
             reset(&mut b, seed.wrapping_add(777))?;
-            b.reset_to(&target).map_err(|e| {
-                format!("reset_to(decode(state())) failed after {warmup} steps: {e}")
-            })?;
+            b.reset_support()
+                .ok_or("a second env from the factory has no reset support")?
+                .reset_to(&target)
+                .map_err(|e| {
+                    format!("reset_to(decode(state())) failed after {warmup} steps: {e}")
+                })?;
             let d = max_abs_diff(a.state(), b.state());
             if d > tolerance {
                 return Err(format!(
@@ -563,7 +563,7 @@ fn garbage_inputs(state: &[f32]) -> Vec<(&'static str, Vec<f32>)> {
 
 fn decode_survives_garbage(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     let mut env = build(factory)?;
-    if env.encoder().is_none() {
+    if env.reset_support().is_none() {
         return Ok(());
     }
     reset(&mut env, o.seeds[0])?;
@@ -571,8 +571,9 @@ fn decode_survives_garbage(factory: &EnvFactory<'_>, o: &Options) -> CheckResult
     let state = env.state().to_vec();
     let (low, high) = env.spec().state_layout.bounds();
     let mut fresh = build(factory)?;
+    let env = env.reset_support().ok_or("reset support vanished")?;
     for (what, input) in garbage_inputs(&state) {
-        let enc = env.encoder().ok_or("no encoder")?;
+        let enc = env.encoder();
         let decoded = catch_unwind(AssertUnwindSafe(|| enc.decode(&input)))
             .map_err(|_| format!("decode panicked on a {what} vector. Return a DecodeError (NaN, wrong length) or clamp (infinities, huge values) instead."))?;
         let Ok(decoded) = decoded else { continue };
@@ -584,7 +585,8 @@ fn decode_survives_garbage(factory: &EnvFactory<'_>, o: &Options) -> CheckResult
             ));
         }
         reset(&mut fresh, 5)?;
-        fresh
+        fresh.reset_support()
+            .ok_or("a second env from the factory has no reset support")?
             .reset_to(&decoded.target)
             .map_err(|e| format!("decode accepted a {what} vector but reset_to rejected the target: {e}. decode must only return targets reset_to can take."))?;
         for (i, &v) in fresh.state().iter().enumerate() {
@@ -598,7 +600,7 @@ fn decode_survives_garbage(factory: &EnvFactory<'_>, o: &Options) -> CheckResult
 
 fn decode_is_projection(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     let mut env = build(factory)?;
-    if env.encoder().is_none() {
+    if env.reset_support().is_none() {
         return Ok(());
     }
     let mut tried = 0;
@@ -610,7 +612,10 @@ fn decode_is_projection(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
                 break;
             }
             let state = env.state().to_vec();
-            let enc = env.encoder().ok_or("no encoder")?;
+            let enc = env
+                .reset_support()
+                .ok_or("reset support vanished")?
+                .encoder();
             // NaN inputs cannot decode; how decode treats them is decode_survives_garbage's rule.
             for (what, input) in garbage_inputs(&state)
                 .into_iter()

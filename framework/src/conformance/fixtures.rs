@@ -2,10 +2,11 @@
 //! check that each is caught by its check; they also show adapter authors what each rule means.
 
 use crate::encoder::{Decoded, ResetTarget, StateResetEncoder};
-use crate::env::{Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult};
+use crate::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use crate::env_core::EnvCore;
 use crate::error::{DecodeError, Result};
 use crate::reference::{PredatorPrey, PredatorPreyConfig};
-use crate::spec::EnvSpec;
+use crate::reset_support::{Fidelity, ResetSupport};
 
 /// One defect per variant, named after the check that must catch it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,12 +23,14 @@ pub enum Defect {
     AcceptsWrongActionCount,
     /// A finished episode silently restarts on the next step.
     StepsAfterEnd,
+    /// A step before the first reset silently resets with seed 0.
+    StepsBeforeReset,
     /// Truncation at the limit is never reported; the episode restarts silently.
     NeverTruncates,
     /// reset ignores its seed and draws from a counter instead.
     IgnoresSeed,
-    /// Claims exact reset_to but has no encoder.
-    ClaimsResetWithoutEncoder,
+    /// Declares exact reset_to with a NaN tolerance, which every round trip would pass.
+    NanTolerance,
     /// reset_to ignores the target's timestep and state, restarting from seed 0.
     LossyResetTo,
     /// decode panics on NaN instead of returning an error.
@@ -37,16 +40,17 @@ pub enum Defect {
 }
 
 impl Defect {
-    pub const ALL: [Defect; 12] = [
+    pub const ALL: [Defect; 13] = [
         Defect::SpecObsDimWrong,
         Defect::ObsInfinite,
         Defect::NoAvailableAction,
         Defect::AcceptsIllegalActions,
         Defect::AcceptsWrongActionCount,
         Defect::StepsAfterEnd,
+        Defect::StepsBeforeReset,
         Defect::NeverTruncates,
         Defect::IgnoresSeed,
-        Defect::ClaimsResetWithoutEncoder,
+        Defect::NanTolerance,
         Defect::LossyResetTo,
         Defect::DecodePanicsOnNan,
         Defect::DecodeNotProjection,
@@ -61,9 +65,10 @@ impl Defect {
             Defect::AcceptsIllegalActions => "illegal_action_is_error",
             Defect::AcceptsWrongActionCount => "wrong_action_count_is_error",
             Defect::StepsAfterEnd => "step_after_end_is_error",
+            Defect::StepsBeforeReset => "step_before_reset_is_error",
             Defect::NeverTruncates => "episodes_end_by_limit",
             Defect::IgnoresSeed => "same_seed_same_rollout",
-            Defect::ClaimsResetWithoutEncoder => "capabilities_are_consistent",
+            Defect::NanTolerance => "reset_tolerance_is_valid",
             Defect::LossyResetTo => "reset_to_round_trip",
             Defect::DecodePanicsOnNan => "decode_survives_garbage",
             Defect::DecodeNotProjection => "decode_is_projection",
@@ -71,16 +76,14 @@ impl Defect {
     }
 }
 
-/// The reference predator-prey env with one [`Defect`].
+/// The reference predator-prey env with one [`Defect`]. Its core holds a copy of the inner
+/// env's views (with the defect applied); the inner env keeps the episode's phase.
 #[derive(Debug)]
 pub struct BrokenEnv {
     inner: PredatorPrey,
     defect: Defect,
-    spec: EnvSpec,
+    core: EnvCore,
     encoder: BrokenEncoder,
-    obs: Vec<f32>,
-    state: Vec<f32>,
-    avail: Vec<bool>,
     seed: u64,
     resets: u64,
     inner_done: bool,
@@ -94,10 +97,7 @@ struct BrokenEncoder {
 
 impl StateResetEncoder for BrokenEncoder {
     fn decode(&self, state: &[f32]) -> Result<Decoded, DecodeError> {
-        let enc = self
-            .inner
-            .encoder()
-            .expect("the reference env has an encoder");
+        let enc = self.inner.encoder();
         match self.defect {
             Defect::DecodePanicsOnNan if state.iter().any(|v| v.is_nan()) => panic!("NaN in state"),
             Defect::DecodeNotProjection => {
@@ -124,17 +124,17 @@ impl BrokenEnv {
         if defect == Defect::SpecObsDimWrong {
             spec.obs_dim += 1;
         }
+        let mut core = EnvCore::new(spec);
+        // SpecObsDimWrong: the views keep the inner env's sizes, which the spec misstates.
+        core.obs = inner.obs().to_vec();
         Self {
             encoder: BrokenEncoder {
                 inner: inner.clone(),
                 defect,
             },
-            obs: inner.obs().to_vec(),
-            state: inner.state().to_vec(),
-            avail: inner.avail_actions().to_vec(),
             inner,
             defect,
-            spec,
+            core,
             seed: 0,
             resets: 0,
             inner_done: false,
@@ -142,21 +142,23 @@ impl BrokenEnv {
     }
 
     fn refresh(&mut self) {
-        self.obs.copy_from_slice(self.inner.obs());
-        self.state.copy_from_slice(self.inner.state());
-        self.avail.copy_from_slice(self.inner.avail_actions());
+        let core = &mut self.core;
+        core.obs.copy_from_slice(self.inner.obs());
+        core.state.copy_from_slice(self.inner.state());
+        core.avail.copy_from_slice(self.inner.avail_actions());
         if self.defect == Defect::ObsInfinite {
-            self.obs[0] = f32::INFINITY;
+            core.obs[0] = f32::INFINITY;
         }
         if self.defect == Defect::NoAvailableAction && self.inner.timestep() > 0 {
-            self.avail[..self.spec.n_actions].fill(false);
+            let n = core.spec().n_actions;
+            core.avail[..n].fill(false);
         }
     }
 }
 
 impl ResettableMultiAgentEnv for BrokenEnv {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
+    fn core(&self) -> &EnvCore {
+        &self.core
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
@@ -174,13 +176,13 @@ impl ResettableMultiAgentEnv for BrokenEnv {
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
-        let n = self.spec.n_agents;
-        let na = self.spec.n_actions;
+        let n = self.spec().n_agents;
+        let na = self.spec().n_actions;
         let mut fixed: Vec<usize> = actions.to_vec();
         match self.defect {
             Defect::AcceptsIllegalActions => {
                 for (a, act) in fixed.iter_mut().enumerate().take(n) {
-                    if *act >= na || !self.avail[a * na + *act] {
+                    if *act >= na || !self.core.avail[a * na + *act] {
                         *act = 0;
                     }
                 }
@@ -189,6 +191,9 @@ impl ResettableMultiAgentEnv for BrokenEnv {
             Defect::StepsAfterEnd if self.inner_done => {
                 self.inner.reset(0)?;
                 self.refresh();
+            }
+            Defect::StepsBeforeReset if self.resets == 0 => {
+                self.reset(0)?;
             }
             _ => {}
         }
@@ -204,18 +209,6 @@ impl ResettableMultiAgentEnv for BrokenEnv {
         Ok(r)
     }
 
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-
-    fn state(&self) -> &[f32] {
-        &self.state
-    }
-
-    fn avail_actions(&self) -> &[bool] {
-        &self.avail
-    }
-
     fn timestep(&self) -> usize {
         self.inner.timestep()
     }
@@ -225,22 +218,26 @@ impl ResettableMultiAgentEnv for BrokenEnv {
     }
 
     fn capabilities(&self) -> Capabilities {
-        let caps = self.inner.capabilities();
-        if self.defect == Defect::ClaimsResetWithoutEncoder {
-            return Capabilities {
-                reset_to: ResetToSupport::Exact { tolerance: 0.0 },
-                ..caps
-            };
-        }
-        caps
+        self.inner.capabilities()
     }
 
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
-        if self.defect == Defect::ClaimsResetWithoutEncoder {
-            None
-        } else {
-            Some(&self.encoder)
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
+        Some(self)
+    }
+}
+
+impl ResetSupport for BrokenEnv {
+    fn fidelity(&self) -> Fidelity {
+        if self.defect == Defect::NanTolerance {
+            return Fidelity::Exact {
+                tolerance: f32::NAN,
+            };
         }
+        self.inner.fidelity()
+    }
+
+    fn encoder(&self) -> &dyn StateResetEncoder {
+        &self.encoder
     }
 
     fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {

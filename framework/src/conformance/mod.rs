@@ -156,22 +156,22 @@ pub fn run_all(factory: &EnvFactory<'_>, options: &Options) -> Report {
 }
 
 /// The fast checks a trainer runs before it starts: sizes, finite values in the declared
-/// layout, a legal action for every agent, and (when IIE will call `reset_to`) consistent
-/// reset capabilities. One seed, no warm-up sweep: a fraction of a second on the built-in envs.
+/// layout, a legal action for every agent, and (when IIE will call `reset_to`) a valid reset
+/// tolerance. One seed, no warm-up sweep: a fraction of a second on the built-in envs.
 pub const PREFLIGHT: [&str; 3] = [
     "spec_is_consistent",
     "values_are_finite_and_in_layout",
     "every_agent_has_an_action",
 ];
 
-/// Runs [`PREFLIGHT`] (plus `capabilities_are_consistent` when `resets` is true), stopping at
+/// Runs [`PREFLIGHT`] (plus `reset_tolerance_is_valid` when `resets` is true), stopping at
 /// the first failure.
 pub fn preflight(factory: &EnvFactory<'_>, resets: bool) -> Result<(), Failure> {
     let options = Options {
         seeds: vec![0],
         warmup_steps: vec![0],
     };
-    let extra = resets.then_some("capabilities_are_consistent");
+    let extra = resets.then_some("reset_tolerance_is_valid");
     for name in PREFLIGHT.into_iter().chain(extra) {
         run_check(name, factory, &options)?;
     }
@@ -194,9 +194,10 @@ macro_rules! conformance_tests {
                 illegal_action_is_error,
                 wrong_action_count_is_error,
                 step_after_end_is_error,
+                step_before_reset_is_error,
                 episodes_end_by_limit,
                 same_seed_same_rollout,
-                capabilities_are_consistent,
+                reset_tolerance_is_valid,
                 reset_to_round_trip,
                 decode_survives_garbage,
                 decode_is_projection

@@ -138,8 +138,9 @@ impl IieExplorer {
         if t == 0 {
             return Err(FallbackReason::Empty);
         }
-        let encoder = env.encoder().ok_or(FallbackReason::NoEncoder)?;
-        let decoded = encoder
+        let env = env.reset_support().ok_or(FallbackReason::NoEncoder)?;
+        let decoded = env
+            .encoder()
             .decode(prefix.state_at(t))
             .map_err(|e| FallbackReason::DecodeFailed(e.to_string()))?;
         let dim = prefix.shape.state_dim.max(1) as f32;

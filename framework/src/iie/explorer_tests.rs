@@ -4,10 +4,11 @@ use rand_chacha::ChaCha8Rng;
 use super::*;
 use crate::encoder::{ResetTarget, StateResetEncoder};
 use crate::env::{Capabilities, StepResult};
+use crate::env_core::EnvCore;
 use crate::episode::{EpisodeBatch, EpisodeShape};
 use crate::reference::{PredatorPrey, PredatorPreyConfig};
+use crate::reset_support::{Fidelity, ResetSupport};
 use crate::runner::sample_available;
-use crate::spec::EnvSpec;
 
 /// Delegates to the reference env and counts `reset_to` calls.
 struct Counting {
@@ -17,8 +18,8 @@ struct Counting {
 }
 
 impl ResettableMultiAgentEnv for Counting {
-    fn spec(&self) -> &EnvSpec {
-        self.inner.spec()
+    fn core(&self) -> &EnvCore {
+        self.inner.core()
     }
     fn reset(&mut self, seed: u64) -> Result<()> {
         self.inner.reset(seed)
@@ -26,25 +27,22 @@ impl ResettableMultiAgentEnv for Counting {
     fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
         self.inner.step(actions)
     }
-    fn obs(&self) -> &[f32] {
-        self.inner.obs()
-    }
-    fn state(&self) -> &[f32] {
-        self.inner.state()
-    }
-    fn avail_actions(&self) -> &[bool] {
-        self.inner.avail_actions()
-    }
-    fn timestep(&self) -> usize {
-        self.inner.timestep()
-    }
     fn agent_alive(&self, agent: usize) -> bool {
         self.inner.agent_alive(agent)
     }
     fn capabilities(&self) -> Capabilities {
         self.inner.capabilities()
     }
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
+        Some(self)
+    }
+}
+
+impl ResetSupport for Counting {
+    fn fidelity(&self) -> Fidelity {
+        self.inner.fidelity()
+    }
+    fn encoder(&self) -> &dyn StateResetEncoder {
         self.inner.encoder()
     }
     fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {

@@ -15,10 +15,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::EnvConfig;
 use crate::encoder::{project_to_layout, Decoded, ResetTarget, StateResetEncoder};
-use crate::env::{
-    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
-};
+use crate::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use crate::env_core::EnvCore;
 use crate::error::{DecodeError, Error, Result};
+use crate::reset_support::{Fidelity, ResetSupport};
 use crate::spec::{EnvSpec, FeatureKind, StateLayout};
 
 /// Actions: 0 stay (the no-op), 1 up, 2 down, 3 left, 4 right, 5 catch.
@@ -103,16 +103,10 @@ struct Piece {
 #[derive(Debug, Clone)]
 pub struct PredatorPrey {
     config: PredatorPreyConfig,
-    spec: EnvSpec,
+    core: EnvCore,
     encoder: PredatorPreyEncoder,
     predators: Vec<Piece>,
     prey: Vec<Piece>,
-    t: usize,
-    done: bool,
-    started: bool,
-    obs: Vec<f32>,
-    state: Vec<f32>,
-    avail: Vec<bool>,
     catchers: Vec<usize>,
 }
 
@@ -221,17 +215,11 @@ impl PredatorPrey {
             grid: config.grid,
         };
         Ok(Self {
-            obs: vec![0.0; n * obs_dim],
-            state: vec![0.0; spec.state_dim],
-            avail: vec![false; n * N_ACTIONS],
             predators: Vec::new(),
             prey: Vec::new(),
             catchers: Vec::with_capacity(n),
-            t: 0,
-            done: false,
-            started: false,
             config,
-            spec,
+            core: EnvCore::new(spec),
             encoder,
         })
     }
@@ -247,22 +235,23 @@ impl PredatorPrey {
 
     fn refresh_views(&mut self) {
         let scale = (self.config.grid - 1) as f32;
+        let core = &mut self.core;
         for (i, p) in self.predators.iter().chain(&self.prey).enumerate() {
-            self.state[3 * i] = p.x as f32 / scale;
-            self.state[3 * i + 1] = p.y as f32 / scale;
-            self.state[3 * i + 2] = f32::from(u8::from(p.active));
+            core.state[3 * i] = p.x as f32 / scale;
+            core.state[3 * i + 1] = p.y as f32 / scale;
+            core.state[3 * i + 2] = f32::from(u8::from(p.active));
         }
         let sight = self.config.sight as i32;
-        let d = self.spec.obs_dim;
-        self.obs.fill(0.0);
+        let d = core.spec().obs_dim;
+        core.obs.fill(0.0);
         for (a, me) in self.predators.iter().enumerate() {
-            let mask = &mut self.avail[a * N_ACTIONS..(a + 1) * N_ACTIONS];
+            let mask = &mut core.avail[a * N_ACTIONS..(a + 1) * N_ACTIONS];
             mask.fill(false);
             mask[0] = true;
             if !me.active {
                 continue;
             }
-            let o = &mut self.obs[a * d..(a + 1) * d];
+            let o = &mut core.obs[a * d..(a + 1) * d];
             o[0] = me.x as f32 / scale;
             o[1] = me.y as f32 / scale;
             o[2] = 1.0;
@@ -294,9 +283,9 @@ impl PredatorPrey {
             }
             for (m, &(dx, dy)) in MOVES.iter().enumerate().skip(1) {
                 let (x, y) = (me.x + dx, me.y + dy);
-                self.avail[a * N_ACTIONS + m] = self.in_grid(x, y) && !self.live_prey_at(x, y);
+                self.core.avail[a * N_ACTIONS + m] = self.in_grid(x, y) && !self.live_prey_at(x, y);
             }
-            self.avail[a * N_ACTIONS + CATCH] = self
+            self.core.avail[a * N_ACTIONS + CATCH] = self
                 .prey
                 .iter()
                 .any(|p| p.active && (p.x - me.x).abs() + (p.y - me.y).abs() == 1);
@@ -306,7 +295,7 @@ impl PredatorPrey {
     /// Each live prey steps to the neighbouring free cell farthest from the active predators
     /// (ties: stay, up, down, left, right), on odd timesteps only, so it can be cornered.
     fn move_prey(&mut self) {
-        if self.t.is_multiple_of(2) {
+        if self.core.timestep().is_multiple_of(2) {
             return;
         }
         for i in 0..self.prey.len() {
@@ -339,8 +328,8 @@ impl PredatorPrey {
 }
 
 impl ResettableMultiAgentEnv for PredatorPrey {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
+    fn core(&self) -> &EnvCore {
+        &self.core
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
@@ -357,21 +346,13 @@ impl ResettableMultiAgentEnv for PredatorPrey {
         let piece = |&(x, y): &(i32, i32)| Piece { x, y, active: true };
         self.predators = cells[..self.config.predators].iter().map(piece).collect();
         self.prey = cells[self.config.predators..].iter().map(piece).collect();
-        self.t = 0;
-        self.done = false;
-        self.started = true;
+        self.core.start(0, false);
         self.refresh_views();
         Ok(())
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
-        if !self.started {
-            return Err(Error::NotReset);
-        }
-        if self.done {
-            return Err(Error::EpisodeFinished);
-        }
-        check_actions(&self.spec, &self.avail, actions)?;
+        self.core.begin_step(actions)?;
         let mut caught = 0;
         for i in 0..self.prey.len() {
             let p = self.prey[i];
@@ -399,40 +380,17 @@ impl ResettableMultiAgentEnv for PredatorPrey {
                 self.predators[a].y += dy;
             }
         }
-        self.t += 1;
-        self.move_prey();
+        // Fleeing changes no flags, so the outcome is known before the prey move.
         let prey_left = self.prey.iter().filter(|p| p.active).count();
         let hunters = self.predators.iter().filter(|p| p.active).count();
         let won = prey_left == 0;
-        let terminated = won || hunters < CATCHERS;
-        let truncated = !terminated && self.t >= self.config.episode_limit;
-        self.done = terminated || truncated;
+        let mut result = self.core.end_step(won || hunters < CATCHERS);
+        self.move_prey();
         self.refresh_views();
-        let mut result = StepResult {
-            reward: caught as f32 * 20.0 / self.config.prey as f32,
-            terminated,
-            truncated,
-            won,
-            ..StepResult::default()
-        };
+        result.reward = caught as f32 * 20.0 / self.config.prey as f32;
+        result.won = won;
         result.metrics.set("prey_left", prey_left as f64);
         Ok(result)
-    }
-
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-
-    fn state(&self) -> &[f32] {
-        &self.state
-    }
-
-    fn avail_actions(&self) -> &[bool] {
-        &self.avail
-    }
-
-    fn timestep(&self) -> usize {
-        self.t
     }
 
     fn agent_alive(&self, agent: usize) -> bool {
@@ -441,50 +399,13 @@ impl ResettableMultiAgentEnv for PredatorPrey {
 
     fn capabilities(&self) -> Capabilities {
         Capabilities {
-            reset_to: ResetToSupport::Exact { tolerance: 0.0 },
             deterministic_transitions: true,
             render: true,
         }
     }
 
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
-        Some(&self.encoder)
-    }
-
-    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
-        if target.values.len() != self.spec.state_dim {
-            return Err(Error::InvalidTarget {
-                reason: format!(
-                    "{} values, expected {}",
-                    target.values.len(),
-                    self.spec.state_dim
-                ),
-            });
-        }
-        if target.timestep >= self.config.episode_limit {
-            return Err(Error::InvalidTarget {
-                reason: format!(
-                    "timestep {} is not below episode_limit {}",
-                    target.timestep, self.config.episode_limit
-                ),
-            });
-        }
-        // Re-decoding guards against hand-made targets that skipped the encoder.
-        let checked = self.encoder.decode(&target.values)?;
-        let (preds, prey) = split_pieces(
-            &checked.target.values,
-            self.config.predators,
-            self.config.prey,
-            self.config.grid,
-        );
-        self.predators = preds;
-        self.prey = prey;
-        self.t = target.timestep;
-        self.started = true;
-        let hunters = self.predators.iter().filter(|p| p.active).count();
-        self.done = self.prey.iter().all(|p| !p.active) || hunters < CATCHERS;
-        self.refresh_views();
-        Ok(())
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
+        Some(self)
     }
 
     fn render_svg(&self) -> Option<String> {
@@ -507,6 +428,35 @@ impl ResettableMultiAgentEnv for PredatorPrey {
         self.prey.iter().for_each(|p| disc(p, "#27ae60"));
         svg.push_str("</svg>");
         Some(svg)
+    }
+}
+
+impl ResetSupport for PredatorPrey {
+    fn fidelity(&self) -> Fidelity {
+        Fidelity::Exact { tolerance: 0.0 }
+    }
+
+    fn encoder(&self) -> &dyn StateResetEncoder {
+        &self.encoder
+    }
+
+    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
+        self.core.check_target(target)?;
+        // Re-decoding guards against hand-made targets that skipped the encoder.
+        let checked = self.encoder.decode(&target.values)?;
+        let (preds, prey) = split_pieces(
+            &checked.target.values,
+            self.config.predators,
+            self.config.prey,
+            self.config.grid,
+        );
+        self.predators = preds;
+        self.prey = prey;
+        let hunters = self.predators.iter().filter(|p| p.active).count();
+        let over = self.prey.iter().all(|p| !p.active) || hunters < CATCHERS;
+        self.core.start(target.timestep, over);
+        self.refresh_views();
+        Ok(())
     }
 }
 
