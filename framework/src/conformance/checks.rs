@@ -279,7 +279,7 @@ fn illegal_action_is_error(factory: &EnvFactory<'_>, o: &Options) -> CheckResult
                     }
                     Ok(_) => {
                         return Err(format!(
-                            "step({probe:?}) was accepted although an action is unavailable. Validate actions against the mask (iie_framework::env::check_actions) before applying them."
+                            "step({probe:?}) was accepted although an action is unavailable. Validate actions against the mask (EnvCore::begin_step does) before applying them."
                         ))
                     }
                 }
