@@ -1,11 +1,11 @@
 //! The runtime env: canonical world state, rapier physics, views refreshed after every change.
 
 use iie_framework::encoder::{ResetTarget, StateResetEncoder};
-use iie_framework::env::{
-    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
-};
+use iie_framework::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use iie_framework::env_core::EnvCore;
+use iie_framework::reset_support::{Fidelity, ResetSupport};
 use iie_framework::spec::EnvSpec;
-use iie_framework::{Error, Result};
+use iie_framework::Result;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -28,16 +28,10 @@ const OBSTACLE_SPAWN: f32 = 0.9;
 pub struct Particles {
     config: ParticlesConfig,
     roster: Roster,
-    spec: EnvSpec,
+    core: EnvCore,
     encoder: ParticlesEncoder,
     physics: Physics,
     world: WorldState,
-    t: usize,
-    done: bool,
-    started: bool,
-    obs: Vec<f32>,
-    state: Vec<f32>,
-    avail: Vec<bool>,
     accel: Vec<[f32; 2]>,
     per_agent: Vec<f32>,
 }
@@ -76,10 +70,10 @@ impl Particles {
             field: "scenario",
             reason: format!("builds an invalid spec: {reason}"),
         })?;
-        let mut avail = vec![false; roster.n_agents * roster.n_actions];
+        let mut core = EnvCore::new(spec);
         for a in 0..roster.n_agents {
             for m in 0..roster.n_actions {
-                avail[a * roster.n_actions + m] = roster.available(a, m);
+                core.avail[a * roster.n_actions + m] = roster.available(a, m);
             }
         }
         let physics = Physics::new(
@@ -95,17 +89,11 @@ impl Particles {
         );
         Ok(Self {
             encoder: ParticlesEncoder::new(layout, roster.clone()),
-            obs: vec![0.0; roster.n_agents * roster.obs_dim],
-            state: vec![0.0; spec.state_dim],
             accel: vec![[0.0; 2]; roster.n_discs()],
             per_agent: vec![0.0; roster.n_agents],
             world: WorldState::default(),
-            t: 0,
-            done: false,
-            started: false,
-            avail,
             physics,
-            spec,
+            core,
             roster,
             config,
         })
@@ -136,8 +124,8 @@ impl Particles {
     }
 
     fn refresh_views(&mut self) {
-        pack(&self.roster, &self.world, &mut self.state);
-        write_obs(&self.roster, &self.world, &mut self.obs);
+        pack(&self.roster, &self.world, &mut self.core.state);
+        write_obs(&self.roster, &self.world, &mut self.core.obs);
     }
 
     fn clamp_to_arena(&mut self) {
@@ -150,8 +138,8 @@ impl Particles {
 }
 
 impl ResettableMultiAgentEnv for Particles {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
+    fn core(&self) -> &EnvCore {
+        &self.core
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
@@ -172,22 +160,14 @@ impl ResettableMultiAgentEnv for Particles {
             .map(|_| rng.random_range(0..self.roster.goal_size))
             .collect();
         self.world.comm = vec![None; self.roster.speakers.len()];
-        self.t = 0;
-        self.done = false;
-        self.started = true;
+        self.core.start(0, false);
         self.load_physics();
         self.refresh_views();
         Ok(())
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
-        if !self.started {
-            return Err(Error::NotReset);
-        }
-        if self.done {
-            return Err(Error::EpisodeFinished);
-        }
-        check_actions(&self.spec, &self.avail, actions)?;
+        self.core.begin_step(actions)?;
         self.accel.fill([0.0; 2]);
         for (agent, &action) in actions.iter().enumerate() {
             let (movement, symbol) = self.roster.split_action(agent, action);
@@ -219,7 +199,6 @@ impl ResettableMultiAgentEnv for Particles {
             obstacles,
         );
         self.clamp_to_arena();
-        self.t += 1;
         let outcome = score(
             &self.roster,
             &self.world,
@@ -227,80 +206,24 @@ impl ResettableMultiAgentEnv for Particles {
             self.config.team_reward,
             &mut self.per_agent,
         );
-        let truncated = self.t >= self.config.episode_limit;
-        self.done = truncated;
+        // No task here ends early: every episode runs to the limit.
+        let mut result = self.core.end_step(false);
         self.refresh_views();
-        Ok(StepResult {
-            reward: outcome.reward,
-            terminated: false,
-            truncated,
-            won: truncated && outcome.success,
-            metrics: outcome.metrics,
-        })
-    }
-
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-
-    fn state(&self) -> &[f32] {
-        &self.state
-    }
-
-    fn avail_actions(&self) -> &[bool] {
-        &self.avail
-    }
-
-    fn timestep(&self) -> usize {
-        self.t
+        result.reward = outcome.reward;
+        result.won = result.truncated && outcome.success;
+        result.metrics = outcome.metrics;
+        Ok(result)
     }
 
     fn capabilities(&self) -> Capabilities {
-        match self.config.physics {
-            PhysicsMode::Rebuild => Capabilities {
-                reset_to: ResetToSupport::Exact { tolerance: 0.0 },
-                deterministic_transitions: true,
-                render: true,
-            },
-            PhysicsMode::Persistent => Capabilities {
-                reset_to: ResetToSupport::Approximate { tolerance: 0.0 },
-                deterministic_transitions: false,
-                render: true,
-            },
+        Capabilities {
+            deterministic_transitions: self.config.physics == PhysicsMode::Rebuild,
+            render: true,
         }
     }
 
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
-        Some(&self.encoder)
-    }
-
-    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
-        if target.values.len() != self.spec.state_dim {
-            return Err(Error::InvalidTarget {
-                reason: format!(
-                    "{} values, expected state_dim = {}",
-                    target.values.len(),
-                    self.spec.state_dim
-                ),
-            });
-        }
-        if target.timestep >= self.config.episode_limit {
-            return Err(Error::InvalidTarget {
-                reason: format!(
-                    "timestep {} is not below episode_limit {}",
-                    target.timestep, self.config.episode_limit
-                ),
-            });
-        }
-        // Re-decoding guards against hand-made targets that skipped the encoder.
-        let checked = self.encoder.decode(&target.values)?;
-        self.world = unpack(&self.roster, &checked.target.values);
-        self.t = target.timestep;
-        self.done = false;
-        self.started = true;
-        self.load_physics();
-        self.refresh_views();
-        Ok(())
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
+        Some(self)
     }
 
     fn render_svg(&self) -> Option<String> {
@@ -309,5 +232,30 @@ impl ResettableMultiAgentEnv for Particles {
             &self.world,
             self.config.arena,
         ))
+    }
+}
+
+impl ResetSupport for Particles {
+    fn fidelity(&self) -> Fidelity {
+        match self.config.physics {
+            PhysicsMode::Rebuild => Fidelity::Exact { tolerance: 0.0 },
+            // One rapier world per episode keeps contact caches the state does not hold.
+            PhysicsMode::Persistent => Fidelity::Approximate { tolerance: 0.0 },
+        }
+    }
+
+    fn encoder(&self) -> &dyn StateResetEncoder {
+        &self.encoder
+    }
+
+    fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
+        self.core.check_target(target)?;
+        // Re-decoding guards against hand-made targets that skipped the encoder.
+        let checked = self.encoder.decode(&target.values)?;
+        self.world = unpack(&self.roster, &checked.target.values);
+        self.core.start(target.timestep, false);
+        self.load_physics();
+        self.refresh_views();
+        Ok(())
     }
 }

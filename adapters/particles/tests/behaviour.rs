@@ -252,7 +252,7 @@ fn prey_flee_and_captures_pay_ten_per_touch() {
 #[test]
 fn decode_clamps_to_the_arena_and_caps_speed_and_rejects_nan() {
     let env = Particles::new(spread(1)).unwrap();
-    let enc = env.encoder().unwrap();
+    let enc = env.encoder();
     let d = enc.decode(&[9.0, -9.0, 3.0, 4.0, 0.2, -0.2]).unwrap();
     let v = &d.target.values;
     assert_eq!(&v[..2], &[1.5, -1.5]);
@@ -290,7 +290,7 @@ fn reset_to_is_exact_through_crowded_contacts() {
             for _ in 0..t0 {
                 a.step(&random(&a)).unwrap();
             }
-            let mut target = a.encoder().unwrap().decode(a.state()).unwrap().target;
+            let mut target = a.encoder().decode(a.state()).unwrap().target;
             target.timestep = a.timestep();
             b.reset(seed + 100).unwrap();
             b.reset_to(&target).unwrap();
@@ -370,7 +370,7 @@ fn clamped_garbage_states_step_to_finite_states() {
         env.reset(0).unwrap();
         let n = env.spec().state_dim;
         for fill in [1e30f32, -1e30, 0.0] {
-            let decoded = env.encoder().unwrap().decode(&vec![fill; n]).unwrap();
+            let decoded = env.encoder().decode(&vec![fill; n]).unwrap();
             env.reset_to(&decoded.target).unwrap();
             let actions = vec![0; env.spec().n_agents];
             for _ in 0..10 {
