@@ -3,10 +3,10 @@
 use std::sync::Arc;
 
 use iie_framework::encoder::{ResetTarget, StateResetEncoder};
-use iie_framework::env::{
-    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
-};
+use iie_framework::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use iie_framework::env_core::EnvCore;
 use iie_framework::error::{Error, Result};
+use iie_framework::reset_support::{Fidelity, ResetSupport};
 use iie_framework::spec::EnvSpec;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -27,19 +27,13 @@ const RESET_TO_STREAM: u64 = 0x05ee_d0f7_e5e7_u64;
 #[derive(Debug, Clone)]
 pub struct CombatEnv {
     scenario: Arc<Scenario>,
-    spec: EnvSpec,
+    core: EnvCore,
     encoder: CombatEncoder,
     pub(crate) world: World,
     reward: RewardTracker,
     last_actions: Vec<usize>,
-    t: usize,
-    done: bool,
-    started: bool,
     /// The seed of the last `reset`: `reset_to` draws what the state lacks from it.
     seed: u64,
-    obs: Vec<f32>,
-    state: Vec<f32>,
-    avail: Vec<bool>,
 }
 
 impl CombatEnv {
@@ -81,15 +75,9 @@ impl CombatEnv {
             encoder: CombatEncoder::new(scenario.clone()),
             reward: RewardTracker::new(reward, l.n_enemies),
             last_actions: vec![usize::MAX; l.n_allies],
-            obs: vec![0.0; l.n_allies * l.obs_dim],
-            state: vec![0.0; l.state_dim],
-            avail: vec![false; l.n_allies * l.n_actions],
-            t: 0,
-            done: false,
-            started: false,
             seed: 0,
             world,
-            spec,
+            core: EnvCore::new(spec),
             scenario,
         })
     }
@@ -109,7 +97,7 @@ impl CombatEnv {
     /// The full state: the SMAC state followed by every hidden variable, so `reset_to`
     /// continues exactly as this env would.
     pub fn snapshot(&self) -> ResetTarget {
-        let mut values = self.state.clone();
+        let mut values = self.core.state.clone();
         write_hidden(
             &self.world.units,
             self.world.n_allies,
@@ -117,7 +105,7 @@ impl CombatEnv {
             &mut values,
         );
         ResetTarget {
-            timestep: self.t,
+            timestep: self.core.timestep(),
             values,
         }
     }
@@ -126,9 +114,9 @@ impl CombatEnv {
         self.scenario.layout.write_views(
             &self.world,
             &self.last_actions,
-            &mut self.obs,
-            &mut self.state,
-            &mut self.avail,
+            &mut self.core.obs,
+            &mut self.core.state,
+            &mut self.core.avail,
         );
     }
 
@@ -159,8 +147,8 @@ impl CombatEnv {
 }
 
 impl ResettableMultiAgentEnv for CombatEnv {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
+    fn core(&self) -> &EnvCore {
+        &self.core
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
@@ -172,37 +160,21 @@ impl ResettableMultiAgentEnv for CombatEnv {
         self.world.strikes.clear();
         self.reward.restart(&self.world, None);
         self.last_actions.fill(usize::MAX);
-        self.t = 0;
-        self.done = false;
-        self.started = true;
+        self.core.start(0, false);
         self.refresh_views();
         Ok(())
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
-        if !self.started {
-            return Err(Error::NotReset);
-        }
-        if self.done {
-            return Err(Error::EpisodeFinished);
-        }
-        check_actions(&self.spec, &self.avail, actions)?;
+        self.core.begin_step(actions)?;
         self.set_orders(actions);
         self.last_actions.copy_from_slice(actions);
         self.world.step();
-        self.t += 1;
         let (terminated, won) = self.outcome();
-        let truncated = !terminated && self.t >= self.spec.episode_limit;
-        self.done = terminated || truncated;
-        let (reward, _) = self.reward.step(&self.world, won);
+        let mut result = self.core.end_step(terminated);
+        result.reward = self.reward.step(&self.world, won).0;
+        result.won = won;
         self.refresh_views();
-        let mut result = StepResult {
-            reward,
-            terminated,
-            truncated,
-            won,
-            ..StepResult::default()
-        };
         let na = self.world.n_allies;
         let dead = |units: &[crate::sim::Unit]| units.iter().filter(|u| !u.alive).count() as f64;
         result
@@ -214,31 +186,12 @@ impl ResettableMultiAgentEnv for CombatEnv {
         Ok(result)
     }
 
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-
-    fn state(&self) -> &[f32] {
-        &self.state
-    }
-
-    fn avail_actions(&self) -> &[bool] {
-        &self.avail
-    }
-
-    fn timestep(&self) -> usize {
-        self.t
-    }
-
     fn agent_alive(&self, agent: usize) -> bool {
         agent < self.world.n_allies && self.world.units[agent].alive
     }
 
     fn capabilities(&self) -> Capabilities {
         Capabilities {
-            reset_to: ResetToSupport::Exact {
-                tolerance: RESET_TOLERANCE,
-            },
             // The SMAC state omits enemy cooldowns, AI targets and shield timers, so the same
             // state vector can continue differently; `snapshot()` targets carry them.
             deterministic_transitions: false,
@@ -246,12 +199,31 @@ impl ResettableMultiAgentEnv for CombatEnv {
         }
     }
 
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
-        Some(&self.encoder)
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
+        Some(self)
+    }
+
+    fn render_svg(&self) -> Option<String> {
+        if !self.core.started() {
+            return None;
+        }
+        Some(crate::render::svg(self))
+    }
+}
+
+impl ResetSupport for CombatEnv {
+    fn fidelity(&self) -> Fidelity {
+        Fidelity::Exact {
+            tolerance: RESET_TOLERANCE,
+        }
+    }
+
+    fn encoder(&self) -> &dyn StateResetEncoder {
+        &self.encoder
     }
 
     fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
-        let state_dim = self.spec.state_dim;
+        let state_dim = self.core.spec().state_dim;
         let full = state_dim + self.scenario.hidden_len();
         if target.values.len() != state_dim && target.values.len() != full {
             return Err(Error::InvalidTarget {
@@ -261,14 +233,7 @@ impl ResettableMultiAgentEnv for CombatEnv {
                 ),
             });
         }
-        if target.timestep >= self.spec.episode_limit {
-            return Err(Error::InvalidTarget {
-                reason: format!(
-                    "timestep {} is not below episode_limit {}",
-                    target.timestep, self.spec.episode_limit
-                ),
-            });
-        }
+        self.core.check_target_timestep(target)?;
         // Re-decoding guards against hand-made targets that skipped the encoder. A snapshot's
         // hidden hp says who is alive, so its state part keeps units below 1 hp.
         let snapshot = target.values.len() == full;
@@ -308,18 +273,10 @@ impl ResettableMultiAgentEnv for CombatEnv {
         }
         self.reward.restart(&self.world, low_water.as_deref());
         self.last_actions.copy_from_slice(&last);
-        self.t = target.timestep;
-        self.started = true;
-        self.done = self.outcome().0;
+        let over = self.outcome().0;
+        self.core.start(target.timestep, over);
         self.refresh_views();
         Ok(())
-    }
-
-    fn render_svg(&self) -> Option<String> {
-        if !self.started {
-            return None;
-        }
-        Some(crate::render::svg(self))
     }
 }
 

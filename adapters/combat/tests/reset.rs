@@ -70,7 +70,7 @@ fn decode_fixes_types_dead_units_and_terrain() {
     let mut e = env("MMM");
     e.reset(0).unwrap();
     let layout = e.spec().state_layout.clone();
-    let enc = e.encoder().unwrap();
+    let enc = e.encoder();
     let mut s = e.state().to_vec();
     let ty = layout.group("ally[0].type").unwrap().range();
     s[ty.clone()].copy_from_slice(&[0.0, 0.0, 1.0]); // ally 0 is the medivac, not a marine
@@ -101,7 +101,7 @@ fn decode_fixes_types_dead_units_and_terrain() {
     let x = c.spec().state_layout.group("ally[0].x").unwrap().start;
     s[x] = -0.45; // x = 1.6
     s[x + 1] = 0.45; // y = 30.4: top-left corner, blocked
-    let d = c.encoder().unwrap().decode(&s).unwrap();
+    let d = c.encoder().decode(&s).unwrap();
     c.reset_to(&d.target).unwrap();
     let u = c.world().units[0];
     let t = &c.world().terrain;
@@ -122,7 +122,7 @@ fn procedural_types_come_from_the_state() {
     s[e4.clone()].copy_from_slice(&[0.0, 0.7, 0.3]);
     let hp = layout.group("enemy[4].health").unwrap().start;
     s[hp] = 0.5;
-    let d = e.encoder().unwrap().decode(&s).unwrap();
+    let d = e.encoder().decode(&s).unwrap();
     e.reset_to(&d.target).unwrap();
     use iie_combat::units::UnitKind;
     assert_eq!(e.world().units[2].kind, UnitKind::Medivac);
@@ -161,7 +161,7 @@ fn winning_a_whole_battle_returns_twenty() {
     s[g] = 0.05;
     s[g + 1] = layout_x(&e, 0); // next to ally 0
     s[g + 2] = layout_y(&e, 0);
-    let mut target = e.encoder().unwrap().decode(&s).unwrap().target;
+    let mut target = e.encoder().decode(&s).unwrap().target;
     target.timestep = 10;
     e.reset_to(&target).unwrap();
     let attack = 6;
@@ -209,7 +209,7 @@ fn decode_kills_units_below_one_hp_and_keeps_the_rest() {
     let mut s = e.state().to_vec();
     s[h0] = 0.02; // 0.9 hp: dead
     s[h1] = 0.03; // 1.35 hp: alive
-    let d = e.encoder().unwrap().decode(&s).unwrap();
+    let d = e.encoder().decode(&s).unwrap();
     assert!(d.target.values[h0..h0 + 3].iter().all(|&v| v == 0.0));
     assert!((d.target.values[h1] - 0.03).abs() < 1e-6);
     e.reset_to(&d.target).unwrap();
@@ -217,9 +217,9 @@ fn decode_kills_units_below_one_hp_and_keeps_the_rest() {
     assert!(e.world().units[1].alive);
     // Decoding twice moves nothing, even for a survivor raised to exactly 1 hp.
     s[h1] = 0.9995 / 45.0;
-    let once = e.encoder().unwrap().decode(&s).unwrap().target;
+    let once = e.encoder().decode(&s).unwrap().target;
     assert!((once.values[h1] * 45.0 - 1.0).abs() < 1e-5);
-    let again = e.encoder().unwrap().decode(&once.values).unwrap().target;
+    let again = e.encoder().decode(&once.values).unwrap().target;
     assert_eq!(once.values, again.values);
 }
 
@@ -244,7 +244,7 @@ fn reset_to_draws_enemy_cooldowns_from_the_seed() {
     let cooldowns = |seed: u64| {
         let mut e = env("8m");
         e.reset(seed).unwrap();
-        let target = e.encoder().unwrap().decode(e.state()).unwrap().target;
+        let target = e.encoder().decode(e.state()).unwrap().target;
         e.reset_to(&target).unwrap();
         let first: Vec<f32> = e.world().units[8..].iter().map(|u| u.cooldown).collect();
         e.reset_to(&target).unwrap();
