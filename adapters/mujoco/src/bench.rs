@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use iie_framework::bench::BenchRow;
 use iie_framework::env::ResettableMultiAgentEnv;
+use iie_framework::reset_support::ResetSupport;
 use iie_framework::runner::sample_available;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -43,7 +44,6 @@ pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, MujocoError> {
         ));
         let target = env
             .encoder()
-            .ok_or_else(|| MujocoError::Sim("no encoder".into()))?
             .decode(env.state())
             .map_err(iie_framework::Error::from)?
             .target;

@@ -3,11 +3,11 @@
 use std::sync::Arc;
 
 use iie_framework::encoder::{ResetTarget, StateResetEncoder};
-use iie_framework::env::{
-    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
-};
+use iie_framework::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use iie_framework::env_core::EnvCore;
+use iie_framework::reset_support::{Fidelity, ResetSupport};
 use iie_framework::spec::EnvSpec;
-use iie_framework::{Error, Result};
+use iie_framework::Result;
 use mujoco_rs::prelude::{MjData, MjModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -20,24 +20,18 @@ use crate::state_map::STATE_SPEC;
 pub struct MujocoEnv {
     scene: Scene,
     data: MjData<Arc<MjModel>>,
-    spec: EnvSpec,
+    core: EnvCore,
     encoder: MujocoEncoder,
     /// f64 scratch for mj_getState / mj_setState.
     physics: Vec<f64>,
     ctrl: Vec<f64>,
-    state: Vec<f32>,
-    obs: Vec<f32>,
-    avail: Vec<bool>,
-    t: usize,
-    done: bool,
-    started: bool,
 }
 
 impl std::fmt::Debug for MujocoEnv {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("MujocoEnv")
-            .field("spec", &self.spec.name)
-            .field("t", &self.t)
+            .field("spec", &self.core.spec().name)
+            .field("t", &self.core.timestep())
             .finish_non_exhaustive()
     }
 }
@@ -67,24 +61,19 @@ impl MujocoEnv {
         };
         spec.validate()
             .map_err(|reason| MujocoError::scene(&scene.file, "agents", reason))?;
-        let mut avail = vec![false; n_agents * n_actions];
+        let physics = vec![0.0; spec.state_dim];
+        let mut core = EnvCore::new(spec);
         for (a, agent) in scene.agents.iter().enumerate() {
-            avail[a * n_actions..a * n_actions + agent.actions.n_actions()].fill(true);
+            core.avail[a * n_actions..a * n_actions + agent.actions.n_actions()].fill(true);
         }
         let data = MjData::try_new(scene.model.clone())
             .map_err(|e| MujocoError::Sim(format!("cannot allocate mjData: {e}")))?;
         Ok(Self {
             encoder: MujocoEncoder::new(scene.state_map.clone()),
-            physics: vec![0.0; spec.state_dim],
+            physics,
             ctrl: vec![0.0; scene.model.ffi().nu as usize],
-            state: vec![0.0; spec.state_dim],
-            obs: vec![0.0; n_agents * obs_dim],
-            avail,
-            t: 0,
-            done: false,
-            started: false,
             data,
-            spec,
+            core,
             scene,
         })
     }
@@ -100,23 +89,25 @@ impl MujocoEnv {
 
     /// Rounds the simulator onto the state vector (f32, projected) and refreshes positions.
     fn settle(&mut self) -> Result<()> {
+        let state = &mut self.core.state;
         self.data.read_state_into(STATE_SPEC, &mut self.physics);
-        for (s, p) in self.state.iter_mut().zip(&self.physics) {
+        for (s, p) in state.iter_mut().zip(&self.physics) {
             *s = *p as f32;
         }
-        if let Some(i) = self.state.iter().position(|v| !v.is_finite()) {
+        if let Some(i) = state.iter().position(|v| !v.is_finite()) {
             let group = self
-                .spec
+                .core
+                .spec()
                 .state_layout
                 .group_of(i)
                 .map_or("?", |g| g.name.as_str());
             return Err(MujocoError::Sim(format!(
                 "the simulation diverged: `{group}` is {}",
-                self.state[i]
+                self.core.state[i]
             ))
             .into());
         }
-        self.scene.state_map.project(&mut self.state);
+        self.scene.state_map.project(&mut self.core.state);
         self.write_state(false)
     }
 
@@ -124,7 +115,7 @@ impl MujocoEnv {
     /// (`full`), or only `mj_kinematics`, which is all observations and rewards read; the next
     /// `mj_step` recomputes everything else from the state either way.
     fn write_state(&mut self, full: bool) -> Result<()> {
-        for (p, s) in self.physics.iter_mut().zip(&self.state) {
+        for (p, s) in self.physics.iter_mut().zip(&self.core.state) {
             *p = f64::from(*s);
         }
         self.data
@@ -140,11 +131,11 @@ impl MujocoEnv {
     }
 
     fn refresh_obs(&mut self) {
-        let d = self.spec.obs_dim;
-        self.obs.fill(0.0);
+        let d = self.core.spec().obs_dim;
+        self.core.obs.fill(0.0);
         for (a, agent) in self.scene.agents.iter().enumerate() {
             let anchor = agent.anchor.map_or([0.0; 3], |b| self.data.xpos()[b]);
-            let out = &mut self.obs[a * d..(a + 1) * d];
+            let out = &mut self.core.obs[a * d..(a + 1) * d];
             let mut k = 0;
             for item in &agent.observe {
                 item.write(&self.data, anchor, &mut out[k..k + item.width()]);
@@ -159,8 +150,8 @@ impl MujocoEnv {
 }
 
 impl ResettableMultiAgentEnv for MujocoEnv {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
+    fn core(&self) -> &EnvCore {
+        &self.core
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
@@ -186,20 +177,12 @@ impl ResettableMultiAgentEnv for MujocoEnv {
         }
         self.data.ctrl_mut().fill(0.0);
         self.data.set_time(0.0);
-        self.t = 0;
-        self.done = false;
-        self.started = true;
+        self.core.start(0, false);
         self.settle()
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
-        if !self.started {
-            return Err(Error::NotReset);
-        }
-        if self.done {
-            return Err(Error::EpisodeFinished);
-        }
-        check_actions(&self.spec, &self.avail, actions)?;
+        self.core.begin_step(actions)?;
         for (agent, &action) in self.scene.agents.iter().zip(actions) {
             agent.actions.apply(action, &mut self.ctrl);
         }
@@ -209,18 +192,10 @@ impl ResettableMultiAgentEnv for MujocoEnv {
             self.data.step();
         }
         self.settle()?;
-        self.t += 1;
         let outcome = self.scene.reward.after(&self.data, before, self.scene.dt);
-        let terminated = outcome.success;
-        let truncated = !terminated && self.t >= self.spec.episode_limit;
-        self.done = terminated || truncated;
-        let mut result = StepResult {
-            reward: outcome.reward as f32,
-            terminated,
-            truncated,
-            won: outcome.success,
-            ..StepResult::default()
-        };
+        let mut result = self.core.end_step(outcome.success);
+        result.reward = outcome.reward as f32;
+        result.won = outcome.success;
         if outcome.distance.is_finite() {
             result.metrics.set("goal_distance", outcome.distance);
         }
@@ -230,69 +205,47 @@ impl ResettableMultiAgentEnv for MujocoEnv {
         Ok(result)
     }
 
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-
-    fn state(&self) -> &[f32] {
-        &self.state
-    }
-
-    fn avail_actions(&self) -> &[bool] {
-        &self.avail
-    }
-
-    fn timestep(&self) -> usize {
-        self.t
-    }
-
     fn capabilities(&self) -> Capabilities {
         Capabilities {
-            // The simulator is rounded onto the f32 state vector after every step and the
-            // solver is not warm-started, so a restored state continues bit for bit.
-            reset_to: ResetToSupport::Exact { tolerance: 0.0 },
             deterministic_transitions: true,
             render: true,
         }
     }
 
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
-        Some(&self.encoder)
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
+        Some(self)
     }
 
     fn render_svg(&self) -> Option<String> {
-        self.started.then(|| self.scene.renderer.svg(&self.data))
+        self.core
+            .started()
+            .then(|| self.scene.renderer.svg(&self.data))
+    }
+}
+
+impl ResetSupport for MujocoEnv {
+    fn fidelity(&self) -> Fidelity {
+        // The simulator is rounded onto the f32 state vector after every step and the
+        // solver is not warm-started, so a restored state continues bit for bit.
+        Fidelity::Exact { tolerance: 0.0 }
+    }
+
+    fn encoder(&self) -> &dyn StateResetEncoder {
+        &self.encoder
     }
 
     fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
-        if target.values.len() != self.spec.state_dim {
-            return Err(Error::InvalidTarget {
-                reason: format!(
-                    "{} values, expected {}",
-                    target.values.len(),
-                    self.spec.state_dim
-                ),
-            });
-        }
-        if target.timestep >= self.spec.episode_limit {
-            return Err(Error::InvalidTarget {
-                reason: format!(
-                    "timestep {} is not below episode_limit {}",
-                    target.timestep, self.spec.episode_limit
-                ),
-            });
-        }
+        self.core.check_target(target)?;
         // Re-decoding guards against hand-made targets that skipped the encoder.
         let checked = self.encoder.decode(&target.values)?;
         // mj_resetData clears everything the state vector does not hold (ctrl, applied
         // forces, warm-start) so nothing leaks from the previous episode.
         self.data.reset();
-        self.state.copy_from_slice(&checked.target.values);
+        self.core.state.copy_from_slice(&checked.target.values);
         self.data.set_time(self.time_at(target.timestep));
         self.write_state(true)?;
-        self.t = target.timestep;
-        self.started = true;
-        self.done = self.scene.reward.success(&self.data).0;
+        let over = self.scene.reward.success(&self.data).0;
+        self.core.start(target.timestep, over);
         Ok(())
     }
 }

@@ -28,7 +28,7 @@ fn state_with(env: &MujocoEnv, values: &[(&str, f32)]) -> Vec<f32> {
 }
 
 fn reset_to(env: &mut MujocoEnv, state: &[f32], timestep: usize) {
-    let mut target = env.encoder().unwrap().decode(state).unwrap().target;
+    let mut target = env.encoder().decode(state).unwrap().target;
     target.timestep = timestep;
     env.reset_to(&target).unwrap();
 }
@@ -58,7 +58,7 @@ fn shipped_scenes_have_the_documented_sizes() {
 fn decode_rejects_nan_clamps_ranges_wraps_hinges_normalises_quaternions() {
     let mut c = env("halfcheetah_2x3");
     c.reset(1).unwrap();
-    let enc = c.encoder().unwrap();
+    let enc = c.encoder();
     let mut s = c.state().to_vec();
     s[index(&c, "qpos.bshin")] = f32::NAN;
     match enc.decode(&s) {
@@ -92,7 +92,7 @@ fn decode_rejects_nan_clamps_ranges_wraps_hinges_normalises_quaternions() {
     let mut s = b.state().to_vec();
     s[q..q + 4].copy_from_slice(&[2.0, 0.0, 0.0, 2.0]);
     s[index(&b, "qpos.box.x")] = 9.0;
-    let d = b.encoder().unwrap().decode(&s).unwrap();
+    let d = b.encoder().decode(&s).unwrap();
     let quat = &d.target.values[q..q + 4];
     let h = std::f32::consts::FRAC_1_SQRT_2;
     assert!(
