@@ -5,10 +5,10 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use iie_framework::encoder::{LayoutEncoder, ResetTarget, StateResetEncoder};
-use iie_framework::env::{
-    check_actions, Capabilities, ResetToSupport, ResettableMultiAgentEnv, StepResult,
-};
+use iie_framework::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use iie_framework::env_core::EnvCore;
 use iie_framework::error::{Error, Result};
+use iie_framework::reset_support::{Fidelity, ResetSupport};
 use iie_framework::spec::{EnvSpec, FeatureKind, StateLayout};
 
 use crate::config::PettingZooConfig;
@@ -77,19 +77,15 @@ pub struct PlainLoop {
 #[derive(Debug)]
 pub struct PettingZooEnv {
     worker: Worker,
-    spec: EnvSpec,
+    core: EnvCore,
     agents: Vec<String>,
     frame: ObsLayout,
     caps: Capabilities,
-    encoder: Option<LayoutEncoder>,
-    obs: Vec<f32>,
-    state: Vec<f32>,
-    avail: Vec<bool>,
+    /// Set when the worker can reset to a state.
+    fidelity: Option<Fidelity>,
+    encoder: LayoutEncoder,
     alive: Vec<bool>,
-    t: usize,
     seed: u64,
-    started: bool,
-    done: bool,
 }
 
 impl PettingZooEnv {
@@ -162,17 +158,15 @@ impl PettingZooEnv {
                 reason: format!("inconsistent spec: {reason}"),
             }));
         }
-        let reset_to = match &ws.reset_to {
-            None => ResetToSupport::Unsupported,
-            Some(r) if r.kind == "exact" => ResetToSupport::Exact {
+        let fidelity = ws.reset_to.as_ref().map(|r| match r.kind.as_str() {
+            "exact" => Fidelity::Exact {
                 tolerance: r.tolerance,
             },
-            Some(r) => ResetToSupport::Approximate {
+            _ => Fidelity::Approximate {
                 tolerance: r.tolerance,
             },
-        };
+        });
         let caps = Capabilities {
-            reset_to,
             deterministic_transitions: ws.reset_to.as_ref().is_some_and(|r| r.deterministic),
             render: false,
         };
@@ -184,19 +178,14 @@ impl PettingZooEnv {
         };
         Ok(Self {
             worker,
-            encoder: ws.reset_to.as_ref().map(|_| LayoutEncoder::new(layout)),
-            obs: vec![0.0; n * ws.obs_dim],
-            state: vec![0.0; ws.state_dim],
-            avail: vec![false; n * ws.n_actions],
+            encoder: LayoutEncoder::new(layout),
+            fidelity,
             alive: vec![false; n],
             agents: ws.agents,
-            spec,
+            core: EnvCore::new(spec),
             frame,
             caps,
-            t: 0,
             seed: 0,
-            started: false,
-            done: false,
         })
     }
 
@@ -276,10 +265,10 @@ impl PettingZooEnv {
         let decoded = match self.worker.call(op) {
             Ok((tag::OBS, body)) => self.frame.decode(
                 body,
-                &mut self.obs,
-                &mut self.state,
+                &mut self.core.obs,
+                &mut self.core.state,
                 &mut self.alive,
-                &mut self.avail,
+                &mut self.core.avail,
                 op,
             ),
             Ok((other, _)) => Err(PettingZooError::Protocol {
@@ -288,12 +277,12 @@ impl PettingZooEnv {
             }),
             Err(e) => {
                 // A Python exception leaves the episode in an unknown state.
-                self.started = false;
+                self.core.abandon();
                 return Err(e);
             }
         };
         decoded.map_err(|e| {
-            self.started = false;
+            self.core.abandon();
             self.worker.fail(e)
         })
     }
@@ -304,8 +293,8 @@ impl PettingZooEnv {
 }
 
 impl ResettableMultiAgentEnv for PettingZooEnv {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
+    fn core(&self) -> &EnvCore {
+        &self.core
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
@@ -313,56 +302,28 @@ impl ResettableMultiAgentEnv for PettingZooEnv {
         self.worker.tx.extend_from_slice(&seed.to_le_bytes());
         self.exchange("reset")?;
         self.seed = seed;
-        self.t = 0;
-        self.started = true;
-        self.done = self.all_finished();
+        let over = self.all_finished();
+        self.core.start(0, over);
         Ok(())
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
-        if !self.started {
-            return Err(Error::NotReset);
-        }
-        if self.done {
-            return Err(Error::EpisodeFinished);
-        }
-        check_actions(&self.spec, &self.avail, actions)?;
+        self.core.begin_step(actions)?;
         protocol::begin(&mut self.worker.tx, tag::STEP);
         for &a in actions {
             // check_actions bounded a by n_actions, which came from a u32-sized space
             self.worker.tx.extend_from_slice(&(a as u32).to_le_bytes());
         }
         let h = self.exchange("step")?;
-        self.t += 1;
         // The worker reports why the last agents left; the limit is enforced here as well, for
         // envs that would run on.
-        let terminated = h.terminated;
-        let truncated = !terminated
-            && (h.truncated || self.all_finished() || self.t >= self.spec.episode_limit);
-        self.done = terminated || truncated;
-        Ok(StepResult {
-            reward: h.reward,
-            terminated,
-            truncated,
-            won: h.won,
-            ..StepResult::default()
-        })
-    }
-
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-
-    fn state(&self) -> &[f32] {
-        &self.state
-    }
-
-    fn avail_actions(&self) -> &[bool] {
-        &self.avail
-    }
-
-    fn timestep(&self) -> usize {
-        self.t
+        let mut result = self.core.end_step(h.terminated);
+        if h.truncated || self.all_finished() {
+            self.core.truncate(&mut result);
+        }
+        result.reward = h.reward;
+        result.won = h.won;
+        Ok(result)
     }
 
     fn agent_alive(&self, agent: usize) -> bool {
@@ -373,26 +334,38 @@ impl ResettableMultiAgentEnv for PettingZooEnv {
         self.caps
     }
 
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
-        self.encoder.as_ref().map(|e| e as &dyn StateResetEncoder)
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
+        if self.fidelity.is_some() {
+            Some(self)
+        } else {
+            None
+        }
+    }
+}
+
+/// Reachable through `reset_support()` only when the worker declared `reset_to`; called
+/// directly on an env without it, `reset_to` is [`Error::ResetToUnsupported`].
+impl ResetSupport for PettingZooEnv {
+    fn fidelity(&self) -> Fidelity {
+        // Without worker support nothing is promised.
+        self.fidelity.unwrap_or(Fidelity::Approximate {
+            tolerance: f32::INFINITY,
+        })
+    }
+
+    fn encoder(&self) -> &dyn StateResetEncoder {
+        &self.encoder
     }
 
     fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
-        let Some(encoder) = &self.encoder else {
+        if self.fidelity.is_none() {
             return Err(Error::ResetToUnsupported {
-                env: self.spec.name.clone(),
-            });
-        };
-        if target.timestep >= self.spec.episode_limit {
-            return Err(Error::InvalidTarget {
-                reason: format!(
-                    "timestep {} is not below episode_limit {}",
-                    target.timestep, self.spec.episode_limit
-                ),
+                env: self.core.spec().name.clone(),
             });
         }
+        self.core.check_target_timestep(target)?;
         // Re-projecting guards against hand-made targets that skipped the encoder.
-        let checked = encoder.decode(&target.values)?;
+        let checked = self.encoder.decode(&target.values)?;
         protocol::begin(&mut self.worker.tx, tag::RESET_TO);
         let timestep = u32::try_from(target.timestep).map_err(|_| Error::InvalidTarget {
             reason: format!("timestep {} does not fit in u32", target.timestep),
@@ -403,9 +376,8 @@ impl ResettableMultiAgentEnv for PettingZooEnv {
             self.worker.tx.extend_from_slice(&v.to_le_bytes());
         }
         self.exchange("reset_to")?;
-        self.t = target.timestep;
-        self.started = true;
-        self.done = self.all_finished();
+        let over = self.all_finished();
+        self.core.start(target.timestep, over);
         Ok(())
     }
 }

@@ -5,8 +5,8 @@
 //!   observations. Agents are ordered as `possible_agents`; agents that leave are padded (zero
 //!   observation, only the no-op 0 available) and get no action sent.
 //! - `reset_to`: through a worker-side hook. MPE2 scenarios with a verified state setter
-//!   (positions, velocities, communication, goals) support it; other envs report
-//!   [`ResetToSupport::Unsupported`](iie_framework::env::ResetToSupport).
+//!   (positions, velocities, communication, goals) support it; on other envs
+//!   [`reset_support`](iie_framework::env::ResettableMultiAgentEnv::reset_support) is `None`.
 //! - Faults (the worker exits, crashes, hangs, writes garbage, or raises) are typed
 //!   [`PettingZooError`]s; the child is killed and reaped, and the Python traceback forwarded.
 //!

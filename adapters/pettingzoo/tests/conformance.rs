@@ -41,7 +41,7 @@ fn parallel_api_test_failures_come_back_as_python_errors() {
 
 #[test]
 fn the_mpe_spec_names_its_state_and_supports_reset_to() {
-    let env = PettingZooEnv::new(&common::simple_spread()).unwrap();
+    let mut env = PettingZooEnv::new(&common::simple_spread()).unwrap();
     let spec = env.spec();
     assert_eq!(spec.name, "pettingzoo/mpe2.simple_spread_v3");
     assert_eq!((spec.n_agents, spec.obs_dim, spec.n_actions), (3, 18, 5));
@@ -51,8 +51,8 @@ fn the_mpe_spec_names_its_state_and_supports_reset_to() {
     assert!(spec.state_layout.group("agent_1.vel").is_some());
     assert!(spec.state_layout.group("landmark[2].pos").is_some());
     assert!(matches!(
-        env.capabilities().reset_to,
-        ResetToSupport::Exact { .. }
+        env.reset_support().map(|r| r.fidelity()),
+        Some(Fidelity::Exact { .. })
     ));
     assert_eq!(env.agent_names(), ["agent_0", "agent_1", "agent_2"]);
 }

@@ -206,10 +206,7 @@ fn masks_are_honoured_and_departed_agents_are_padded() {
     let spec = env.spec().clone();
     // Discrete(3) and Discrete(4) pad to 4 actions; obs 2 and 3 pad to 3
     assert_eq!((spec.n_actions, spec.obs_dim), (4, 3));
-    assert!(matches!(
-        env.capabilities().reset_to,
-        ResetToSupport::Unsupported
-    ));
+    assert!(env.reset_support().is_none());
     env.reset(0).unwrap();
     assert_eq!(env.agent_avail(0), &[true, true, true, false]);
     assert_eq!(env.agent_avail(1), &[true, false, true, false]);
