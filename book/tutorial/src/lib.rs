@@ -40,14 +40,10 @@ impl EnvConfig for RendezvousConfig {
 /// Actions: 0 stay, 1 left, 2 right.
 pub struct Rendezvous {
     config: RendezvousConfig,
-    spec: EnvSpec,
+    /// Spec, obs/state/mask buffers, timestep and episode phase.
+    core: EnvCore,
     encoder: LayoutEncoder,
     positions: Vec<usize>,
-    t: usize,
-    done: bool,
-    obs: Vec<f32>,
-    state: Vec<f32>,
-    avail: Vec<bool>,
 }
 // ANCHOR_END: struct
 
@@ -55,7 +51,7 @@ impl std::fmt::Debug for Rendezvous {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Rendezvous")
             .field("positions", &self.positions)
-            .field("t", &self.t)
+            .field("t", &self.core.timestep())
             .finish()
     }
 }
@@ -94,13 +90,8 @@ impl Rendezvous {
         Ok(Self {
             encoder: LayoutEncoder::new(layout),
             positions: vec![0; n],
-            t: 0,
-            done: true,
-            obs: vec![0.0; n * n],
-            state: vec![0.0; n],
-            avail: vec![false; n * 3],
             config,
-            spec,
+            core: EnvCore::new(spec), // buffers sized by the spec; not reset yet
         })
     }
     // ANCHOR_END: new
@@ -110,9 +101,10 @@ impl Rendezvous {
     fn refresh(&mut self) {
         let last = (self.config.cells - 1) as f32;
         let n = self.config.agents;
+        let core = &mut self.core;
         for (i, &p) in self.positions.iter().enumerate() {
-            self.state[i] = p as f32 / last;
-            let o = &mut self.obs[i * n..(i + 1) * n];
+            core.state[i] = p as f32 / last;
+            let o = &mut core.obs[i * n..(i + 1) * n];
             o[0] = p as f32 / last;
             let mut k = 1;
             for (j, &q) in self.positions.iter().enumerate() {
@@ -121,7 +113,7 @@ impl Rendezvous {
                     k += 1;
                 }
             }
-            let mask = &mut self.avail[i * 3..(i + 1) * 3];
+            let mask = &mut core.avail[i * 3..(i + 1) * 3];
             mask[0] = true;
             mask[1] = p > 0;
             mask[2] = p + 1 < self.config.cells;
@@ -132,8 +124,8 @@ impl Rendezvous {
 
 // ANCHOR: trait
 impl ResettableMultiAgentEnv for Rendezvous {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
+    fn core(&self) -> &EnvCore {
+        &self.core
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
@@ -141,18 +133,15 @@ impl ResettableMultiAgentEnv for Rendezvous {
         for p in &mut self.positions {
             *p = rng.random_range(0..self.config.cells);
         }
-        self.t = 0;
-        self.done = false;
+        self.core.start(0, false);
         self.refresh();
         Ok(())
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<StepResult> {
-        if self.done {
-            return Err(Error::EpisodeFinished);
-        }
-        // Validate everything before changing anything.
-        check_actions(&self.spec, &self.avail, actions)?;
+        // Validate everything before changing anything: an episode is running, one available
+        // action per agent.
+        self.core.begin_step(actions)?;
         for (p, &a) in self.positions.iter_mut().zip(actions) {
             match a {
                 1 => *p -= 1,
@@ -160,67 +149,52 @@ impl ResettableMultiAgentEnv for Rendezvous {
                 _ => {}
             }
         }
-        self.t += 1;
         let won = self.positions.iter().all(|&p| p == self.positions[0]);
-        let truncated = !won && self.t >= self.config.episode_limit;
-        self.done = won || truncated;
+        // Counts the step; truncates at episode_limit unless the step was terminal.
+        let mut result = self.core.end_step(won);
         self.refresh();
-        Ok(StepResult {
-            reward: if won { 20.0 } else { 0.0 },
-            terminated: won,
-            truncated,
-            won,
-            ..StepResult::default()
-        })
+        result.reward = if won { 20.0 } else { 0.0 };
+        result.won = won;
+        Ok(result)
     }
 
-    fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-
-    fn state(&self) -> &[f32] {
-        &self.state
-    }
-
-    fn avail_actions(&self) -> &[bool] {
-        &self.avail
-    }
-
-    fn timestep(&self) -> usize {
-        self.t
-    }
     // ANCHOR_END: trait
-
-    // ANCHOR: reset_to
+    // ANCHOR: reset_support
     fn capabilities(&self) -> Capabilities {
         Capabilities {
-            reset_to: ResetToSupport::Exact { tolerance: 0.0 },
             deterministic_transitions: true,
             render: false,
         }
     }
 
-    fn encoder(&self) -> Option<&dyn StateResetEncoder> {
-        Some(&self.encoder)
+    fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {
+        Some(self)
+    }
+}
+// ANCHOR_END: reset_support
+
+// ANCHOR: reset_to
+impl ResetSupport for Rendezvous {
+    fn fidelity(&self) -> Fidelity {
+        Fidelity::Exact { tolerance: 0.0 }
+    }
+
+    fn encoder(&self) -> &dyn StateResetEncoder {
+        &self.encoder
     }
 
     fn reset_to(&mut self, target: &ResetTarget) -> Result<()> {
         // Project again: a hand-made target may not have come from decode.
         let checked = self.encoder.decode(&target.values)?.target;
-        if target.timestep >= self.config.episode_limit {
-            return Err(Error::InvalidTarget {
-                reason: "timestep must be below episode_limit".into(),
-            });
-        }
+        self.core.check_target_timestep(target)?;
         let last = (self.config.cells - 1) as f32;
         for (p, v) in self.positions.iter_mut().zip(&checked.values) {
             *p = (v * last).round() as usize;
         }
-        self.t = target.timestep;
         // Like reset: meeting is judged after a step, so the episode is live.
-        self.done = false;
+        self.core.start(target.timestep, false);
         self.refresh();
         Ok(())
     }
-    // ANCHOR_END: reset_to
 }
+// ANCHOR_END: reset_to

@@ -18,7 +18,7 @@ fn meeting_wins_and_ends() {
         episode_limit: 5,
     })
     .unwrap();
-    let decoded = env.encoder().unwrap().decode(&[0.0, 1.0]).unwrap();
+    let decoded = env.encoder().decode(&[0.0, 1.0]).unwrap();
     env.reset_to(&decoded.target).unwrap();
     let r = env.step(&[2, 1]).unwrap();
     assert!(r.won && r.terminated && r.reward == 20.0);
