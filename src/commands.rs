@@ -145,16 +145,16 @@ pub fn list(recipes_dir: &Path) -> String {
 /// `iie check`: parses the recipe and builds its env; a one-line summary.
 pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
     let (recipe, _) = Recipe::load(path, overrides)?;
-    let env = recipe.env.build(recipe.run.seed)?;
-    let s = env.spec();
+    let mut env = recipe.env.build(recipe.run.seed)?;
+    let s = env.spec().clone();
     s.validate()
         .map_err(|e| IieError::Run(format!("{}: env spec: {e}", path.display())))?;
     recipe.run.device.to_tch()?;
     preflight(&recipe).map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
-    iie_models::learner::check_fits(&recipe.algorithm, &EpisodeShape::of(s))
+    iie_models::learner::check_fits(&recipe.algorithm, &EpisodeShape::of(&s))
         .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
     if recipe.iie.is_some() {
-        if let Some(why) = crate::iie_train::unsupported_reason(env.as_ref()) {
+        if let Some(why) = crate::iie_train::unsupported_reason(env.as_mut()) {
             return Err(IieError::Run(format!("{}: [iie]: {why}", path.display())));
         }
     }

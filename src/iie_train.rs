@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use iie_framework::env::{ResetToSupport, ResettableMultiAgentEnv};
+use iie_framework::env::ResettableMultiAgentEnv;
 use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::iie::{
     AlphaSchedule, DemoStore, ExploreClock, IieDiagnostics, IieExplorer, InfluenceNorm,
@@ -206,21 +206,15 @@ impl IieConfig {
 }
 
 /// Why an env cannot run IIE (`None`: it can).
-pub fn unsupported_reason(env: &dyn ResettableMultiAgentEnv) -> Option<String> {
-    let name = &env.spec().name;
-    if env.capabilities().reset_to == ResetToSupport::Unsupported {
-        return Some(format!(
-            "env {name} does not support reset_to (capabilities say Unsupported), which IIE \
-             needs to start episodes at imagined states; remove the [iie] table to train plain \
-             QMIX"
-        ));
+pub fn unsupported_reason(env: &mut dyn ResettableMultiAgentEnv) -> Option<String> {
+    if env.reset_support().is_some() {
+        return None;
     }
-    if env.encoder().is_none() {
-        return Some(format!(
-            "env {name} has no state encoder, which IIE needs to decode imagined states"
-        ));
-    }
-    None
+    Some(format!(
+        "env {} does not support reset_to (reset_support() is None), which IIE needs to start \
+         episodes at imagined states; remove the [iie] table to train plain QMIX",
+        env.spec().name
+    ))
 }
 
 /// Sums over one logging interval of the networks' training losses.
@@ -323,7 +317,7 @@ impl std::fmt::Display for IieTimers {
 impl IieState {
     pub fn new(
         config: IieConfig,
-        env: &dyn ResettableMultiAgentEnv,
+        env: &mut dyn ResettableMultiAgentEnv,
         device: tch::Device,
         seed: u64,
     ) -> Result<Self, String> {
@@ -708,8 +702,8 @@ mod tests {
     struct NoResetTo(Box<dyn ResettableMultiAgentEnv>);
 
     impl ResettableMultiAgentEnv for NoResetTo {
-        fn spec(&self) -> &iie_framework::spec::EnvSpec {
-            self.0.spec()
+        fn core(&self) -> &iie_framework::env_core::EnvCore {
+            self.0.core()
         }
         fn reset(&mut self, seed: u64) -> iie_framework::Result<()> {
             self.0.reset(seed)
@@ -720,34 +714,22 @@ mod tests {
         ) -> iie_framework::Result<iie_framework::env::StepResult> {
             self.0.step(actions)
         }
-        fn obs(&self) -> &[f32] {
-            self.0.obs()
-        }
-        fn state(&self) -> &[f32] {
-            self.0.state()
-        }
-        fn avail_actions(&self) -> &[bool] {
-            self.0.avail_actions()
-        }
-        fn timestep(&self) -> usize {
-            self.0.timestep()
-        }
     }
 
     #[test]
     fn envs_without_reset_to_are_refused_with_the_reason() {
         use iie_framework::config::EnvConfig;
-        let pp = iie_framework::reference::PredatorPreyConfig::default()
+        let mut pp = iie_framework::reference::PredatorPreyConfig::default()
             .build(0)
             .unwrap();
-        assert_eq!(unsupported_reason(pp.as_ref()), None);
-        let env = NoResetTo(pp);
-        let why = unsupported_reason(&env).unwrap();
+        assert_eq!(unsupported_reason(pp.as_mut()), None);
+        let mut env = NoResetTo(pp);
+        let why = unsupported_reason(&mut env).unwrap();
         assert!(
-            why.contains("reset_to") && why.contains("Unsupported"),
+            why.contains("reset_to") && why.contains("reset_support"),
             "{why}"
         );
-        let err = IieState::new(IieConfig::default(), &env, tch::Device::Cpu, 0).unwrap_err();
+        let err = IieState::new(IieConfig::default(), &mut env, tch::Device::Cpu, 0).unwrap_err();
         assert_eq!(err, why);
     }
 

@@ -140,7 +140,7 @@ impl Trainer {
     ) -> Result<Self> {
         iie_models::init_torch_threads();
         let seed = recipe.run.seed;
-        let env = recipe
+        let mut env = recipe
             .env
             .build(seed)
             .map_err(|e| IieError::Run(format!("building the training env: {e}")))?;
@@ -157,7 +157,7 @@ impl Trainer {
         let learner = Learner::new(recipe.algorithm.clone(), shape, device, seed)?;
         let iie = match &recipe.iie {
             Some(c) => Some(
-                IieState::new(c.clone(), env.as_ref(), device, seed)
+                IieState::new(c.clone(), env.as_mut(), device, seed)
                     .map_err(|e| IieError::Run(format!("[iie]: {e}")))?,
             ),
             None => None,

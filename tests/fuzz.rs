@@ -184,9 +184,12 @@ fn valid_replay_bytes() -> Vec<u8> {
 fn decode_never_panics(kind: &str, extra: &str) {
     let text = format!("[env]\nkind = \"{kind}\"\n{extra}\n[algorithm]\nkind = \"qmix\"\n");
     let (recipe, _) = Recipe::parse("fuzz.toml", &text, &[]).expect("env recipe");
-    let env = recipe.env.build(0).expect("env builds");
-    let encoder = env.encoder().expect("built-in envs have encoders");
+    let mut env = recipe.env.build(0).expect("env builds");
     let n = env.spec().state_dim;
+    let encoder = env
+        .reset_support()
+        .expect("built-in envs support reset_to")
+        .encoder();
     let mut runner = proptest::test_runner::TestRunner::new(config());
     let lengths = prop_oneof![8 => Just(n), 1 => 0..n + 3];
     let strategy = lengths.prop_flat_map(|len| proptest::collection::vec(float(), len));
