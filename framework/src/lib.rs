@@ -32,7 +32,7 @@ pub mod prelude {
     pub use crate::env::{
         check_actions, Capabilities, Metrics, ResettableMultiAgentEnv, StepResult,
     };
-    pub use crate::env_core::{EnvCore, Phase};
+    pub use crate::env_core::EnvCore;
     pub use crate::episode::{Episode, EpisodeBatch, EpisodeShape};
     pub use crate::error::{DecodeError, Error, Result};
     pub use crate::replay::{ReplayBuffer, ReplayConfig};

@@ -13,6 +13,7 @@
 
 mod checks;
 pub mod fixtures;
+mod reset_checks;
 
 use std::fmt;
 use std::panic::{catch_unwind, AssertUnwindSafe};
