@@ -68,22 +68,14 @@ pub fn reset_to_state(
     state: &[f32],
     timestep: usize,
 ) -> Result<(ProjectionReport, f32)> {
-    let tolerance = match env.capabilities().reset_to {
-        ResetToSupport::Exact { tolerance } | ResetToSupport::Approximate { tolerance } => {
-            tolerance
-        }
-        ResetToSupport::Unsupported => {
-            return Err(Error::ResetToUnsupported {
-                env: env.spec().name.clone(),
-            })
-        }
-    };
-    let encoder = env.encoder().ok_or_else(|| Error::ResetToUnsupported {
-        env: env.spec().name.clone(),
-    })?;
-    let mut decoded = encoder.decode(state)?;
+    let name = env.spec().name.clone();
+    let support = env
+        .reset_support()
+        .ok_or(Error::ResetToUnsupported { env: name })?;
+    let tolerance = support.fidelity().tolerance();
+    let mut decoded = support.encoder().decode(state)?;
     decoded.target.timestep = timestep;
-    env.reset_to(&decoded.target)?;
+    support.reset_to(&decoded.target)?;
     Ok((decoded.report, tolerance))
 }
 
