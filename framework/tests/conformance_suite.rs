@@ -61,7 +61,7 @@ fn report_prints_pass_and_fail_lines() {
     let text = run_all(&factory, &Options::default()).to_string();
     assert!(text.contains("pass  spec_is_consistent"), "{text}");
     assert!(text.contains("FAIL  same_seed_same_rollout"), "{text}");
-    assert!(text.contains("12 passed, 1 failed"), "{text}");
+    assert!(text.contains("13 passed, 1 failed"), "{text}");
 }
 
 #[test]
@@ -73,6 +73,7 @@ fn preflight_catches_the_fast_defects_and_passes_the_reference_env() {
         Defect::SpecObsDimWrong,
         Defect::ObsInfinite,
         Defect::NoAvailableAction,
+        Defect::UndeclaredMetric,
     ] {
         let failure = iie_framework::conformance::preflight(&broken(defect), false)
             .expect_err("preflight must catch it");

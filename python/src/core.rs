@@ -5,7 +5,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use iie_framework::config::EnvConfig;
 use iie_framework::encoder::ProjectionReport;
-use iie_framework::env::{ResetToSupport, ResettableMultiAgentEnv, StepResult};
+use iie_framework::env::{ResettableMultiAgentEnv, StepResult};
 use iie_framework::error::{Error, Result};
 use iie_framework::reference::PredatorPreyConfig;
 use iie_framework::runner::sample_available;

@@ -186,6 +186,11 @@ impl ResettableMultiAgentEnv for CombatEnv {
         Ok(result)
     }
 
+    /// Dead units on each side after every step (SMAC's `dead_allies` / `dead_enemies`).
+    fn metric_names(&self) -> &[&'static str] {
+        &["dead_allies", "dead_enemies"]
+    }
+
     fn agent_alive(&self, agent: usize) -> bool {
         agent < self.world.n_allies && self.world.units[agent].alive
     }

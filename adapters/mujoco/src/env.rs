@@ -216,6 +216,11 @@ impl ResettableMultiAgentEnv for MujocoEnv {
         Some(self)
     }
 
+    /// Both are reported when the scene's reward defines them (finite).
+    fn metric_names(&self) -> &[&'static str] {
+        &["goal_distance", "forward_velocity"]
+    }
+
     fn render_svg(&self) -> Option<String> {
         self.core
             .started()

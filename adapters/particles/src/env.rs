@@ -226,6 +226,10 @@ impl ResettableMultiAgentEnv for Particles {
         Some(self)
     }
 
+    fn metric_names(&self) -> &[&'static str] {
+        crate::reward::metric_names(self.config.scenario)
+    }
+
     fn render_svg(&self) -> Option<String> {
         Some(crate::render::svg(
             &self.roster,

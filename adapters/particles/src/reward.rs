@@ -11,6 +11,15 @@ fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
 }
 
 /// Whether discs `a` and `b` touch (MPE's `is_collision`, with rapier's slop as margin).
+/// The per-step metrics [`score`] reports for `scenario` (the env's `metric_names`).
+pub fn metric_names(scenario: Scenario) -> &'static [&'static str] {
+    match scenario {
+        Scenario::Spread => &["landmark_dist", "occupied_landmarks", "collisions"],
+        Scenario::Reference | Scenario::SpeakerListener => &["goal_dist"],
+        Scenario::PredatorPrey => &["captures"],
+    }
+}
+
 pub fn touching(roster: &Roster, w: &WorldState, a: usize, b: usize) -> bool {
     dist(w.pos[a], w.pos[b]) < roster.discs[a].radius + roster.discs[b].radius + TOUCH_MARGIN
 }

@@ -63,6 +63,11 @@ pub const CHECKS: &[Check] = &[
         run: same_seed_same_rollout,
     },
     Check {
+        name: "metrics_are_declared",
+        rule: "every metric a step reports is one of metric_names(): at most 8, no repeats",
+        run: metrics_are_declared,
+    },
+    Check {
         name: "reset_tolerance_is_valid",
         rule: "a declared reset_to tolerance is finite and non-negative",
         run: reset_tolerance_is_valid,
@@ -400,6 +405,48 @@ fn episodes_end_by_limit(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
             return Err(format!(
                 "an episode (seed {seed}) did not end within episode_limit = {limit} steps. Set truncated = true when timestep reaches the limit."
             ));
+        }
+    }
+    Ok(())
+}
+
+fn metrics_are_declared(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
+    let mut env = build(factory)?;
+    let declared: Vec<&'static str> = env.metric_names().to_vec();
+    if declared.len() > crate::env::Metrics::CAPACITY {
+        return Err(format!(
+            "metric_names() lists {} names; a step carries at most {}. Report fewer.",
+            declared.len(),
+            crate::env::Metrics::CAPACITY
+        ));
+    }
+    if let Some(repeat) = declared
+        .iter()
+        .enumerate()
+        .find(|(i, n)| declared[..*i].contains(n))
+    {
+        return Err(format!(
+            "metric_names() lists `{}` twice. List each name once.",
+            repeat.1
+        ));
+    }
+    for &seed in &o.seeds {
+        reset(&mut env, seed)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut actions = Vec::new();
+        for step in 0..step_cap(&env) {
+            random_actions(&env, &mut rng, &mut actions);
+            let r = env
+                .step(&actions)
+                .map_err(|e| format!("legal step failed: {e}"))?;
+            if let Some((name, _)) = r.metrics.iter().find(|(n, _)| !declared.contains(n)) {
+                return Err(format!(
+                    "step {step} after reset({seed}) reports metric `{name}`, which metric_names() does not list ({declared:?}); training would drop it. Return it from metric_names()."
+                ));
+            }
+            if r.done() {
+                break;
+            }
         }
     }
     Ok(())

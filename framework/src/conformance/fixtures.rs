@@ -29,6 +29,8 @@ pub enum Defect {
     NeverTruncates,
     /// reset ignores its seed and draws from a counter instead.
     IgnoresSeed,
+    /// Reports the inner env's metrics without declaring them.
+    UndeclaredMetric,
     /// Declares exact reset_to with a NaN tolerance, which every round trip would pass.
     NanTolerance,
     /// reset_to ignores the target's timestep and state, restarting from seed 0.
@@ -40,7 +42,7 @@ pub enum Defect {
 }
 
 impl Defect {
-    pub const ALL: [Defect; 13] = [
+    pub const ALL: [Defect; 14] = [
         Defect::SpecObsDimWrong,
         Defect::ObsInfinite,
         Defect::NoAvailableAction,
@@ -50,6 +52,7 @@ impl Defect {
         Defect::StepsBeforeReset,
         Defect::NeverTruncates,
         Defect::IgnoresSeed,
+        Defect::UndeclaredMetric,
         Defect::NanTolerance,
         Defect::LossyResetTo,
         Defect::DecodePanicsOnNan,
@@ -68,6 +71,7 @@ impl Defect {
             Defect::StepsBeforeReset => "step_before_reset_is_error",
             Defect::NeverTruncates => "episodes_end_by_limit",
             Defect::IgnoresSeed => "same_seed_same_rollout",
+            Defect::UndeclaredMetric => "metrics_are_declared",
             Defect::NanTolerance => "reset_tolerance_is_valid",
             Defect::LossyResetTo => "reset_to_round_trip",
             Defect::DecodePanicsOnNan => "decode_survives_garbage",
@@ -219,6 +223,13 @@ impl ResettableMultiAgentEnv for BrokenEnv {
 
     fn capabilities(&self) -> Capabilities {
         self.inner.capabilities()
+    }
+
+    fn metric_names(&self) -> &[&'static str] {
+        if self.defect == Defect::UndeclaredMetric {
+            return &[];
+        }
+        self.inner.metric_names()
     }
 
     fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {

@@ -408,6 +408,10 @@ impl ResettableMultiAgentEnv for PredatorPrey {
         Some(self)
     }
 
+    fn metric_names(&self) -> &[&'static str] {
+        &["prey_left"]
+    }
+
     fn render_svg(&self) -> Option<String> {
         let cell = 40;
         let g = self.config.grid;
