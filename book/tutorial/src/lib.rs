@@ -98,6 +98,13 @@ impl Rendezvous {
     }
     // ANCHOR_END: new
 
+    /// How far apart the outermost agents stand, in cells.
+    fn spread(&self) -> usize {
+        let max = self.positions.iter().max().copied().unwrap_or(0);
+        let min = self.positions.iter().min().copied().unwrap_or(0);
+        max - min
+    }
+
     // ANCHOR: views
     /// Recomputes obs, state and masks from the positions: called after every change.
     fn refresh(&mut self) {
@@ -157,15 +164,43 @@ impl ResettableMultiAgentEnv for Rendezvous {
         self.refresh();
         result.reward = if won { 20.0 } else { 0.0 };
         result.won = won;
+        result.metrics.set("spread", self.spread() as f64);
         Ok(result)
     }
 
     // ANCHOR_END: trait
+    // ANCHOR: optional
+    /// Logged by training as `env_spread` / `test_env_spread` (episode means).
+    fn metric_names(&self) -> &[&'static str] {
+        &["spread"]
+    }
+
+    /// One frame for `iie eval --replay`: the line of cells, an agent as a numbered disc.
+    fn render_svg(&self) -> Option<String> {
+        let (cell, n) = (40, self.config.cells);
+        let mut svg = format!(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\">",
+            cell * n,
+            cell * self.config.agents
+        );
+        for (i, &p) in self.positions.iter().enumerate() {
+            let (x, y) = (p * cell + cell / 2, i * cell + cell / 2);
+            svg.push_str(&format!(
+                "<circle cx=\"{x}\" cy=\"{y}\" r=\"15\" fill=\"steelblue\"/>\
+                 <text x=\"{x}\" y=\"{}\" text-anchor=\"middle\" fill=\"white\">{i}</text>",
+                y + 5
+            ));
+        }
+        svg.push_str("</svg>");
+        Some(svg)
+    }
+    // ANCHOR_END: optional
+
     // ANCHOR: reset_support
     fn capabilities(&self) -> Capabilities {
         Capabilities {
             deterministic_transitions: true,
-            render: false,
+            render: true,
         }
     }
 
