@@ -212,7 +212,11 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
         #[cfg(all(feature = "bench", feature = "combat"))]
         "train" => crate::bench_train::rows(quick),
         #[cfg(not(all(feature = "bench", feature = "combat")))]
-        "train" => Err(not_built(if cfg!(feature = "bench") { "combat" } else { "bench" })),
+        "train" => Err(not_built(if cfg!(feature = "bench") {
+            "combat"
+        } else {
+            "bench"
+        })),
         #[cfg(feature = "bench")]
         "iie" => {
             let mut case = iie_models::iie::bench::IieBenchCase::three_m();

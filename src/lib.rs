@@ -43,9 +43,16 @@ pub fn link_adapters() -> usize {
     use iie_framework::config::EnvConfig;
     // A reference to each config's `build` (in the same module as its typetag registration) keeps
     // those object files; the configs of mujoco and pettingzoo have required fields, so no value.
-    type Build<C> = fn(&C, u64) -> iie_framework::error::Result<Box<dyn iie_framework::env::ResettableMultiAgentEnv>>;
+    type Build<C> = fn(
+        &C,
+        u64,
+    ) -> iie_framework::error::Result<
+        Box<dyn iie_framework::env::ResettableMultiAgentEnv>,
+    >;
     let mut kept: Vec<usize> = Vec::with_capacity(5);
-    kept.push(<iie_framework::reference::PredatorPreyConfig as EnvConfig>::build as Build<_> as usize);
+    kept.push(
+        <iie_framework::reference::PredatorPreyConfig as EnvConfig>::build as Build<_> as usize,
+    );
     #[cfg(feature = "combat")]
     kept.push(<iie_combat::CombatConfig as EnvConfig>::build as Build<_> as usize);
     #[cfg(feature = "particles")]

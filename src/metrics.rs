@@ -196,7 +196,9 @@ impl MetricsLog {
 fn first_line(path: &Path) -> Result<String> {
     let file = File::open(path).map_err(io(path))?;
     let mut line = String::new();
-    BufReader::new(file).read_line(&mut line).map_err(io(path))?;
+    BufReader::new(file)
+        .read_line(&mut line)
+        .map_err(io(path))?;
     Ok(line.trim_end().to_string())
 }
 
@@ -301,7 +303,10 @@ mod tests {
         assert_eq!(header.len(), COLUMNS.len() + 2);
         assert_eq!(header[COLUMNS.len()], "env_goal_dist");
         assert_eq!(rows[0][COLUMNS.len() + 1], 0.5);
-        assert!(rows[1][COLUMNS.len()].is_nan(), "a row without env metrics is NaN there");
+        assert!(
+            rows[1][COLUMNS.len()].is_nan(),
+            "a row without env metrics is NaN there"
+        );
         let jsonl = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
         assert!(jsonl.contains("\"test_env_goal_dist\":0.5"), "{jsonl}");
 

@@ -61,7 +61,8 @@ fn repository_adapters() -> [Builtin; 5] {
         Builtin {
             adapter: Adapter {
                 kind: "combat",
-                about: "SMAC-like combat simulator: every SMAC / SMACv2 map, dense or sparse reward",
+                about:
+                    "SMAC-like combat simulator: every SMAC / SMACv2 map, dense or sparse reward",
                 example: "map = \"3m\"\nreward = \"dense\"",
                 bench: bench_of!("combat", iie_combat::bench::bench_rows),
             },

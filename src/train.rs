@@ -481,7 +481,8 @@ impl Trainer {
     }
 
     fn test_and_log(&mut self) -> Result<()> {
-        let ((test_ret, test_win, test_len), test_env) = self.test(self.recipe.run.test_episodes)?;
+        let ((test_ret, test_win, test_len), test_env) =
+            self.test(self.recipe.run.test_episodes)?;
         self.state.test_rounds += 1;
         self.state.last_test_t = Some(self.state.t_env);
         let w = std::mem::take(&mut self.state.window);

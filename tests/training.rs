@@ -91,7 +91,10 @@ fn short_run_writes_logs_checkpoints_and_evaluates() {
     assert_eq!(jsonl.lines().count(), rows.len());
     // The env's declared metric (predator-prey: prey_left per step), as episode means.
     let prey_left = rows[1][col("env_prey_left")];
-    assert!((0.0..=1.0).contains(&prey_left), "training episodes: {prey_left}");
+    assert!(
+        (0.0..=1.0).contains(&prey_left),
+        "training episodes: {prey_left}"
+    );
     assert!(last[col("test_env_prey_left")].is_finite());
     assert!(jsonl.contains("\"env_prey_left\":"), "jsonl carries it too");
 

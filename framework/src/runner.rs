@@ -167,13 +167,11 @@ pub fn play(
             metrics: step_metrics,
         } = env.step(&actions)?;
         check_views(env, &shape, episode.len() + 1, reward)?;
-        metrics
-            .add(&step_metrics)
-            .map_err(|what| Error::BadStep {
-                env: env.spec().name.clone(),
-                step: episode.len() + 1,
-                what,
-            })?;
+        metrics.add(&step_metrics).map_err(|what| Error::BadStep {
+            env: env.spec().name.clone(),
+            step: episode.len() + 1,
+            what,
+        })?;
         episode.push(
             &actions,
             reward,

@@ -94,7 +94,11 @@ impl Learner {
             OptimizerKind::Adam => Rule::ADAM,
         };
         let optim = Optimizer::new(&vs, Params::ByName, rule, config.algorithm.lr);
-        let policy = QPolicy::new(agent, config.algorithm.epsilon, seed ^ 0x9E37_79B9_7F4A_7C15);
+        let policy = QPolicy::new(
+            agent,
+            config.algorithm.epsilon,
+            seed ^ 0x9E37_79B9_7F4A_7C15,
+        );
         Ok(Self {
             config,
             shape,

@@ -2,12 +2,9 @@
 
 use std::path::PathBuf;
 
-use iie_framework::config::EnvConfig;
-use iie_framework::env::ResettableMultiAgentEnv;
 use iie_framework::error::Result;
 use serde::{Deserialize, Serialize};
 
-use crate::env::CombatEnv;
 use crate::error::CombatError;
 use crate::map::MapSpec;
 use crate::reward::RewardMode;
@@ -52,33 +49,12 @@ impl CombatConfig {
     pub fn load_map(&self) -> Result<MapSpec, CombatError> {
         MapSpec::load(&self.map, self.maps_dir.as_deref())
     }
-
-    /// The concrete env (for code that needs more than the trait: snapshots, layouts).
-    pub fn build_env(&self) -> Result<CombatEnv, CombatError> {
-        if self.episode_limit == Some(0) {
-            return Err(CombatError::Config {
-                field: "episode_limit".into(),
-                reason: "must be positive".into(),
-            });
-        }
-        Ok(CombatEnv::new(
-            self.load_map()?,
-            self.reward,
-            self.episode_limit,
-        )?)
-    }
-}
-
-#[typetag::serde(name = "combat")]
-impl EnvConfig for CombatConfig {
-    fn build(&self, _seed: u64) -> Result<Box<dyn ResettableMultiAgentEnv>> {
-        Ok(Box::new(self.build_env()?))
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use iie_framework::config::EnvConfig;
 
     #[test]
     fn recipes_parse_and_typos_are_errors() {

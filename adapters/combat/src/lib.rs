@@ -13,6 +13,7 @@ mod damage;
 pub mod encoder;
 pub mod env;
 pub mod error;
+mod kind;
 pub mod map;
 mod movement;
 pub mod nav;

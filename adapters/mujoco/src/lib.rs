@@ -17,6 +17,7 @@ pub mod description;
 pub mod encoder;
 pub mod env;
 pub mod error;
+mod kind;
 pub mod observe;
 pub mod render;
 pub mod reward;

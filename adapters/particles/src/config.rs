@@ -1,11 +1,8 @@
 //! `[env] kind = "particles"`: which scenario, how many agents, and the physics knobs.
 
-use iie_framework::config::EnvConfig;
-use iie_framework::env::ResettableMultiAgentEnv;
 use iie_framework::Result;
 use serde::{Deserialize, Serialize};
 
-use crate::env::Particles;
 use crate::error::ParticlesError;
 use crate::physics::{Integrator, PhysicsMode};
 
@@ -153,12 +150,5 @@ impl ParticlesConfig {
             );
         }
         Ok(())
-    }
-}
-
-#[typetag::serde(name = "particles")]
-impl EnvConfig for ParticlesConfig {
-    fn build(&self, _seed: u64) -> Result<Box<dyn ResettableMultiAgentEnv>> {
-        Ok(Box::new(Particles::new(self.clone())?))
     }
 }

@@ -13,6 +13,7 @@ pub mod config;
 pub mod encoder;
 pub mod env;
 pub mod error;
+mod kind;
 pub mod observe;
 pub mod physics;
 pub mod prey;

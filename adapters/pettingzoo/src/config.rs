@@ -4,10 +4,6 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use iie_framework::config::EnvConfig;
-use iie_framework::env::ResettableMultiAgentEnv;
-
-use crate::env::PettingZooEnv;
 use crate::error::PettingZooError;
 
 /// ```toml
@@ -201,13 +197,6 @@ fn existing(field: &'static str, p: &Path) -> Result<PathBuf, PettingZooError> {
             field,
             reason: format!("{} does not exist", p.display()),
         })
-    }
-}
-
-#[typetag::serde(name = "pettingzoo")]
-impl EnvConfig for PettingZooConfig {
-    fn build(&self, _seed: u64) -> iie_framework::Result<Box<dyn ResettableMultiAgentEnv>> {
-        Ok(Box::new(PettingZooEnv::new(self)?))
     }
 }
 

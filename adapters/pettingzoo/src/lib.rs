@@ -18,6 +18,7 @@ mod colocate;
 pub mod config;
 pub mod env;
 pub mod error;
+mod kind;
 pub mod protocol;
 mod worker;
 

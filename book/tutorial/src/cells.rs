@@ -60,9 +60,10 @@ mod tests {
             high: 1.0,
             levels: 5,
         };
-        let layout = StateLayout::new()
-            .with("agent[0].cell", 1, cell)
-            .with("agent[1].cell", 1, cell);
+        let layout =
+            StateLayout::new()
+                .with("agent[0].cell", 1, cell)
+                .with("agent[1].cell", 1, cell);
         CellEncoder::new(layout, 5)
     }
 
