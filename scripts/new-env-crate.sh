@@ -63,5 +63,8 @@ LIBTORCH_BYPASS_VERSION_CHECK = "1"
 [build]
 rustflags = ["-C", "link-arg=-Wl,-rpath,$libtorch/lib"]
 TOML
+# The dependency versions this checkout is tested with (cargo drops what the crate does not use);
+# a fresh resolution can pick newer ones, e.g. an inventory whose macros warn on this toolchain.
+[ -e "$dir/Cargo.lock" ] || cp "$repo/Cargo.lock" "$dir/Cargo.lock"
 [ -e "$dir/src/lib.rs" ] || printf '//! %s: an env for the iie framework (see the book, "Implement the trait").\n' "$name" >"$dir/src/lib.rs"
-echo "created $dir (package $name): Cargo.toml, .cargo/config.toml, src/lib.rs"
+echo "created $dir (package $name): Cargo.toml, Cargo.lock, .cargo/config.toml, src/lib.rs"
