@@ -227,13 +227,13 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
         }
         #[cfg(not(feature = "bench"))]
         "qmix" | "iie" => Err(not_built("bench")),
-        kind if crate::registry::missing_feature(kind).is_some() => Err(not_built(
-            crate::registry::missing_feature(kind).unwrap_or(kind),
-        )),
-        kind if !cfg!(feature = "bench") && crate::registry::find(kind).is_some() => {
-            Err(not_built("bench"))
-        }
         other => {
+            if let Some(feature) = crate::registry::missing_feature(other) {
+                return Err(not_built(feature));
+            }
+            if !cfg!(feature = "bench") && crate::registry::find(other).is_some() {
+                return Err(not_built("bench"));
+            }
             let benches: Vec<&str> = crate::registry::adapters()
                 .iter()
                 .filter(|a| a.bench.is_some())
