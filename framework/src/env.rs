@@ -128,7 +128,6 @@ pub trait ResettableMultiAgentEnv: Send {
         None
     }
 
-    /// A self-contained HTML or SVG rendering of the current state, if rendering is supported.
     /// Names of the per-step [`Metrics`] this env reports (at most [`Metrics::CAPACITY`]).
     /// Training logs each one's mean over an episode's steps, averaged over episodes, as the
     /// metrics column `env_<name>` (`test_env_<name>` for test episodes); the conformance suite
@@ -137,6 +136,27 @@ pub trait ResettableMultiAgentEnv: Send {
         &[]
     }
 
+    /// Names of the scalars [`state_summary`](Self::state_summary) reports (at most
+    /// [`Metrics::CAPACITY`]).
+    fn state_summary_names(&self) -> &[&'static str] {
+        &[]
+    }
+
+    /// A few named scalars describing `state`, a vector laid out like [`state`](Self::state)
+    /// (it may be imagined, so out-of-range values must not panic); names not set mean "not
+    /// defined for this state" (e.g. a distance when no pair is alive).
+    ///
+    /// A generic runner logs them at the states it initialises episodes at (mean health of each
+    /// side, how far apart the teams stand), without knowing the env's layout. The conformance
+    /// check `state_summary_is_declared` asks that only names from
+    /// [`state_summary_names`](Self::state_summary_names) are set, to finite values on the
+    /// states the env itself produces, and that no vector, however wrong, panics.
+    fn state_summary(&self, state: &[f32]) -> Metrics {
+        let _ = state;
+        Metrics::default()
+    }
+
+    /// A self-contained HTML or SVG rendering of the current state, if rendering is supported.
     fn render_svg(&self) -> Option<String> {
         None
     }
