@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::EnvConfig;
 use crate::encoder::{project_to_layout, Decoded, ResetTarget, StateResetEncoder};
-use crate::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use crate::env::{Capabilities, Metrics, ResettableMultiAgentEnv, StepResult};
 use crate::env_core::EnvCore;
 use crate::error::{DecodeError, Error, Result};
 use crate::reset_support::{Fidelity, ResetSupport};
@@ -412,6 +412,17 @@ impl ResettableMultiAgentEnv for PredatorPrey {
         &["prey_left"]
     }
 
+    /// `prey_left`: live prey. `prey_distance`: the mean, over active predators, of the
+    /// Euclidean distance to the nearest live prey, in the state's normalised units (the grid
+    /// spans [0, 1]); unset when no predator is active or no prey is left.
+    fn state_summary_names(&self) -> &[&'static str] {
+        &["prey_left", "prey_distance"]
+    }
+
+    fn state_summary(&self, state: &[f32]) -> Metrics {
+        summarise(state, self.config.predators, self.config.prey)
+    }
+
     fn render_svg(&self) -> Option<String> {
         let cell = 40;
         let g = self.config.grid;
@@ -433,6 +444,48 @@ impl ResettableMultiAgentEnv for PredatorPrey {
         svg.push_str("</svg>");
         Some(svg)
     }
+}
+
+/// [`PredatorPrey::state_summary`] of a state laid out for `predators` and `prey` (an empty
+/// summary for any other length). Imagined values are read as the encoder would project them:
+/// coordinates clamped to [0, 1] (unsnapped), `active` from 0.5; a piece with a non-finite
+/// coordinate is left out of the distance.
+fn summarise(state: &[f32], predators: usize, prey: usize) -> Metrics {
+    let mut summary = Metrics::default();
+    if state.len() != 3 * (predators + prey) {
+        return summary;
+    }
+    // (x, y) of piece `i` if it is active and placed.
+    let piece = |i: usize| {
+        let (x, y, active) = (state[3 * i], state[3 * i + 1], state[3 * i + 2]);
+        (active >= 0.5).then_some((x, y))
+    };
+    let placed = |&(x, y): &(f32, f32)| x.is_finite() && y.is_finite();
+    let clamp = |(x, y): (f32, f32)| (x.clamp(0.0, 1.0), y.clamp(0.0, 1.0));
+    let live_prey: Vec<Option<(f32, f32)>> = (predators..predators + prey).map(piece).collect();
+    let left = live_prey.iter().flatten().count();
+    summary.set("prey_left", left as f64);
+    let targets: Vec<(f32, f32)> = live_prey
+        .into_iter()
+        .flatten()
+        .filter(placed)
+        .map(clamp)
+        .collect();
+    let (mut sum, mut n) = (0.0f64, 0u32);
+    for (px, py) in (0..predators).filter_map(piece).filter(placed).map(clamp) {
+        let nearest = targets
+            .iter()
+            .map(|&(x, y)| f64::from(((x - px).powi(2) + (y - py).powi(2)).sqrt()))
+            .fold(f64::INFINITY, f64::min);
+        if nearest.is_finite() {
+            sum += nearest;
+            n += 1;
+        }
+    }
+    if n > 0 {
+        summary.set("prey_distance", sum / f64::from(n));
+    }
+    summary
 }
 
 impl ResetSupport for PredatorPrey {
@@ -540,6 +593,63 @@ mod tests {
             (3, 4),
             "prey rest on even steps"
         );
+    }
+
+    #[test]
+    fn state_summary_counts_prey_and_measures_the_hunt() {
+        let mut e = env();
+        // grid 7: one cell is 1/6 in the state
+        place(&mut e, &[(0, 0), (6, 6), (2, 3), (4, 3)], &[(3, 0), (6, 2)]);
+        assert_eq!(e.state_summary_names(), &["prey_left", "prey_distance"]);
+        let s = e.state_summary(e.state());
+        assert_eq!(s.get("prey_left"), Some(2.0));
+        // each predator's nearest prey, in cells: 3 (prey 0), 4 (prey 1), sqrt(10) (prey 0),
+        // sqrt(5) (prey 1)
+        let want = (3.0 + 4.0 + 10f64.sqrt() + 5f64.sqrt()) / 4.0 / 6.0;
+        let got = s.get("prey_distance").unwrap();
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+
+        // predators 2 and 3 retired and prey 1 caught: 3 and sqrt(45) cells to prey 0
+        let mut state = e.state().to_vec();
+        for i in [2, 3, 5] {
+            state[3 * i + 2] = 0.0;
+        }
+        let s = e.state_summary(&state);
+        assert_eq!(s.get("prey_left"), Some(1.0));
+        let want = (3.0 + (9.0f64 + 36.0).sqrt()) / 2.0 / 6.0;
+        let got = s.get("prey_distance").unwrap();
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+
+        // no prey left: the distance is not defined
+        state[3 * 4 + 2] = 0.0;
+        let s = e.state_summary(&state);
+        assert_eq!(s.get("prey_left"), Some(0.0));
+        assert_eq!(s.get("prey_distance"), None);
+    }
+
+    #[test]
+    fn state_summary_survives_imagined_states() {
+        let e = env();
+        let n = e.spec().state_dim;
+        assert_eq!(e.state_summary(&[0.5; 5]).iter().count(), 0, "wrong length");
+        let s = e.state_summary(&vec![f32::NAN; n]);
+        assert_eq!(
+            (s.get("prey_left"), s.get("prey_distance")),
+            (Some(0.0), None)
+        );
+        // out-of-range coordinates are clamped to the grid: a predator at x = 5 stands at 1
+        let mut state = vec![0.0; n];
+        for i in 0..6 {
+            state[3 * i + 2] = 1.0;
+        }
+        state[0] = 5.0;
+        state[3] = f32::INFINITY; // predator 1 has no position: left out
+        state[3 * 4] = 1.0; // prey 0 at (1, 0)
+        state[3 * 5 + 2] = 0.0; // prey 1 caught
+        let s = e.state_summary(&state);
+        assert_eq!(s.get("prey_left"), Some(1.0));
+        let got = s.get("prey_distance").unwrap();
+        assert!((got - 2.0 / 3.0).abs() < 1e-6, "(0 + 1 + 1) / 3: {got}");
     }
 
     #[test]
