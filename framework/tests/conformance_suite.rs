@@ -1,5 +1,5 @@
 //! The suite against the reference env (passes) and the broken fixtures (each caught by
-//! exactly its own check).
+//! exactly its own check; a check may have several).
 
 use iie_framework::conformance::fixtures::{BrokenEnv, Defect};
 use iie_framework::conformance::{run_all, Options, CHECKS};
@@ -45,11 +45,43 @@ fn every_defect_is_caught_by_its_own_check_only() {
         caught.push(defect.caught_by());
     }
     caught.sort_unstable();
+    caught.dedup();
     let mut all: Vec<&str> = CHECKS.iter().map(|c| c.name).collect();
     all.sort_unstable();
     assert_eq!(
         caught, all,
         "every check needs a fixture that only it catches"
+    );
+}
+
+#[test]
+fn state_summary_failures_say_what_to_fix() {
+    let message = |defect| {
+        let factory = move || -> Result<Box<dyn ResettableMultiAgentEnv>> {
+            Ok(Box::new(BrokenEnv::new(defect)))
+        };
+        iie_framework::conformance::run_check(
+            "state_summary_is_declared",
+            &factory,
+            &Options::default(),
+        )
+        .expect_err("the check must catch it")
+        .message
+    };
+    let m = message(Defect::UndeclaredSummary);
+    assert!(
+        m.contains("`prey_left`") && m.contains("Return it from state_summary_names()"),
+        "{m}"
+    );
+    let m = message(Defect::NonFiniteSummary);
+    assert!(
+        m.contains("to NaN") && m.contains("leave a name unset"),
+        "{m}"
+    );
+    let m = message(Defect::SummaryPanicsOnNan);
+    assert!(
+        m.contains("panicked") && m.contains("all NaN") && m.contains("imagined"),
+        "{m}"
     );
 }
 
@@ -61,7 +93,7 @@ fn report_prints_pass_and_fail_lines() {
     let text = run_all(&factory, &Options::default()).to_string();
     assert!(text.contains("pass  spec_is_consistent"), "{text}");
     assert!(text.contains("FAIL  same_seed_same_rollout"), "{text}");
-    assert!(text.contains("13 passed, 1 failed"), "{text}");
+    assert!(text.contains("14 passed, 1 failed"), "{text}");
 }
 
 #[test]
@@ -74,6 +106,9 @@ fn preflight_catches_the_fast_defects_and_passes_the_reference_env() {
         Defect::ObsInfinite,
         Defect::NoAvailableAction,
         Defect::UndeclaredMetric,
+        Defect::UndeclaredSummary,
+        Defect::NonFiniteSummary,
+        Defect::SummaryPanicsOnNan,
     ] {
         let failure = iie_framework::conformance::preflight(&broken(defect), false)
             .expect_err("preflight must catch it");

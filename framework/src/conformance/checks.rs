@@ -2,6 +2,8 @@
 //! how to fix it; each checks only its own rule, so one defect fails one check. The checks of
 //! reset support live in `reset_checks`.
 
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -9,7 +11,7 @@ use super::reset_checks::{
     decode_is_projection, decode_survives_garbage, reset_to_round_trip, reset_tolerance_is_valid,
 };
 use super::{Check, EnvFactory, Options};
-use crate::env::{ResettableMultiAgentEnv, StepResult};
+use crate::env::{Metrics, ResettableMultiAgentEnv, StepResult};
 use crate::error::Error;
 use crate::runner::sample_available;
 
@@ -66,6 +68,11 @@ pub const CHECKS: &[Check] = &[
         name: "metrics_are_declared",
         rule: "every metric a step reports is one of metric_names(): at most 8, no repeats",
         run: metrics_are_declared,
+    },
+    Check {
+        name: "state_summary_is_declared",
+        rule: "state_summary sets only names from state_summary_names() (at most 8, no repeats), finite on real states, and never panics",
+        run: state_summary_is_declared,
     },
     Check {
         name: "reset_tolerance_is_valid",
@@ -412,24 +419,7 @@ fn episodes_end_by_limit(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
 
 fn metrics_are_declared(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
     let mut env = build(factory)?;
-    let declared: Vec<&'static str> = env.metric_names().to_vec();
-    if declared.len() > crate::env::Metrics::CAPACITY {
-        return Err(format!(
-            "metric_names() lists {} names; a step carries at most {}. Report fewer.",
-            declared.len(),
-            crate::env::Metrics::CAPACITY
-        ));
-    }
-    if let Some(repeat) = declared
-        .iter()
-        .enumerate()
-        .find(|(i, n)| declared[..*i].contains(n))
-    {
-        return Err(format!(
-            "metric_names() lists `{}` twice. List each name once.",
-            repeat.1
-        ));
-    }
+    let declared = declared_names(env.metric_names(), "metric_names")?;
     for &seed in &o.seeds {
         reset(&mut env, seed)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -447,6 +437,94 @@ fn metrics_are_declared(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
             if r.done() {
                 break;
             }
+        }
+    }
+    Ok(())
+}
+
+/// Names declared by `names()` (`what` in messages): at most [`Metrics::CAPACITY`], no repeats.
+fn declared_names(names: &[&'static str], what: &str) -> Result<Vec<&'static str>, String> {
+    if names.len() > Metrics::CAPACITY {
+        return Err(format!(
+            "{what}() lists {} names; a Metrics carries at most {}. Report fewer.",
+            names.len(),
+            Metrics::CAPACITY
+        ));
+    }
+    if let Some(repeat) = names
+        .iter()
+        .enumerate()
+        .find(|(i, n)| names[..*i].contains(n))
+    {
+        return Err(format!(
+            "{what}() lists `{}` twice. List each name once.",
+            repeat.1
+        ));
+    }
+    Ok(names.to_vec())
+}
+
+/// Vectors no env produces, as an imagination model might: state_summary must survive them.
+fn garbage_states(state_dim: usize) -> Vec<(&'static str, Vec<f32>)> {
+    let alternating = |a: f32, b: f32| {
+        (0..state_dim)
+            .map(|i| if i % 2 == 0 { a } else { b })
+            .collect()
+    };
+    vec![
+        ("all NaN", vec![f32::NAN; state_dim]),
+        ("+-infinity", alternating(f32::INFINITY, f32::NEG_INFINITY)),
+        ("+-1e9", alternating(1e9, -1e9)),
+        ("all -1", vec![-1.0; state_dim]),
+        ("empty", Vec::new()),
+        ("one value too many", vec![0.5; state_dim + 1]),
+        ("one value too few", vec![0.5; state_dim.saturating_sub(1)]),
+    ]
+}
+
+fn state_summary_is_declared(factory: &EnvFactory<'_>, o: &Options) -> CheckResult {
+    let mut env = build(factory)?;
+    let declared = declared_names(env.state_summary_names(), "state_summary_names")?;
+    let undeclared = |summary: &Metrics| summary.iter().find(|(n, _)| !declared.contains(n));
+    for &seed in &o.seeds {
+        reset(&mut env, seed)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut actions = Vec::new();
+        let cap = step_cap(&env);
+        let mut done = false;
+        // The state after reset and after every step, the terminal one included.
+        for step in 0..=cap {
+            let summary = env.state_summary(env.state());
+            if let Some((name, _)) = undeclared(&summary) {
+                return Err(format!(
+                    "state_summary(state()) at step {step} after reset({seed}) sets `{name}`, which state_summary_names() does not list ({declared:?}); a runner would drop it. Return it from state_summary_names()."
+                ));
+            }
+            if let Some((name, value)) = summary.iter().find(|(_, v)| !v.is_finite()) {
+                return Err(format!(
+                    "state_summary(state()) at step {step} after reset({seed}) sets `{name}` to {value}. Values must be finite; leave a name unset where it is not defined for the state (e.g. a distance when no pair is alive)."
+                ));
+            }
+            if done || step == cap {
+                break;
+            }
+            random_actions(&env, &mut rng, &mut actions);
+            done = env
+                .step(&actions)
+                .map_err(|e| format!("legal step failed: {e}"))?
+                .done();
+        }
+    }
+    for (what, state) in garbage_states(env.spec().state_dim) {
+        let summary = catch_unwind(AssertUnwindSafe(|| env.state_summary(&state))).map_err(|_| {
+            format!(
+                "state_summary panicked on a state vector that is {what}. It may be given imagined states: read values with `get`, treat non-finite ones as missing, and return Metrics::default() for a vector of the wrong length."
+            )
+        })?;
+        if let Some((name, _)) = undeclared(&summary) {
+            return Err(format!(
+                "state_summary on a state vector that is {what} sets `{name}`, which state_summary_names() does not list ({declared:?}). Return it from state_summary_names()."
+            ));
         }
     }
     Ok(())

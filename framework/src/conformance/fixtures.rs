@@ -2,7 +2,7 @@
 //! check that each is caught by its check; they also show adapter authors what each rule means.
 
 use crate::encoder::{Decoded, ResetTarget, StateResetEncoder};
-use crate::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use crate::env::{Capabilities, Metrics, ResettableMultiAgentEnv, StepResult};
 use crate::env_core::EnvCore;
 use crate::error::{DecodeError, Result};
 use crate::reference::{PredatorPrey, PredatorPreyConfig};
@@ -31,6 +31,12 @@ pub enum Defect {
     IgnoresSeed,
     /// Reports the inner env's metrics without declaring them.
     UndeclaredMetric,
+    /// Summarises states with the inner env's names without declaring them.
+    UndeclaredSummary,
+    /// Summarises states with a declared name set to NaN.
+    NonFiniteSummary,
+    /// state_summary panics on a state with NaN in it (as an imagined one may be).
+    SummaryPanicsOnNan,
     /// Declares exact reset_to with a NaN tolerance, which every round trip would pass.
     NanTolerance,
     /// reset_to ignores the target's timestep and state, restarting from seed 0.
@@ -42,7 +48,7 @@ pub enum Defect {
 }
 
 impl Defect {
-    pub const ALL: [Defect; 14] = [
+    pub const ALL: [Defect; 17] = [
         Defect::SpecObsDimWrong,
         Defect::ObsInfinite,
         Defect::NoAvailableAction,
@@ -53,6 +59,9 @@ impl Defect {
         Defect::NeverTruncates,
         Defect::IgnoresSeed,
         Defect::UndeclaredMetric,
+        Defect::UndeclaredSummary,
+        Defect::NonFiniteSummary,
+        Defect::SummaryPanicsOnNan,
         Defect::NanTolerance,
         Defect::LossyResetTo,
         Defect::DecodePanicsOnNan,
@@ -72,6 +81,9 @@ impl Defect {
             Defect::NeverTruncates => "episodes_end_by_limit",
             Defect::IgnoresSeed => "same_seed_same_rollout",
             Defect::UndeclaredMetric => "metrics_are_declared",
+            Defect::UndeclaredSummary | Defect::NonFiniteSummary | Defect::SummaryPanicsOnNan => {
+                "state_summary_is_declared"
+            }
             Defect::NanTolerance => "reset_tolerance_is_valid",
             Defect::LossyResetTo => "reset_to_round_trip",
             Defect::DecodePanicsOnNan => "decode_survives_garbage",
@@ -230,6 +242,26 @@ impl ResettableMultiAgentEnv for BrokenEnv {
             return &[];
         }
         self.inner.metric_names()
+    }
+
+    fn state_summary_names(&self) -> &[&'static str] {
+        if self.defect == Defect::UndeclaredSummary {
+            return &[];
+        }
+        self.inner.state_summary_names()
+    }
+
+    fn state_summary(&self, state: &[f32]) -> Metrics {
+        if self.defect == Defect::SummaryPanicsOnNan && state.iter().any(|v| v.is_nan()) {
+            panic!("NaN in state");
+        }
+        let mut summary = self.inner.state_summary(state);
+        if let (Defect::NonFiniteSummary, Some(&name)) =
+            (self.defect, self.inner.state_summary_names().first())
+        {
+            summary.set(name, f64::NAN);
+        }
+        summary
     }
 
     fn reset_support(&mut self) -> Option<&mut dyn ResetSupport> {

@@ -157,13 +157,15 @@ pub fn run_all(factory: &EnvFactory<'_>, options: &Options) -> Report {
 }
 
 /// The fast checks a trainer runs before it starts: sizes, finite values in the declared
-/// layout, a legal action for every agent, and (when IIE will call `reset_to`) a valid reset
-/// tolerance. One seed, no warm-up sweep: a fraction of a second on the built-in envs.
-pub const PREFLIGHT: [&str; 4] = [
+/// layout, a legal action for every agent, declared metrics and state summaries, and (when IIE
+/// will call `reset_to`) a valid reset tolerance. One seed, no warm-up sweep: a fraction of a
+/// second on the built-in envs.
+pub const PREFLIGHT: [&str; 5] = [
     "spec_is_consistent",
     "values_are_finite_and_in_layout",
     "every_agent_has_an_action",
     "metrics_are_declared",
+    "state_summary_is_declared",
 ];
 
 /// Runs [`PREFLIGHT`] (plus `reset_tolerance_is_valid` when `resets` is true), stopping at
@@ -200,6 +202,7 @@ macro_rules! conformance_tests {
                 episodes_end_by_limit,
                 same_seed_same_rollout,
                 metrics_are_declared,
+                state_summary_is_declared,
                 reset_tolerance_is_valid,
                 reset_to_round_trip,
                 decode_survives_garbage,
