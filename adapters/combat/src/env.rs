@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use iie_framework::encoder::{ResetTarget, StateResetEncoder};
-use iie_framework::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use iie_framework::env::{Capabilities, Metrics, ResettableMultiAgentEnv, StepResult};
 use iie_framework::env_core::EnvCore;
 use iie_framework::error::{Error, Result};
 use iie_framework::reset_support::{Fidelity, ResetSupport};
@@ -189,6 +189,16 @@ impl ResettableMultiAgentEnv for CombatEnv {
     /// Dead units on each side after every step (SMAC's `dead_allies` / `dead_enemies`).
     fn metric_names(&self) -> &[&'static str] {
         &["dead_allies", "dead_enemies"]
+    }
+
+    /// Mean ally and enemy health and the mean distance of alive ally-enemy pairs (see
+    /// [`crate::summary`]).
+    fn state_summary_names(&self) -> &[&'static str] {
+        &crate::summary::SUMMARY_NAMES
+    }
+
+    fn state_summary(&self, state: &[f32]) -> Metrics {
+        crate::summary::state_summary(&self.scenario.layout, state)
     }
 
     fn agent_alive(&self, agent: usize) -> bool {

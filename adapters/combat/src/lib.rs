@@ -23,6 +23,7 @@ pub mod render;
 pub mod reward;
 pub mod sim;
 pub mod spawn;
+pub mod summary;
 pub mod terrain;
 pub mod units;
 
