@@ -1,7 +1,7 @@
 //! The runtime env: canonical world state, rapier physics, views refreshed after every change.
 
 use iie_framework::encoder::{ResetTarget, StateResetEncoder};
-use iie_framework::env::{Capabilities, ResettableMultiAgentEnv, StepResult};
+use iie_framework::env::{Capabilities, Metrics, ResettableMultiAgentEnv, StepResult};
 use iie_framework::env_core::EnvCore;
 use iie_framework::reset_support::{Fidelity, ResetSupport};
 use iie_framework::spec::EnvSpec;
@@ -228,6 +228,16 @@ impl ResettableMultiAgentEnv for Particles {
 
     fn metric_names(&self) -> &[&'static str] {
         crate::reward::metric_names(self.config.scenario)
+    }
+
+    /// Per scenario: `landmark_distance` and `occupied_landmarks` (spread), `goal_distance`
+    /// (reference, speaker-listener), `prey_distance` (predator-prey); see [`crate::summary`].
+    fn state_summary_names(&self) -> &[&'static str] {
+        crate::summary::names(self.config.scenario)
+    }
+
+    fn state_summary(&self, state: &[f32]) -> Metrics {
+        crate::summary::state_summary(&self.roster, self.config.arena, state)
     }
 
     fn render_svg(&self) -> Option<String> {

@@ -21,6 +21,7 @@ pub mod render;
 pub mod reward;
 pub mod roster;
 pub mod state;
+pub mod summary;
 
 pub use config::{ParticlesConfig, Scenario, TeamReward};
 pub use encoder::ParticlesEncoder;

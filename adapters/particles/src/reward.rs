@@ -10,7 +10,6 @@ fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
-/// Whether discs `a` and `b` touch (MPE's `is_collision`, with rapier's slop as margin).
 /// The per-step metrics [`score`] reports for `scenario` (the env's `metric_names`).
 pub fn metric_names(scenario: Scenario) -> &'static [&'static str] {
     match scenario {
@@ -20,6 +19,7 @@ pub fn metric_names(scenario: Scenario) -> &'static [&'static str] {
     }
 }
 
+/// Whether discs `a` and `b` touch (MPE's `is_collision`, with rapier's slop as margin).
 pub fn touching(roster: &Roster, w: &WorldState, a: usize, b: usize) -> bool {
     dist(w.pos[a], w.pos[b]) < roster.discs[a].radius + roster.discs[b].radius + TOUCH_MARGIN
 }

@@ -113,6 +113,26 @@ pub fn unpack(roster: &Roster, values: &[f32]) -> WorldState {
     w
 }
 
+/// Offset of disc `d`'s position (x, y) in the state vector.
+pub fn disc_offset(d: usize) -> usize {
+    4 * d
+}
+
+/// Offset of landmark (or obstacle) `j`'s position (x, y) in the state vector.
+pub fn landmark_offset(roster: &Roster, j: usize) -> usize {
+    disc_offset(roster.n_discs()) + 2 * j
+}
+
+/// Offset of goal slot `k`'s one-hot (`goal_size` long) in the state vector.
+pub fn goal_offset(roster: &Roster, k: usize) -> usize {
+    landmark_offset(roster, roster.n_landmarks) + k * roster.goal_size
+}
+
+/// The state vector's length (what [`layout`] sums to).
+pub fn state_len(roster: &Roster) -> usize {
+    goal_offset(roster, roster.n_goals) + roster.speakers.len() * roster.comm_size
+}
+
 /// Offsets of each disc's velocity in the state vector (for the speed projection).
 pub fn velocity_offsets(roster: &Roster) -> impl Iterator<Item = (usize, f32)> + '_ {
     roster
