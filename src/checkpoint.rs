@@ -8,10 +8,10 @@
 use std::path::{Path, PathBuf};
 
 use iie_framework::replay::ReplayBuffer;
+use iie_models::episode_source::EpisodeSource;
 use iie_models::learner::Learner;
 
 use crate::error::{IieError, Result};
-use crate::iie_train::IieState;
 use crate::manifest;
 use crate::train::RunState;
 
@@ -44,7 +44,7 @@ pub fn write(
     state: &RunState,
     learner: &Learner,
     replay: Option<&ReplayBuffer>,
-    iie: Option<&mut IieState>,
+    source: &mut dyn EpisodeSource,
 ) -> Result<()> {
     // Never let a non-finite network replace a good checkpoint (only KEEP are kept).
     finite_or(
@@ -59,7 +59,7 @@ pub fn write(
     let root = run_dir.join("checkpoints");
     let name = format!("{:012}", state.t_env);
     let tmp = root.join(format!(".tmp-{name}"));
-    let written = write_into(&root, &tmp, &name, recipe, state, learner, replay, iie);
+    let written = write_into(&root, &tmp, &name, recipe, state, learner, replay, source);
     if written.is_err() {
         // A full disk or a failed save leaves no partial directory behind.
         let _ = std::fs::remove_dir_all(&tmp);
@@ -75,7 +75,7 @@ fn write_into(
     state: &RunState,
     learner: &Learner,
     replay: Option<&ReplayBuffer>,
-    iie: Option<&mut IieState>,
+    source: &mut dyn EpisodeSource,
 ) -> Result<()> {
     std::fs::create_dir_all(root).map_err(io(root))?;
     if tmp.exists() {
@@ -83,9 +83,7 @@ fn write_into(
     }
     std::fs::create_dir_all(tmp).map_err(io(tmp))?;
     learner.save(tmp)?;
-    if let Some(iie) = iie {
-        iie.save(tmp)?;
-    }
+    source.save(tmp)?;
     let state_path = tmp.join("state.json");
     let json = serde_json::to_vec_pretty(state)
         .map_err(|e| IieError::Run(format!("{}: {e}", state_path.display())))?;
@@ -195,14 +193,14 @@ pub fn read_state(ckpt: &Path) -> Result<RunState> {
     serde_json::from_slice(&text).map_err(|e| IieError::Run(format!("{}: {e}", path.display())))
 }
 
-/// Loads networks and optimizer, the IIE state for an IIE run, and the replay buffer
+/// Loads networks and optimizer, the episode source's state (IIE's), and the replay buffer
 /// (`expect_replay`: the run saved one, so it must be there). Everything decoded is checked
 /// before use: a corrupt file is an error naming it, never a panic.
 pub fn restore(
     ckpt: &Path,
     learner: &mut Learner,
     buffer: &mut ReplayBuffer,
-    iie: Option<&mut IieState>,
+    source: &mut dyn EpisodeSource,
     expect_replay: bool,
 ) -> Result<()> {
     learner.load(ckpt)?;
@@ -211,9 +209,7 @@ pub fn restore(
         &ckpt.display().to_string(),
         "; resume from an earlier checkpoint",
     )?;
-    if let Some(iie) = iie {
-        iie.load(ckpt, &learner.shape)?;
-    }
+    source.load(ckpt, &learner.shape)?;
     let path = ckpt.join("replay.bin");
     if !path.exists() {
         if expect_replay {

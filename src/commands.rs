@@ -155,7 +155,7 @@ pub fn check(path: &Path, overrides: &[String]) -> Result<String> {
     iie_models::learner::check_fits(&recipe.learner_config(), &EpisodeShape::of(&s))
         .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
     if recipe.iie.is_some() {
-        if let Some(why) = crate::iie_train::unsupported_reason(env.as_mut()) {
+        if let Some(why) = iie_models::iie::unsupported_reason(env.as_mut()) {
             return Err(IieError::Run(format!("{}: [iie]: {why}", path.display())));
         }
     }

@@ -7,8 +7,6 @@ pub mod checkpoint;
 pub mod cli;
 pub mod commands;
 pub mod error;
-pub mod iie_init_stats;
-pub mod iie_train;
 pub mod manifest;
 pub mod metrics;
 pub mod plot;

@@ -8,12 +8,9 @@ use std::path::{Path, PathBuf};
 use crate::error::{IieError, Result};
 use crate::tfevents::EventWriter;
 
-/// Column order of the CSV; every row has every column (NaN where nothing was measured).
-/// The `iie_*` columns are NaN for runs without an `[iie]` table.
-pub const COLUMNS: [&str; 52] = concat(QMIX_COLUMNS, crate::iie_train::IIE_COLUMNS);
-
-/// The learner's columns; IIE runs fill [`crate::iie_train::IIE_COLUMNS`] after them.
-const QMIX_COLUMNS: [&str; 17] = [
+/// The columns every run has, first (NaN where nothing was measured). The episode source's
+/// (IIE's `iie_*`) and the env's columns follow them: see [`MetricsLog::open`].
+pub const COLUMNS: [&str; 17] = [
     "t_env",
     "episode",
     "return_mean",
@@ -32,25 +29,6 @@ const QMIX_COLUMNS: [&str; 17] = [
     "env_steps_per_s",
     "updates_per_s",
 ];
-
-const fn concat<const A: usize, const B: usize, const C: usize>(
-    a: [&'static str; A],
-    b: [&'static str; B],
-) -> [&'static str; C] {
-    assert!(A + B == C, "column counts must add up");
-    let mut out = [""; C];
-    let mut i = 0;
-    while i < A {
-        out[i] = a[i];
-        i += 1;
-    }
-    let mut j = 0;
-    while j < B {
-        out[A + j] = b[j];
-        j += 1;
-    }
-    out
-}
 
 /// Columns that depend on wall time, not on the run's seed.
 pub const TIMING_COLUMNS: [&str; 2] = ["env_steps_per_s", "updates_per_s"];
@@ -75,8 +53,12 @@ pub struct MetricsLog {
     csv: File,
     jsonl: File,
     tb: EventWriter,
-    /// Env columns this run's files carry (none for a run resumed from before they existed).
+    /// The columns after [`COLUMNS`] this run writes.
     extra: Vec<String>,
+    /// The files' header; for a run resumed from files written with other columns, each
+    /// of its columns' index in `COLUMNS ++ extra` (None: not written any more, left empty).
+    header: Vec<String>,
+    layout: Vec<Option<usize>>,
     pub rows: u64,
 }
 
@@ -91,7 +73,9 @@ impl MetricsLog {
     /// Opens the run's logs, keeping only the first `keep_rows` rows already there (rows
     /// written after the checkpoint a resume starts from are dropped). `resumed_at`: the
     /// checkpoint's step, after which TensorBoard is told to drop what earlier files logged.
-    /// `extra`: the env's columns ([`env_columns`]), written after [`COLUMNS`].
+    /// `extra`: the episode source's then the env's columns ([`env_columns`]), written after
+    /// [`COLUMNS`]. A resumed run whose file has another header keeps that header (values
+    /// are matched by column name), so one file never mixes two layouts.
     pub fn open(
         dir: &Path,
         keep_rows: u64,
@@ -115,18 +99,24 @@ impl MetricsLog {
         }
         // Also when a resumed run's metrics.csv was deleted: a file without its header
         // cannot be plotted.
-        let header: Vec<&str> = COLUMNS
+        let names: Vec<String> = COLUMNS
             .iter()
-            .copied()
-            .chain(extra.iter().map(String::as_str))
+            .map(|c| c.to_string())
+            .chain(extra.iter().cloned())
             .collect();
-        let mut extra = extra.to_vec();
-        if csv.metadata().map_err(io(&csv_path))?.len() == 0 {
-            writeln!(csv, "{}", header.join(",")).map_err(io(&csv_path))?;
-        } else if first_line(&csv_path)? == COLUMNS.join(",") {
-            // Written before env columns existed: keep its layout rather than mix two.
-            extra.clear();
-        }
+        let header = if csv.metadata().map_err(io(&csv_path))?.len() == 0 {
+            writeln!(csv, "{}", names.join(",")).map_err(io(&csv_path))?;
+            names.clone()
+        } else {
+            first_line(&csv_path)?
+                .split(',')
+                .map(str::to_string)
+                .collect()
+        };
+        let layout = header
+            .iter()
+            .map(|h| names.iter().position(|n| n == h))
+            .collect();
         let jsonl = open(&jsonl_path)?;
         let tb_dir = dir.join("tb");
         std::fs::create_dir_all(&tb_dir).map_err(io(&tb_dir))?;
@@ -140,23 +130,27 @@ impl MetricsLog {
             csv,
             jsonl,
             tb,
-            extra,
+            extra: extra.to_vec(),
+            header,
+            layout,
             rows: keep_rows,
         })
     }
 
     /// One row: the fixed columns, then `extra` in [`open`](Self::open)'s order (missing ones
-    /// are NaN, so a row without env metrics is still complete).
+    /// are NaN, so a row without env metrics is still complete), in the file's layout.
     pub fn write(&mut self, row: &Row, extra: &[f64]) -> Result<()> {
-        let extra: Vec<f64> = (0..self.extra.len())
-            .map(|i| extra.get(i).copied().unwrap_or(f64::NAN))
-            .collect();
-        let names: Vec<&str> = COLUMNS
+        let all: Vec<f64> = row
             .iter()
             .copied()
-            .chain(self.extra.iter().map(String::as_str))
+            .chain((0..self.extra.len()).map(|i| extra.get(i).copied().unwrap_or(f64::NAN)))
             .collect();
-        let values: Vec<f64> = row.iter().copied().chain(extra).collect();
+        let names: Vec<&str> = self.header.iter().map(String::as_str).collect();
+        let values: Vec<f64> = self
+            .layout
+            .iter()
+            .map(|i| i.map_or(f64::NAN, |i| all[i]))
+            .collect();
         let cell = |v: f64| {
             if v.is_finite() {
                 format!("{v}")
@@ -310,12 +304,19 @@ mod tests {
         let jsonl = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
         assert!(jsonl.contains("\"test_env_goal_dist\":0.5"), "{jsonl}");
 
+        // A file written with other columns keeps its header; values go by name.
         let old = tempfile::tempdir().unwrap();
-        drop(MetricsLog::open(old.path(), 0, None, &[]).unwrap());
+        let was = ["iie_gone".to_string(), "test_env_goal_dist".to_string()];
+        drop(MetricsLog::open(old.path(), 0, None, &was).unwrap());
         let mut log = MetricsLog::open(old.path(), 1, Some(0), &extra).unwrap();
         log.write(&row, &[0.25, 0.5]).unwrap();
         let (header, rows) = read_csv(&old.path().join("metrics.csv")).unwrap();
-        assert_eq!(header.len(), COLUMNS.len());
-        assert_eq!(rows[0].len(), COLUMNS.len());
+        assert_eq!(header[COLUMNS.len()..], was);
+        assert_eq!(rows[0].len(), COLUMNS.len() + 2);
+        assert!(
+            rows[0][COLUMNS.len()].is_nan(),
+            "a column no longer written"
+        );
+        assert_eq!(rows[0][COLUMNS.len() + 1], 0.5, "matched by name");
     }
 }

@@ -66,6 +66,9 @@ pub struct RunConfig {
     pub device: DeviceSetting,
     /// Parent of `<name>/<timestamp>/`.
     pub runs_dir: PathBuf,
+    /// Training envs played in lockstep per round (pymarl2's `batch_size_run`); after each
+    /// round of this many episodes the learner makes one update.
+    pub parallel_envs: usize,
 }
 
 impl Default for RunConfig {
@@ -79,9 +82,13 @@ impl Default for RunConfig {
             checkpoint_interval: 100_000,
             device: DeviceSetting::Cpu,
             runs_dir: PathBuf::from("runs"),
+            parallel_envs: 1,
         }
     }
 }
+
+/// Each env holds its own simulator; more than this is a typo, not a plan, on one machine.
+const MAX_PARALLEL_ENVS: usize = 1024;
 
 impl Validate for RunConfig {
     fn validate(&self) -> iie_models::Result<()> {
@@ -92,6 +99,15 @@ impl Validate for RunConfig {
             return invalid(
                 "run.t_max",
                 "run.t_max and run.test_interval must be positive",
+            );
+        }
+        if !(1..=MAX_PARALLEL_ENVS).contains(&self.parallel_envs) {
+            return invalid(
+                "run.parallel_envs",
+                &format!(
+                    "{} must be in 1..={MAX_PARALLEL_ENVS} (envs played in lockstep per update)",
+                    self.parallel_envs
+                ),
             );
         }
         Ok(())
@@ -308,7 +324,11 @@ pub fn changed_keys(a: &str, b: &str) -> Result<Vec<String>, String> {
         flatten("", &toml::Value::Table(table), &mut out);
         Ok(out)
     };
-    let (a, b) = (parse(a)?, parse(b)?);
+    // Both sides resolved, so a key added since `a` was written (at its default) is no change.
+    let resolve = |text: &str| {
+        Recipe::parse("recipe", text, &[]).map_or_else(|_| text.to_string(), |(_, r)| r)
+    };
+    let (a, b) = (parse(&resolve(a))?, parse(&resolve(b))?);
     let mut keys: Vec<String> = a
         .iter()
         .filter(|e| !b.contains(e))

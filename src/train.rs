@@ -12,11 +12,12 @@ use iie_framework::env::ResettableMultiAgentEnv;
 use iie_framework::episode::{Episode, EpisodeShape};
 use iie_framework::replay::ReplayBuffer;
 use iie_framework::runner::rollout;
+use iie_models::episode_source::{EpisodeSource, FromReset};
+use iie_models::iie::IieRunner;
 use iie_models::learner::{Learner, LearnerCounters, TrainStats};
 
 use crate::checkpoint;
 use crate::error::{IieError, Result};
-use crate::iie_train::IieState;
 use crate::metrics::{column, MetricsLog, Row, COLUMNS};
 use crate::progress::{Progress, Snapshot};
 use crate::recipe::Recipe;
@@ -128,13 +129,15 @@ pub struct RunState {
 pub struct Trainer {
     pub recipe: Recipe,
     pub dir: PathBuf,
-    env: Box<dyn ResettableMultiAgentEnv>,
+    /// `run.parallel_envs` training envs, played in lockstep each round.
+    envs: Vec<Box<dyn ResettableMultiAgentEnv>>,
     test_env: Box<dyn ResettableMultiAgentEnv>,
     pub learner: Learner,
     pub buffer: ReplayBuffer,
     pub state: RunState,
-    /// Imagine, initialize and explore, when the recipe has `[iie]`.
-    pub iie: Option<IieState>,
+    /// Where training episodes come from: IIE when the recipe has `[iie]`, else the env's
+    /// reset.
+    pub source: Box<dyn EpisodeSource>,
     log: MetricsLog,
     window_start: Instant,
     /// The resolved recipe, stored in every checkpoint.
@@ -149,21 +152,17 @@ impl std::fmt::Debug for Trainer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Trainer")
             .field("dir", &self.dir)
-            .field("env", &self.env.spec().name)
+            .field("env", &self.envs[0].spec().name)
             .field("state", &self.state)
             .finish_non_exhaustive()
     }
 }
 
-/// A 64-bit mix (splitmix64) so per-episode seeds are spread out.
-pub fn mix_seed(a: u64, b: u64) -> u64 {
-    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+pub use iie_models::seeding::mix_seed;
 
 const TEST_STREAM: u64 = 0x7E57_7E57;
+/// Build seeds of the training envs after the first (`run.parallel_envs`).
+const ENV_STREAM: u64 = 0xE4E5_0000;
 
 impl Trainer {
     /// Builds envs and networks for `recipe` in `dir`; `keep_rows` metrics rows are kept.
@@ -176,10 +175,22 @@ impl Trainer {
     ) -> Result<Self> {
         iie_models::init_torch_threads();
         let seed = recipe.run.seed;
-        let mut env = recipe
-            .env
-            .build(seed)
-            .map_err(|e| IieError::Run(format!("building the training env: {e}")))?;
+        let mut envs = Vec::with_capacity(recipe.run.parallel_envs);
+        for i in 0..recipe.run.parallel_envs as u64 {
+            // env 0 is built as a one-env run builds it, so parallel_envs = 1 is that run
+            let build_seed = if i == 0 {
+                seed
+            } else {
+                mix_seed(seed, ENV_STREAM + i)
+            };
+            envs.push(
+                recipe
+                    .env
+                    .build(build_seed)
+                    .map_err(|e| IieError::Run(format!("building training env {i}: {e}")))?,
+            );
+        }
+        let env = &mut envs[0];
         let test_env = recipe
             .env
             .build(mix_seed(seed, TEST_STREAM))
@@ -191,12 +202,12 @@ impl Trainer {
         let shape = EpisodeShape::of(env.spec());
         let device = recipe.run.device.to_tch()?;
         let learner = Learner::new(recipe.learner_config(), shape, device, seed)?;
-        let iie = match &recipe.iie {
-            Some(c) => Some(
-                IieState::new(c.clone(), env.as_mut(), device, seed)
+        let source: Box<dyn EpisodeSource> = match &recipe.iie {
+            Some(c) => Box::new(
+                IieRunner::new(c.clone(), env.as_mut(), device, seed)
                     .map_err(|e| IieError::Run(format!("[iie]: {e}")))?,
             ),
-            None => None,
+            None => Box::new(FromReset),
         };
         let buffer = ReplayBuffer::new(recipe.replay.buffer());
         let state = RunState {
@@ -213,17 +224,18 @@ impl Trainer {
             last_test_win_rate: f64::NAN,
             last_return: f64::NAN,
         };
-        let extra = crate::metrics::env_columns(env.metric_names());
+        let mut extra = source.columns().to_vec();
+        extra.extend(crate::metrics::env_columns(env.metric_names()));
         let log = MetricsLog::open(&dir, keep_rows, resumed_at, &extra)?;
         Ok(Self {
             recipe,
             dir,
-            env,
+            envs,
             test_env,
             learner,
             buffer,
             state,
-            iie,
+            source,
             log,
             window_start: Instant::now(),
             resolved: resolved.to_string(),
@@ -298,7 +310,7 @@ impl Trainer {
             &ckpt,
             &mut t.learner,
             &mut t.buffer,
-            t.iie.as_mut(),
+            t.source.as_mut(),
             expect_replay,
         )?;
         t.learner.counters = state.learner;
@@ -361,36 +373,23 @@ impl Trainer {
                 return Ok(self.dir);
             }
             self.learner.policy.t_env = self.state.t_env;
-            let episode_seed = mix_seed(seed, self.state.episodes);
-            let episode = match self.iie.as_mut() {
-                Some(iie) => iie
-                    .play(
-                        self.env.as_mut(),
-                        &mut self.learner,
-                        self.state.t_env,
-                        episode_seed,
-                    )
-                    .map_err(|e| {
-                        IieError::Run(format!(
-                            "training env (IIE), at t_env {}: {e}",
-                            self.state.t_env
-                        ))
-                    })?,
-                None => rollout(
-                    self.env.as_mut(),
-                    &mut self.learner.policy,
-                    episode_seed,
-                    true,
-                )
+            let seeds: Vec<u64> = (0..self.envs.len() as u64)
+                .map(|i| mix_seed(seed, self.state.episodes + i))
+                .collect();
+            let episodes = self
+                .source
+                .play_many(&mut self.envs, &mut self.learner, self.state.t_env, &seeds)
                 .map_err(|e| {
                     IieError::Run(format!("training env, at t_env {}: {e}", self.state.t_env))
-                })?,
-            };
-            // An imagined prefix is not env interaction: t_env counts real steps only.
-            self.state.t_env += episode.imagined.iter().filter(|&&i| !i).count() as u64;
-            self.state.episodes += 1;
-            self.state.window.add_episode(&episode);
-            self.buffer.insert(episode);
+                })?;
+            for episode in episodes {
+                // An imagined prefix is not env interaction: t_env counts real steps only.
+                self.state.t_env += episode.real_steps() as u64;
+                self.state.episodes += 1;
+                self.state.window.add_episode(&episode);
+                self.buffer.insert(episode);
+            }
+            // One update per round of `parallel_envs` episodes (pymarl2's protocol).
             if let Some(batch) = self.buffer.sample(&mut self.state.sample_rng) {
                 let stats = self.learner.train(&batch).map_err(|e| self.stopped(e))?;
                 self.state.window.add_stats(&stats);
@@ -429,8 +428,8 @@ impl Trainer {
                 self.state.episodes
             );
         }
-        if let (Some(iie), Some(_)) = (&self.iie, std::env::var_os("IIE_TIMERS")) {
-            eprintln!("IIE timers: {}", iie.timers);
+        if let (Some(timers), Some(_)) = (self.source.timers(), std::env::var_os("IIE_TIMERS")) {
+            eprintln!("IIE timers: {timers}");
         }
         Ok(self.dir)
     }
@@ -519,12 +518,8 @@ impl Trainer {
         set("updates", self.learner.counters.updates as f64);
         set("env_steps_per_s", w.lengths / secs);
         set("updates_per_s", w.updates as f64 / secs);
-        if let Some(iie) = self.iie.as_mut() {
-            for (name, v) in iie.take_row(self.state.t_env) {
-                set(name, v);
-            }
-        }
-        let mut extra = w.env.means(self.env.metric_names().len());
+        let mut extra = self.source.take_row(self.state.t_env);
+        extra.extend(w.env.means(self.envs[0].metric_names().len()));
         extra.extend(test_env);
         self.log.write(&row, &extra)?;
         self.state.metric_rows = self.log.rows;
@@ -547,7 +542,7 @@ impl Trainer {
             &self.state,
             &self.learner,
             replay,
-            self.iie.as_mut(),
+            self.source.as_mut(),
         )
     }
 }

@@ -2,8 +2,8 @@
 //! through `reset_to` once pretraining ends, and logs the IIE diagnostics.
 
 use iie::commands;
-use iie::iie_train::IIE_COLUMNS;
 use iie::metrics::read_csv;
+use iie::models::iie::IIE_COLUMNS;
 use iie::recipe::Recipe;
 use iie::train::{TrainOptions, Trainer};
 
@@ -97,6 +97,16 @@ fn short_iie_run_starts_from_imagined_states_and_logs_diagnostics() {
                 .collect::<Vec<_>>())
             .collect::<Vec<_>>()
     );
+    // The env's state summary (predator-prey: prey_left, prey_distance) at the started states
+    // and in real episodes at the same timesteps.
+    assert!(
+        after
+            .iter()
+            .any(|r| r[col("iie_init_prey_left")].is_finite()
+                && r[col("iie_real_prey_left_same_t")].is_finite()),
+        "state summaries at initialized states"
+    );
+    col("iie_init_prey_distance");
     let first = &rows[0];
     assert_eq!(first[col("iie_alpha")], 1.0, "pretraining at t_env 0");
     let last = rows.last().expect("rows");
@@ -132,7 +142,10 @@ fn short_iie_run_starts_from_imagined_states_and_logs_diagnostics() {
         assert!(latest.join(f).exists(), "checkpoint lacks {f}");
     }
     let resumed = Trainer::resume(&dir).expect("IIE runs resume");
-    assert!(resumed.iie.is_some());
+    assert!(
+        resumed.source.columns().iter().any(|c| c == "iie_alpha"),
+        "an IIE run resumes as IIE"
+    );
 }
 
 #[test]
@@ -203,10 +216,10 @@ fn every_iie_recipe_has_a_qmix_twin_and_ablations_change_only_the_prompt() {
             let base = format!("{stem}_iie.toml");
             assert!(names.contains(&base), "ablation {name} has no {base}");
             // a variant changes one knob: the prompt (the paper's ablations) or where
-            // episodes start (`initialize = "restore"`, the control)
+            // episodes start (`returning = "restore"`, the control)
             let strip = |mut t: toml::Table| {
                 let v = match t.get_mut("iie") {
-                    Some(toml::Value::Table(iie)) => ["prompt_variant", "initialize"]
+                    Some(toml::Value::Table(iie)) => ["prompt_variant", "returning"]
                         .map(|k| iie.remove(k).and_then(|v| v.as_str().map(str::to_string))),
                     _ => [None, None],
                 };
@@ -216,12 +229,12 @@ fn every_iie_recipe_has_a_qmix_twin_and_ablations_change_only_the_prompt() {
             let (b, [base_prompt, _]) = strip(table(&root.join(&base)));
             assert_eq!(a, b, "{name} differs from {base} beyond its variant");
             if init.as_deref() == Some(variant) {
-                assert_eq!(prompt, base_prompt, "{name}: only `initialize` changes");
+                assert_eq!(prompt, base_prompt, "{name}: only `returning` changes");
             } else {
                 assert_eq!(
                     prompt.as_deref(),
                     Some(variant),
-                    "{name}: prompt_variant (or initialize) matches the file name"
+                    "{name}: prompt_variant (or returning) matches the file name"
                 );
             }
             Recipe::load(&root.join(name), &[]).expect(name);

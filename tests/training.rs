@@ -208,8 +208,14 @@ fn resumed_iie_run_matches_an_uninterrupted_one() {
     let resumed = Trainer::resume(&crashed).expect("IIE runs resume");
     let at = resumed.state.t_env;
     assert!((400..1000).contains(&at), "resumes from a checkpoint: {at}");
-    let iie = resumed.iie.as_ref().expect("IIE state restored");
-    assert!(!iie.imaginer.store.is_empty(), "the store came back");
+    assert!(
+        resumed
+            .source
+            .columns()
+            .iter()
+            .any(|c| c == "iie_store_size"),
+        "resumes as IIE (the store's size is compared with the full run's below)"
+    );
     resumed.run(&quiet(None)).expect("resumed run");
     let (a, b) = (seeded_metrics(&full), seeded_metrics(&crashed));
     let col = |rows: &[Vec<String>], name: &str| -> Vec<String> {

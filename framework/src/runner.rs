@@ -106,6 +106,7 @@ pub fn check_views(
 }
 
 /// Sums of the env's declared per-step metrics over one episode.
+#[derive(Debug)]
 struct MetricMeans {
     names: Vec<&'static str>,
     sums: Vec<f64>,
@@ -145,35 +146,51 @@ impl MetricMeans {
     }
 }
 
-/// Plays from the env's current state to the end of the episode. The policy's
-/// `begin_episode` is not called, so a warmed recurrent state carries over.
-pub fn play(
-    env: &mut dyn ResettableMultiAgentEnv,
-    policy: &mut dyn Policy,
-    explore: bool,
-) -> Result<Episode> {
-    let shape = EpisodeShape::of(env.spec());
-    check_views(env, &shape, 0, 0.0)?;
-    let mut episode = Episode::new(shape, env.obs(), env.state(), env.avail_actions());
-    let mut actions = vec![0usize; shape.n_agents];
-    let mut metrics = MetricMeans::new(env.metric_names());
-    loop {
-        policy.act(env.obs(), env.avail_actions(), explore, &mut actions);
+/// Records one episode as it is played: the checks every step needs ([`check_views`], the
+/// declared metrics) and the transitions, written once for [`play`] and the lockstep runner.
+#[derive(Debug)]
+pub struct EpisodeRecorder {
+    shape: EpisodeShape,
+    episode: Episode,
+    metrics: MetricMeans,
+}
+
+impl EpisodeRecorder {
+    /// Starts at the env's current state.
+    pub fn start(env: &dyn ResettableMultiAgentEnv) -> Result<Self> {
+        let shape = EpisodeShape::of(env.spec());
+        check_views(env, &shape, 0, 0.0)?;
+        Ok(Self {
+            shape,
+            episode: Episode::new(shape, env.obs(), env.state(), env.avail_actions()),
+            metrics: MetricMeans::new(env.metric_names()),
+        })
+    }
+
+    /// Steps the env with `actions` and records the transition; true when the episode ended.
+    pub fn step(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        actions: &[usize],
+    ) -> Result<bool> {
         let StepResult {
             reward,
             terminated,
             truncated,
             won,
             metrics: step_metrics,
-        } = env.step(&actions)?;
-        check_views(env, &shape, episode.len() + 1, reward)?;
-        metrics.add(&step_metrics).map_err(|what| Error::BadStep {
-            env: env.spec().name.clone(),
-            step: episode.len() + 1,
-            what,
-        })?;
-        episode.push(
-            &actions,
+        } = env.step(actions)?;
+        let step = self.episode.len() + 1;
+        check_views(env, &self.shape, step, reward)?;
+        self.metrics
+            .add(&step_metrics)
+            .map_err(|what| Error::BadStep {
+                env: env.spec().name.clone(),
+                step,
+                what,
+            })?;
+        self.episode.push(
+            actions,
             reward,
             terminated,
             false,
@@ -182,9 +199,31 @@ pub fn play(
             env.avail_actions(),
         );
         if terminated || truncated {
-            episode.won = won;
-            episode.env_metrics = metrics.means();
-            return Ok(episode);
+            self.episode.won = won;
+            self.episode.env_metrics = self.metrics.means();
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
+    pub fn finish(self) -> Episode {
+        self.episode
+    }
+}
+
+/// Plays from the env's current state to the end of the episode. The policy's
+/// `begin_episode` is not called, so a warmed recurrent state carries over.
+pub fn play(
+    env: &mut dyn ResettableMultiAgentEnv,
+    policy: &mut dyn Policy,
+    explore: bool,
+) -> Result<Episode> {
+    let mut recorder = EpisodeRecorder::start(env)?;
+    let mut actions = vec![0usize; env.spec().n_agents];
+    loop {
+        policy.act(env.obs(), env.avail_actions(), explore, &mut actions);
+        if recorder.step(env, &actions)? {
+            return Ok(recorder.finish());
         }
     }
 }

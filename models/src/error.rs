@@ -28,6 +28,12 @@ pub enum ModelError {
     NonFiniteIie(String),
     #[error("batch does not match the learner: {0}")]
     Shape(String),
+    /// The env refused or failed a call while an episode was played.
+    #[error(transparent)]
+    Env(#[from] iie_framework::Error),
+    /// An env that lacks a capability the recipe needs (e.g. `reset_to` for IIE).
+    #[error("{0}")]
+    Unsupported(String),
 }
 
 pub type Result<T, E = ModelError> = std::result::Result<T, E>;

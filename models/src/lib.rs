@@ -5,6 +5,7 @@ pub mod agent;
 #[cfg(feature = "bench")]
 pub mod bench;
 pub mod config;
+pub mod episode_source;
 pub mod error;
 pub mod host_agent;
 pub mod iie;
@@ -33,7 +34,9 @@ pub mod prelude {
         AlgorithmConfig, AlgorithmKind, DeviceSetting, EpsilonSchedule, LearnerConfig, ModelConfig,
         OptimizerKind, ReplaySettings, TargetKind,
     };
+    pub use crate::episode_source::{EpisodeSource, FromReset};
     pub use crate::error::{ModelError, Result};
+    pub use crate::iie::{IieConfig, IieRunner, Returning};
     pub use crate::learner::{Learner, LearnerCounters, TrainStats};
     pub use crate::mixer::{Mixer, QmixMixer};
     pub use crate::policy::QPolicy;

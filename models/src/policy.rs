@@ -1,6 +1,7 @@
 //! Decentralised action selection with the shared agent network: epsilon-greedy among available
 //! actions while training, greedy for evaluation.
 
+use iie_framework::lockstep::BatchPolicy;
 use iie_framework::runner::{sample_available, Policy};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -97,18 +98,57 @@ impl Policy for QPolicy {
     }
 
     fn act(&mut self, obs: &[f32], avail: &[bool], explore: bool, actions: &mut [usize]) {
-        let na = self.agent.shape.n_actions;
+        self.act_batch(obs, avail, &[true], explore, actions);
+    }
+}
+
+impl BatchPolicy for QPolicy {
+    fn begin_episodes(&mut self, n_envs: usize, n_agents: usize) {
+        Policy::begin_episode(self, n_envs * n_agents);
+    }
+
+    fn act_batch(
+        &mut self,
+        obs: &[f32],
+        avail: &[bool],
+        active: &[bool],
+        explore: bool,
+        actions: &mut [usize],
+    ) {
+        let s = self.agent.shape;
+        let (n, na, od, hd) = (
+            s.n_agents,
+            s.n_actions,
+            s.obs_dim,
+            self.agent.hidden as usize,
+        );
         let eps = if explore { self.epsilon() } else { 0.0 };
-        self.advance(obs);
-        for (agent, slot) in actions.iter_mut().enumerate() {
-            let mask = &avail[agent * na..(agent + 1) * na];
-            let random = explore && self.rng.random::<f64>() < eps;
-            *slot = if random {
-                sample_available(mask, &mut self.rng)
-            } else {
-                greedy(&self.qs[agent * na..(agent + 1) * na], mask)
-            };
-            self.last_actions[agent] = Some(*slot);
+        if self.host.is_none() {
+            self.host = HostAgent::of(&self.agent);
+        }
+        self.qs.resize(n * na, 0.0);
+        for e in (0..active.len()).filter(|&e| active[e]) {
+            let last = &mut self.last_actions[e * n..(e + 1) * n];
+            self.agent
+                .write_step_inputs(&obs[e * n * od..(e + 1) * n * od], last, &mut self.input);
+            if let Some(host) = self.host.as_mut() {
+                host.step(
+                    &self.input,
+                    &mut self.hidden[e * n * hd..(e + 1) * n * hd],
+                    &mut self.qs,
+                );
+            }
+            for agent in 0..n {
+                let row = e * n + agent;
+                let mask = &avail[row * na..(row + 1) * na];
+                let random = explore && self.rng.random::<f64>() < eps;
+                actions[row] = if random {
+                    sample_available(mask, &mut self.rng)
+                } else {
+                    greedy(&self.qs[agent * na..(agent + 1) * na], mask)
+                };
+                last[agent] = Some(actions[row]);
+            }
         }
     }
 }
@@ -181,5 +221,39 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
         assert!(d < 1e-6);
+    }
+
+    #[test]
+    fn a_batch_of_envs_acts_like_each_env_alone() {
+        tch::manual_seed(0);
+        let vs = nn::VarStore::new(tch::Device::Cpu);
+        let agent = RnnAgent::new(vs.root() / "agent", shape(), 8);
+        let mut p = QPolicy::new(agent, EpsilonSchedule::default(), 3);
+        let obs: Vec<f32> = (0..12).map(|i| (i as f32 * 0.7).cos()).collect();
+        let avail = [true; 12];
+        let mut alone = Vec::new();
+        for e in 0..2 {
+            p.begin_episode(2);
+            let mut acts = [0; 2];
+            for _ in 0..3 {
+                p.act(&obs[e * 6..(e + 1) * 6], &avail[..6], false, &mut acts);
+            }
+            alone.push((acts, p.hidden().to_vec()));
+        }
+        p.begin_episodes(2, 2);
+        let mut acts = [9; 4];
+        for _ in 0..3 {
+            p.act_batch(&obs, &avail, &[true, true], false, &mut acts);
+        }
+        assert_eq!(acts[..2], alone[0].0);
+        assert_eq!(acts[2..], alone[1].0);
+        assert_eq!(p.hidden()[..16], alone[0].1[..]);
+        assert_eq!(p.hidden()[16..], alone[1].1[..]);
+        // an inactive env's rows stay as they were
+        let before = p.hidden()[16..].to_vec();
+        acts[2..].copy_from_slice(&[7, 7]);
+        p.act_batch(&obs, &avail, &[true, false], false, &mut acts);
+        assert_eq!(acts[2..], [7, 7]);
+        assert_eq!(p.hidden()[16..], before[..]);
     }
 }

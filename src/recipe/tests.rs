@@ -206,3 +206,23 @@ fn an_old_layout_resolved_recipe_compares_equal_to_its_new_layout() {
         vec!["replay.batch_size"]
     );
 }
+
+#[test]
+fn a_key_added_since_a_checkpoint_at_its_default_is_no_change() {
+    let (_, resolved) = Recipe::parse("r.toml", GOOD, &[]).unwrap();
+    assert!(resolved.contains("parallel_envs = 1"), "{resolved}");
+    let older: String = resolved
+        .lines()
+        .filter(|l| !l.starts_with("parallel_envs"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(
+        changed_keys(&older, &resolved).unwrap(),
+        Vec::<String>::new()
+    );
+    let four = resolved.replace("parallel_envs = 1", "parallel_envs = 4");
+    assert_eq!(
+        changed_keys(&older, &four).unwrap(),
+        vec!["run.parallel_envs"]
+    );
+}

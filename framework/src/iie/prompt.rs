@@ -73,7 +73,10 @@ impl PromptSpace {
             let v = (x as f32 - y as f32) / range.max(1) as f32;
             v * v
         };
-        let mut sum = d(a.timestep_to_go, b.timestep_to_go, self.max_timestep);
+        let mut sum = 0.0;
+        if ablation.timestep_to_go {
+            sum += d(a.timestep_to_go, b.timestep_to_go, self.max_timestep);
+        }
         if ablation.return_to_go {
             sum += d(a.return_to_go, b.return_to_go, RETURN_LEVELS - 1);
         }
@@ -93,7 +96,11 @@ impl PromptSpace {
         ablation: &PromptAblation,
     ) -> [f32; 3] {
         [
-            timestep_to_go as f32 / self.max_timestep.max(1) as f32,
+            if ablation.timestep_to_go {
+                timestep_to_go as f32 / self.max_timestep.max(1) as f32
+            } else {
+                0.0
+            },
             if ablation.return_to_go {
                 return_to_go / (RETURN_LEVELS - 1) as f32
             } else {
@@ -108,13 +115,15 @@ impl PromptSpace {
     }
 }
 
-/// Which prompt parts are used (the paper's ablations). The timestep-to-go is always used.
-/// RTG only: `influence = false, demonstration = false`; IV only: `return_to_go = false,
+/// Which prompt parts are used (the paper's ablations). RTG only: `influence = false, demonstration = false`; IV only: `return_to_go = false,
 /// demonstration = false`; IIE-wo-T: `demonstration = false`; IIE-wo-IV: `influence = false`;
-/// IIE-wo-RTG: `return_to_go = false`.
+/// IIE-wo-RTG: `return_to_go = false`. The BC returning method turns all four off: the model
+/// sees no prompt (the sampled timestep-to-go still decides how long it imagines).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PromptAblation {
+    /// The timestep-to-go feature of the prompt token (and in retrieval distances).
+    pub timestep_to_go: bool,
     pub return_to_go: bool,
     pub influence: bool,
     /// Prepend the nearest stored demonstration before imagining.
@@ -124,6 +133,7 @@ pub struct PromptAblation {
 impl Default for PromptAblation {
     fn default() -> Self {
         Self {
+            timestep_to_go: true,
             return_to_go: true,
             influence: true,
             demonstration: true,
@@ -172,10 +182,26 @@ mod tests {
         let wo_both = PromptAblation {
             return_to_go: false,
             influence: false,
-            demonstration: true,
+            ..full
         };
         assert_eq!(s.distance(&a, &b, &wo_both), 0.0);
         assert_eq!(s.features(30, 10.0, 5, &full), [0.5, 0.5, 0.5]);
         assert_eq!(s.features(30, 10.0, 5, &wo_both), [0.5, 0.0, 0.0]);
+        let none = PromptAblation {
+            timestep_to_go: false,
+            demonstration: false,
+            ..wo_both
+        };
+        assert_eq!(
+            s.features(30, 10.0, 5, &none),
+            [0.0; 3],
+            "BC sees no prompt"
+        );
+        let c = Prompt {
+            timestep_to_go: 0,
+            ..a
+        };
+        assert_eq!(s.distance(&a, &c, &none), 0.0);
+        assert!(s.distance(&a, &c, &full) > 0.0);
     }
 }

@@ -347,7 +347,7 @@ mod tests {
         let t_only = PromptAblation {
             return_to_go: false,
             influence: false,
-            demonstration: true,
+            ..PromptAblation::default()
         };
         assert_eq!(t_of(&q2, &t_only), 10);
     }

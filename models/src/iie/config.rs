@@ -27,6 +27,32 @@ pub enum PromptVariant {
     WoRtg,
 }
 
+/// What proposes the states episodes are initialized at (the paper's Fig. 4 comparison).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Returning {
+    /// IIE: the prompted GPT imagines a prefix from s0; the env is reset to its last state.
+    #[default]
+    Imagination,
+    /// The control that isolates the imagination: the real stored segment the prompt
+    /// retrieves replaces the imagined prefix (the GPT is not trained).
+    Restore,
+    /// Behaviour cloning: the same transformer and hyperparameters trained on the same
+    /// segments, without prompts (no timestep, return, influence or demonstration tokens);
+    /// the sampled timestep-to-go only decides how long it imagines.
+    Bc,
+}
+
+impl Returning {
+    /// Where the prefix comes from.
+    pub fn source(self) -> InitializeSource {
+        match self {
+            Self::Imagination | Self::Bc => InitializeSource::Imagined,
+            Self::Restore => InitializeSource::Restore,
+        }
+    }
+}
+
 impl PromptVariant {
     pub fn ablation(self) -> PromptAblation {
         let full = PromptAblation::default();
@@ -76,8 +102,9 @@ pub struct IieConfig {
     pub store_half_life: f64,
     pub imagination: ImaginationConfig,
     pub prompt: PromptGeneratorConfig,
-    /// `imagined` (IIE) or `restore` (the control: start at a real stored segment's end).
-    pub initialize: InitializeSource,
+    /// What proposes the initialized states: `imagination` (IIE), `restore` (the control:
+    /// a real stored segment's end) or `bc` (the GPT without prompts).
+    pub returning: Returning,
     /// `restart` (the paper: the real part gets the whole episode limit) or `continue`.
     pub explore_clock: ExploreClock,
     /// Largest accepted per-feature RMS of the decode projection; beyond it, start at s0.
@@ -113,7 +140,7 @@ impl Default for IieConfig {
             store_half_life: 1000.0,
             imagination: ImaginationConfig::default(),
             prompt: PromptGeneratorConfig::default(),
-            initialize: InitializeSource::Imagined,
+            returning: Returning::Imagination,
             explore_clock: ExploreClock::Restart,
             max_projection_rms: InitializeConfig::default().max_projection_rms,
             imagined_in_loss: true,
@@ -130,6 +157,19 @@ impl Default for IieConfig {
 }
 
 impl IieConfig {
+    /// The prompt parts the imagination model sees: none for BC, else the variant's.
+    pub fn ablation(&self) -> PromptAblation {
+        match self.returning {
+            Returning::Bc => PromptAblation {
+                timestep_to_go: false,
+                return_to_go: false,
+                influence: false,
+                demonstration: false,
+            },
+            Returning::Imagination | Returning::Restore => self.prompt_variant.ablation(),
+        }
+    }
+
     /// The networks' training schedule.
     pub fn schedule(&self) -> TrainSchedule {
         TrainSchedule {
@@ -345,6 +385,14 @@ impl Validate for IieConfig {
         if !(m.is_finite() && m >= 0.0) {
             return bad("max_projection_rms", format!("{m} must be finite and >= 0"));
         }
+        if self.returning == Returning::Bc && self.prompt_variant != PromptVariant::Full {
+            return bad(
+                "prompt_variant",
+                "a prompt ablation has no meaning with returning = \"bc\" (BC uses no prompt); \
+                 remove prompt_variant or choose returning = \"imagination\""
+                    .into(),
+            );
+        }
         Ok(())
     }
 }
@@ -404,5 +452,28 @@ mod tests {
             e.contains("iie.min_explore_fraction") && e.contains("[0, 1)"),
             "{e}"
         );
+        let c = IieConfig {
+            returning: Returning::Bc,
+            prompt_variant: PromptVariant::WoT,
+            ..Default::default()
+        };
+        assert_eq!(field(&c), "iie.prompt_variant");
+    }
+
+    #[test]
+    fn returning_methods_select_source_and_prompt_parts() {
+        let bc = IieConfig {
+            returning: Returning::Bc,
+            ..Default::default()
+        };
+        let a = bc.ablation();
+        assert!(!a.timestep_to_go && !a.return_to_go && !a.influence && !a.demonstration);
+        assert_eq!(bc.returning.source(), InitializeSource::Imagined);
+        assert_eq!(Returning::Restore.source(), InitializeSource::Restore);
+        assert_eq!(IieConfig::default().ablation(), PromptAblation::default());
+        let parsed: IieConfig = toml::from_str("returning = \"bc\"").unwrap();
+        assert_eq!(parsed.returning, Returning::Bc);
+        let err = toml::from_str::<IieConfig>("returning = \"gan\"").unwrap_err();
+        assert!(err.to_string().contains("imagination"), "{err}");
     }
 }

@@ -1,11 +1,12 @@
-//! IIE on top of the QMIX runner (Algorithm 2): each training episode draws z ~ U(0, 1); when
+//! IIE on top of the QMIX learner (Algorithm 2), as the trainer's [`EpisodeSource`]: each training episode draws z ~ U(0, 1); when
 //! z > alpha(t_env) it imagines a prefix from s0, `reset_to`s its last state and explores from
 //! there (the stitched episode goes to replay); otherwise it explores from s0, the episode's
 //! segments (top-K influence ends, through the learner's mixer) feed the demonstration store,
 //! and both networks train on them plus a sample of the store (the GPT on a second thread,
-//! handed over deterministically: `iie_models::iie::trainer`).
+//! handed over deterministically: [`crate::iie::trainer`]). `[iie] returning` picks what
+//! proposes the initialized states (imagination, the restore control, or BC); the states' env
+//! summaries are logged for every method (the paper's Fig. 4e-g).
 
-use std::path::Path;
 use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
@@ -15,18 +16,17 @@ use serde::{Deserialize, Serialize};
 use iie_framework::env::ResettableMultiAgentEnv;
 use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::iie::{
-    DemoStore, ExploreClock, IieDiagnostics, IieExplorer, InfluenceScale, InitializeConfig,
-    PromptSpace,
+    ExploreClock, IieExplorer, InfluenceScale, InitializeConfig, PromptSpace,
 };
-use iie_framework::spec::StateLayout;
-use iie_models::iie::{
+
+use crate::episode_source::EpisodeSource;
+use crate::error::{ModelError, Result};
+use crate::iie::init_stats::InitStats;
+use crate::iie::{
     segments_from_episodes, IieConfig, ImaginationModel, ImagineStats, Imaginer, PromptGenerator,
     TrainReport,
 };
-use iie_models::learner::Learner;
-
-use crate::error::IieError;
-use crate::iie_init_stats::InitStats;
+use crate::learner::Learner;
 
 /// Why an env cannot run IIE (`None`: it can).
 pub fn unsupported_reason(env: &mut dyn ResettableMultiAgentEnv) -> Option<String> {
@@ -42,7 +42,7 @@ pub fn unsupported_reason(env: &mut dyn ResettableMultiAgentEnv) -> Option<Strin
 
 /// Sums over one logging interval of the networks' training losses.
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
-struct LossWindow {
+pub(super) struct LossWindow {
     prompt_rounds: u64,
     prompt: f64,
     steps: u64,
@@ -78,7 +78,7 @@ impl LossWindow {
 
 /// Totals over the run (checkpointed).
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
-struct Counters {
+pub(super) struct Counters {
     s0_episodes: u64,
     gpt_steps: u64,
     segment_passes: u64,
@@ -86,17 +86,18 @@ struct Counters {
 
 /// The IIE half of a run: networks, store, explorer and its diagnostics.
 #[derive(Debug)]
-pub struct IieState {
+pub struct IieRunner {
     pub config: IieConfig,
     pub imaginer: Imaginer,
     pub explorer: IieExplorer,
-    layout: StateLayout,
-    init_stats: InitStats,
-    rng: ChaCha8Rng,
-    counters: Counters,
+    pub(super) init_stats: InitStats,
+    pub(super) rng: ChaCha8Rng,
+    pub(super) counters: Counters,
     /// s0 episodes waiting for the next segment selection.
-    pending: Vec<Episode>,
-    losses: LossWindow,
+    pub(super) pending: Vec<Episode>,
+    pub(super) losses: LossWindow,
+    /// [`IIE_COLUMNS`], then the env's state-summary columns.
+    columns: Vec<String>,
     /// Wall-clock spent in each IIE part (not checkpointed: timing only).
     pub timers: IieTimers,
 }
@@ -137,35 +138,35 @@ impl std::fmt::Display for IieTimers {
     }
 }
 
-impl IieState {
+impl IieRunner {
     pub fn new(
         config: IieConfig,
         env: &mut dyn ResettableMultiAgentEnv,
         device: tch::Device,
         seed: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self> {
         if let Some(why) = unsupported_reason(env) {
-            return Err(why);
+            return Err(ModelError::Unsupported(why));
         }
         let spec = env.spec();
         let shape = EpisodeShape::of(spec);
         let space = PromptSpace::of(spec);
-        let ablation = config.prompt_variant.ablation();
-        let (generator, model) =
-            iie_models::seeding::with_torch_seed(seed as i64 ^ 0x11E, || -> Result<_, String> {
-                let generator =
-                    PromptGenerator::new(spec.state_dim, space, config.prompt.clone(), device)?;
-                let model =
-                    ImaginationModel::new(shape, space, ablation, config.imagination, device)?;
-                Ok((generator, model))
-            })?;
+        let ablation = config.ablation();
+        let (generator, model) = crate::seeding::with_torch_seed(seed as i64 ^ 0x11E, || {
+            let generator =
+                PromptGenerator::new(spec.state_dim, space, config.prompt.clone(), device)?;
+            let model = ImaginationModel::new(shape, space, ablation, config.imagination, device)?;
+            Ok::<_, String>((generator, model))
+        })
+        .map_err(ModelError::Unsupported)?;
         let mut imaginer = Imaginer::new(
             generator,
             model,
             config.store_capacity,
             config.background_training,
-        )?;
-        imaginer.source = config.initialize;
+        )
+        .map_err(ModelError::Unsupported)?;
+        imaginer.source = config.returning.source();
         imaginer.scale = InfluenceScale::new(config.influence_norm);
         imaginer.half_life = config.store_half_life;
         imaginer.clamp_rewards = config.clamp_imagined_rewards;
@@ -182,12 +183,18 @@ impl IieState {
             max_projection_rms: config.max_projection_rms,
             clock: config.explore_clock,
         });
+        let init_stats = InitStats::for_env(env);
+        let columns = IIE_COLUMNS
+            .iter()
+            .map(|c| c.to_string())
+            .chain(init_stats.columns())
+            .collect();
         Ok(Self {
             imaginer,
             explorer,
-            layout: spec.state_layout.clone(),
-            init_stats: InitStats::default(),
-            rng: ChaCha8Rng::seed_from_u64(crate::train::mix_seed(seed, 0x11E)),
+            init_stats,
+            columns,
+            rng: ChaCha8Rng::seed_from_u64(crate::seeding::mix_seed(seed, 0x11E)),
             counters: Counters::default(),
             pending: Vec::new(),
             losses: LossWindow::default(),
@@ -208,7 +215,7 @@ impl IieState {
         learner: &mut Learner,
         t_env: u64,
         seed: u64,
-    ) -> crate::Result<Episode> {
+    ) -> Result<Episode> {
         learner.mask_imagined = !self.config.imagined_in_loss;
         let started = Instant::now();
         let imagine_before = self.imaginer.imagine_secs;
@@ -233,11 +240,11 @@ impl IieState {
             self.timers.imagined_count += 1;
             self.timers.imagined_steps +=
                 played.episode.imagined.iter().filter(|&&i| i).count() as u64;
-            self.init_stats.observe(&self.layout, &played.episode);
+            self.init_stats.observe(&*env, &played.episode);
             self.losses.explore_steps += played.episode.real_steps() as u64;
             self.losses.explore_starts += 1;
         } else {
-            self.init_stats.observe_real(&self.layout, &played.episode);
+            self.init_stats.observe_real(&*env, &played.episode);
             self.feed(&played.episode, learner)?;
         }
         Ok(played.episode)
@@ -245,7 +252,7 @@ impl IieState {
 
     /// After an s0 episode: its segments (pooled over `segment_batch` episodes) go into the
     /// store and both networks train on them (Algorithm 2, lines 14-16).
-    fn feed(&mut self, episode: &Episode, learner: &Learner) -> crate::Result<()> {
+    fn feed(&mut self, episode: &Episode, learner: &Learner) -> Result<()> {
         if episode.is_empty() {
             return Ok(());
         }
@@ -274,10 +281,9 @@ impl IieState {
         self.timers.segments += started.elapsed().as_secs_f64();
         let started = Instant::now();
         let schedule = self.config.schedule();
-        let (prompt_loss, handed) = self
-            .imaginer
-            .train_after_episode(&segments, &schedule, &mut self.rng)
-            .map_err(|e| IieError::Run(format!("IIE training: {e}")))?;
+        let (prompt_loss, handed) =
+            self.imaginer
+                .train_after_episode(&segments, &schedule, &mut self.rng)?;
         let elapsed = started.elapsed().as_secs_f64();
         if prompt_loss.is_finite() {
             self.losses.prompt_rounds += 1;
@@ -293,9 +299,11 @@ impl IieState {
         Ok(())
     }
 
-    /// The interval's diagnostics and mean losses as named metrics (NaN: nothing measured),
-    /// then a new interval starts.
-    pub fn take_row(&mut self, t_env: u64) -> Vec<(&'static str, f64)> {
+    /// The interval's diagnostics and mean losses as named metrics, [`IIE_COLUMNS`] in order
+    /// (NaN: nothing measured); the state-summary means follow in [`take_row`]'s values.
+    ///
+    /// [`take_row`]: EpisodeSource::take_row
+    pub fn named_row(&mut self, t_env: u64) -> Vec<(&'static str, f64)> {
         let d = self.explorer.diagnostics.take();
         let mut row = d.row();
         let w = std::mem::take(&mut self.losses);
@@ -336,7 +344,6 @@ impl IieState {
             ("iie_prompt_return", per(st.return_sum, st.prompts)),
             ("iie_prompt_influence", per(st.influence_sum, st.prompts)),
         ]);
-        row.extend(self.init_stats.take_row());
         row.extend([
             ("iie_store_inserted", inserted as f64),
             ("iie_fallback_empty", d.fallback_empty as f64),
@@ -349,111 +356,44 @@ impl IieState {
     }
 }
 
-/// What a checkpoint holds of an IIE run besides the networks' `.ot` files.
-#[derive(Debug, Serialize, Deserialize)]
-struct SavedIie {
-    store: DemoStore,
-    scale: InfluenceScale,
-    diagnostics: IieDiagnostics,
-    init_stats: InitStats,
-    rng: ChaCha8Rng,
-    counters: Counters,
-    pending: Vec<Episode>,
-    losses: LossWindow,
-    /// A GPT job finished but not yet handed over to the rollout copy.
-    awaiting_hand_over: Option<TrainReport>,
-    stats: ImagineStats,
-}
-
-const MODEL_FILE: &str = "iie_imagination";
-const STATE_FILE: &str = "iie_state.bin";
-
-impl IieState {
-    /// Writes the prompt generator, both copies of the imagination model (the trainer's with
-    /// its optimiser state), the demonstration store, rng, counters and the open logging
-    /// window into `dir` (a checkpoint's temporary directory, renamed into place by the
-    /// caller). Waits for a running GPT job; its hand-over still happens where it would have.
-    pub fn save(&mut self, dir: &Path) -> crate::Result<()> {
-        let awaiting = self
-            .imaginer
-            .save(dir, MODEL_FILE)
-            .map_err(|e| IieError::Run(format!("{}: {e}", dir.display())))?;
-        let saved = SavedIie {
-            store: self.imaginer.store.clone(),
-            scale: self.imaginer.scale,
-            diagnostics: self.explorer.diagnostics,
-            init_stats: self.init_stats.clone(),
-            rng: self.rng.clone(),
-            counters: self.counters,
-            pending: self.pending.clone(),
-            losses: self.losses,
-            awaiting_hand_over: if self.imaginer.trainer.pending() {
-                awaiting
-            } else {
-                None
-            },
-            stats: self.imaginer.stats,
-        };
-        let path = dir.join(STATE_FILE);
-        let file = std::fs::File::create(&path).map_err(|source| IieError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        bincode::serialize_into(std::io::BufWriter::new(file), &saved)
-            .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))
+impl EpisodeSource for IieRunner {
+    fn play(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        learner: &mut Learner,
+        t_env: u64,
+        seed: u64,
+    ) -> Result<Episode> {
+        IieRunner::play(self, env, learner, t_env, seed)
     }
 
-    /// Restores what [`save`](Self::save) wrote, for an env of `shape`.
-    pub fn load(&mut self, dir: &Path, shape: &EpisodeShape) -> crate::Result<()> {
-        let path = dir.join(STATE_FILE);
-        if !path.exists() {
-            return Err(IieError::Run(format!(
-                "{}: missing; this checkpoint was written without the IIE state (by an older \
-                 version?), so the run cannot resume as IIE",
-                path.display()
-            )));
-        }
-        let file = std::fs::File::open(&path).map_err(|source| IieError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        let saved: SavedIie = bincode::deserialize_from(std::io::BufReader::new(file))
-            .map_err(|e| IieError::Run(format!("{}: {e}", path.display())))?;
-        let mut pending = saved.pending.iter().enumerate();
-        saved
-            .store
-            .check(shape)
-            .map_err(|m| format!("demonstration store: {m}"))
-            .and_then(|()| {
-                pending.try_for_each(|(i, e)| {
-                    e.check(shape)
-                        .map_err(|m| format!("pending episode {i}: {m}"))
-                })
-            })
-            .map_err(|m| {
-                IieError::Run(format!(
-                    "{}: corrupt or from another env ({m}); resume from an earlier checkpoint",
-                    path.display()
-                ))
-            })?;
-        self.imaginer
-            .load(dir, MODEL_FILE, saved.awaiting_hand_over)
-            .map_err(|e| IieError::Run(format!("{}: {e}", dir.display())))?;
-        self.imaginer.store = saved.store;
-        self.imaginer.scale = saved.scale;
-        self.imaginer.stats = saved.stats;
-        self.explorer.diagnostics = saved.diagnostics;
-        self.init_stats = saved.init_stats;
-        self.rng = saved.rng;
-        self.counters = saved.counters;
-        self.pending = saved.pending;
-        self.losses = saved.losses;
-        Ok(())
+    fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    fn take_row(&mut self, t_env: u64) -> Vec<f64> {
+        let named = self.named_row(t_env);
+        debug_assert!(named.iter().map(|(n, _)| *n).eq(IIE_COLUMNS));
+        let summary = self.init_stats.take_row();
+        named.into_iter().map(|(_, v)| v).chain(summary).collect()
+    }
+
+    fn save(&mut self, dir: &std::path::Path) -> Result<()> {
+        IieRunner::save(self, dir)
+    }
+
+    fn load(&mut self, dir: &std::path::Path, shape: &EpisodeShape) -> Result<()> {
+        IieRunner::load(self, dir, shape)
+    }
+
+    fn timers(&self) -> Option<String> {
+        Some(self.timers.to_string())
     }
 }
 
-/// Metric columns an IIE run adds (see [`IieState::take_row`]).
-pub const IIE_COLUMNS: [&str; 35] = [
+/// The fixed metric columns an IIE run adds (see [`IieRunner::named_row`]); the env's
+/// state-summary columns follow them.
+pub const IIE_COLUMNS: [&str; 30] = [
     "iie_episodes",
     "iie_imagined_share",
     "iie_imagined_len",
@@ -481,11 +421,6 @@ pub const IIE_COLUMNS: [&str; 35] = [
     "iie_prompt_timestep",
     "iie_prompt_return",
     "iie_prompt_influence",
-    "iie_init_ally_health",
-    "iie_init_enemy_health",
-    "iie_init_ally_enemy_distance",
-    "iie_real_ally_health_same_t",
-    "iie_real_enemy_health_same_t",
     "iie_store_inserted",
     "iie_fallback_empty",
     "iie_explore_len",
@@ -526,8 +461,8 @@ mod tests {
             why.contains("reset_to") && why.contains("reset_support"),
             "{why}"
         );
-        let err = IieState::new(IieConfig::default(), &mut env, tch::Device::Cpu, 0).unwrap_err();
-        assert_eq!(err, why);
+        let err = IieRunner::new(IieConfig::default(), &mut env, tch::Device::Cpu, 0).unwrap_err();
+        assert_eq!(err.to_string(), why);
     }
 
     #[test]
@@ -535,5 +470,27 @@ mod tests {
         let d = iie_framework::iie::IieDiagnostics::default().row();
         let names: Vec<&str> = d.iter().map(|(n, _)| *n).collect();
         assert_eq!(names, IIE_COLUMNS[..names.len()]);
+    }
+
+    #[test]
+    fn a_row_has_a_value_for_every_column_including_the_env_summary() {
+        use iie_framework::config::EnvConfig;
+        let mut env = iie_framework::reference::PredatorPreyConfig::default()
+            .build(0)
+            .unwrap();
+        let mut c = IieConfig::default();
+        c.imagination.layers = 1;
+        c.imagination.embed = 16;
+        c.imagination.heads = 2;
+        c.background_training = false;
+        let mut runner = IieRunner::new(c, env.as_mut(), tch::Device::Cpu, 0).unwrap();
+        let summary = env.state_summary_names().len();
+        assert_eq!(runner.columns().len(), IIE_COLUMNS.len() + 2 * summary);
+        let named: Vec<&str> = runner.named_row(0).iter().map(|(n, _)| *n).collect();
+        assert_eq!(named, IIE_COLUMNS);
+        assert_eq!(
+            EpisodeSource::take_row(&mut runner, 0).len(),
+            runner.columns().len()
+        );
     }
 }
