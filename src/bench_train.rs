@@ -2,7 +2,9 @@
 //! a user runs it, timed end to end. Rows: env steps per wall-second on dense 3m and 8m; without
 //! `--quick` also the minutes to the first greedy test phase at >= 95% wins on dense 3m for seeds
 //! 0, 1 and 2 (each run to 150k steps; the time is integrated from the logged steps/s up to that
-//! phase, so it excludes nothing the run did before it).
+//! phase, so it excludes nothing the run did before it). Each 3m row has a `_pymarl2` twin:
+//! pymarl2's tuned QMIX protocol (8 envs in lockstep per update, batch 128, TD(lambda) 0.6,
+//! Adam 1e-3, epsilon over 100k), as `recipes/combat_3m_qmix_pymarl2.toml` sets it.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -14,12 +16,44 @@ use crate::metrics::read_csv;
 use crate::recipe::Recipe;
 use crate::train::{TrainOptions, Trainer};
 
-fn recipe(map: &str, seed: u64, t_max: u64, test_interval: u64, runs: &Path) -> String {
+/// The paper's QMIX protocol (one env, one update of batch 32 per episode) or pymarl2's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Protocol {
+    Paper,
+    Pymarl2,
+}
+
+impl Protocol {
+    fn suffix(self) -> &'static str {
+        match self {
+            Self::Paper => "",
+            Self::Pymarl2 => "_pymarl2",
+        }
+    }
+}
+
+fn recipe(
+    map: &str,
+    protocol: Protocol,
+    seed: u64,
+    (t_max, test_interval): (u64, u64),
+    runs: &Path,
+) -> String {
+    let (algorithm, replay, run) = match protocol {
+        Protocol::Paper => ("", "", ""),
+        Protocol::Pymarl2 => (
+            "optimizer = \"adam\"\nlr = 0.001\ntargets = \"td_lambda\"\ntd_lambda = 0.6\n\
+             epsilon = { start = 1.0, finish = 0.05, anneal_steps = 100000 }\n",
+            "batch_size = 128\n",
+            "parallel_envs = 8\n",
+        ),
+    };
     format!(
         "[env]\nkind = \"combat\"\nmap = \"{map}\"\nreward = \"dense\"\n\n[algorithm]\nkind = \
-         \"qmix\"\n\n[replay]\nsave_replay = false\n\n[run]\nname = \"bench_{map}\"\nseed = {seed}\n\
-         t_max = {t_max}\ntest_interval = {test_interval}\ntest_episodes = 32\n\
-         checkpoint_interval = 0\nruns_dir = {:?}\n",
+         \"qmix\"\n{algorithm}\n[replay]\nsave_replay = false\n{replay}\n[run]\nname = \
+         \"bench_{map}{}\"\nseed = {seed}\nt_max = {t_max}\ntest_interval = {test_interval}\n\
+         test_episodes = 32\ncheckpoint_interval = 0\nruns_dir = {:?}\n{run}",
+        protocol.suffix(),
         runs.display().to_string()
     )
 }
@@ -71,27 +105,34 @@ pub fn rows(quick: bool) -> Result<Vec<BenchRow>> {
 fn run_cases(quick: bool, scratch: &Path) -> Result<Vec<BenchRow>> {
     let mut rows = Vec::new();
     let steps = if quick { 5_000 } else { 30_000 };
-    for map in ["3m", "8m"] {
-        let (_, secs) = train(&recipe(map, 0, steps, steps, scratch))?;
+    for (map, protocol) in [
+        ("3m", Protocol::Paper),
+        ("3m", Protocol::Pymarl2),
+        ("8m", Protocol::Paper),
+    ] {
+        let (_, secs) = train(&recipe(map, protocol, 0, (steps, steps), scratch))?;
         rows.push(BenchRow::new(
             "train",
-            map,
+            format!("{map}{}", protocol.suffix()),
             "env_steps_per_s",
             steps as f64 / secs,
             "steps/s",
         ));
     }
     if !quick {
-        for seed in 0..3 {
-            let (dir, _) = train(&recipe("3m", seed, 150_000, 10_000, scratch))?;
-            let minutes = seconds_to(&dir, 0.95)?.map_or(f64::NAN, |s| s / 60.0);
-            rows.push(BenchRow::new(
-                "train",
-                format!("3m_seed{seed}"),
-                "minutes_to_95pct",
-                minutes,
-                "min",
-            ));
+        for protocol in [Protocol::Paper, Protocol::Pymarl2] {
+            for seed in 0..3 {
+                let text = recipe("3m", protocol, seed, (150_000, 10_000), scratch);
+                let (dir, _) = train(&text)?;
+                let minutes = seconds_to(&dir, 0.95)?.map_or(f64::NAN, |s| s / 60.0);
+                rows.push(BenchRow::new(
+                    "train",
+                    format!("3m{}_seed{seed}", protocol.suffix()),
+                    "minutes_to_95pct",
+                    minutes,
+                    "min",
+                ));
+            }
         }
     }
     Ok(rows)
@@ -100,6 +141,24 @@ fn run_cases(quick: bool, scratch: &Path) -> Result<Vec<BenchRow>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn both_protocols_parse_and_pymarl2_sets_its_settings() {
+        let runs = Path::new("/tmp/runs");
+        let (paper, _) = Recipe::parse(
+            "paper",
+            &recipe("3m", Protocol::Paper, 1, (100, 50), runs),
+            &[],
+        )
+        .unwrap();
+        assert_eq!(paper.run.parallel_envs, 1);
+        assert_eq!(paper.replay.batch_size, 32);
+        let text = recipe("3m", Protocol::Pymarl2, 1, (100, 50), runs);
+        let (p2, _) = Recipe::parse("pymarl2", &text, &[]).unwrap();
+        assert_eq!((p2.run.parallel_envs, p2.replay.batch_size), (8, 128));
+        assert_eq!(p2.algorithm.td_lambda, 0.6);
+        assert_eq!(p2.run.name, "bench_3m_pymarl2");
+    }
 
     #[test]
     fn time_to_the_bar_integrates_the_logged_rates_up_to_the_first_phase_above_it() {

@@ -157,7 +157,7 @@ mod tests {
         let a = rollout_lockstep(&mut e, &mut p, &seeds, true).expect("lockstep");
         assert_eq!(a.len(), 3);
         for (episode, env) in a.iter().zip(&e) {
-            assert!(episode.len() > 0);
+            assert!(!episode.is_empty());
             assert_eq!(
                 episode.state_at(episode.len()),
                 env.state(),
