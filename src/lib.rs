@@ -18,6 +18,7 @@ pub mod registry;
 pub mod report;
 pub mod run_dir;
 pub mod signals;
+pub mod stats;
 pub mod sweep;
 pub mod tfevents;
 pub mod train;

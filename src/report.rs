@@ -1,8 +1,8 @@
 //! `iie report DIR...`: every run under the given directories, grouped by recipe (the resolved
 //! recipe without `run.seed`, `run.name` and `run.runs_dir`), summarized over seeds as the paper
 //! reports curves: final and best greedy test win rate as mean +- 95% confidence interval
-//! (Student's t over seeds), env steps to the first test phase at >= 80%, and wall-clock. Written
-//! as Markdown and CSV, with one test-win-rate plot of all groups.
+//! (Student's t over seeds, [`crate::stats`]), env steps to the first test phase at >= 80%, and
+//! wall-clock. Written as Markdown and CSV, with one test-win-rate plot of all groups.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{IieError, Result};
 use crate::metrics::read_csv;
 use crate::plot::{draw, Series};
+use crate::stats::mean_ci95;
 
 /// Keys that differ between the seeds of one experiment.
 const PER_RUN_KEYS: [&str; 3] = ["seed", "name", "runs_dir"];
@@ -35,30 +36,6 @@ pub struct RunSummary {
 pub struct Group {
     pub label: String,
     pub runs: Vec<RunSummary>,
-}
-
-/// Mean and half-width of the 95% confidence interval (Student's t; 0 for one value).
-pub fn mean_ci95(values: &[f64]) -> (f64, f64) {
-    let n = values.len();
-    if n == 0 {
-        return (f64::NAN, f64::NAN);
-    }
-    let mean = values.iter().sum::<f64>() / n as f64;
-    if n == 1 {
-        return (mean, 0.0);
-    }
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-    (mean, t_975(n - 1) * (var / n as f64).sqrt())
-}
-
-/// The 97.5% quantile of Student's t with `dof` degrees of freedom.
-fn t_975(dof: usize) -> f64 {
-    const TABLE: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
-        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
-        2.052, 2.048, 2.045, 2.042,
-    ];
-    TABLE.get(dof.wrapping_sub(1)).copied().unwrap_or(1.960)
 }
 
 /// Every directory at or below `root` that holds a run (`metrics.csv` and `recipe.toml`).
@@ -295,17 +272,6 @@ pub fn write(dirs: &[PathBuf], out: &Path) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_interval_uses_students_t() {
-        let (m, ci) = mean_ci95(&[0.0, 1.0]);
-        assert_eq!(m, 0.5);
-        // sd = 0.7071, se = 0.5, t(1) = 12.706
-        assert!((ci - 6.353).abs() < 1e-3, "{ci}");
-        assert_eq!(mean_ci95(&[0.3]), (0.3, 0.0));
-        let (_, ci) = mean_ci95(&[1.0, 1.0, 1.0]);
-        assert_eq!(ci, 0.0);
-    }
 
     fn fake_run(root: &Path, name: &str, seed: u64, lr: f64, wins: &[f64]) {
         let dir = root.join(name).join(format!("s{seed}"));
