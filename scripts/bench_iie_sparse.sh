@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # IIE against QMIX on the sparse combat maps, seeds 0 1 2 (SEEDS="0" for one). Writes each run's
 # metrics.csv + recipe.toml under results/iie_vs_qmix/runs/<recipe name>/seed<s>/ and plots next
-# to them (mean and min-max band over seeds, up to the shortest run).
+# to them (mean and 95% confidence band over seeds, up to the shortest run).
 #
 # Usage: scripts/bench_iie_sparse.sh [t_max]   (default: each recipe's own t_max)
 # MAPS="3m" for one map, SEEDS="3 4" for more seeds. Cost on the 2-core build machine
