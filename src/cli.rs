@@ -54,8 +54,8 @@ enum Command {
         #[arg(long)]
         replay: Option<PathBuf>,
     },
-    /// Plot a metric of several runs (runs sharing a parent directory are one series: their
-    /// mean and its 95% confidence band over seeds).
+    /// Plot a metric of several runs (runs sharing a parent directory, or a sweep entry, are one
+    /// series: their mean and its 95% confidence band over seeds).
     Plot {
         #[arg(required = true)]
         runs: Vec<PathBuf>,

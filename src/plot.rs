@@ -1,7 +1,7 @@
 //! `iie plot`: learning curves of one metric from several runs; runs that share a parent
-//! directory (the recipe name, one run per seed) form one series drawn as the mean over seeds
-//! with its 95% confidence band (Student's t, [`crate::stats`]), as the paper's figures are; a
-//! series of one run is its curve alone.
+//! directory (the recipe name, one run per seed; for a sweep, the entry) form one series drawn
+//! as the mean over seeds with its 95% confidence band (Student's t, [`crate::stats`]), as the
+//! paper's figures are; a series of one run is its curve alone.
 //! Text uses a TTF font found at run time (`IIE_FONT`, or DejaVu/Liberation); without one the
 //! plot is drawn unlabelled rather than failing.
 
@@ -136,10 +136,13 @@ pub fn load_series(dirs: &[PathBuf], metric: &str) -> Result<Vec<Series>> {
                 .filter(|r| r[col].is_finite())
                 .map(|r| (r[0], r[col]))
                 .collect();
-            let label = run.parent().and_then(Path::file_name).map_or_else(
-                || run.display().to_string(),
-                |n| n.to_string_lossy().into_owned(),
-            );
+            // Every sweep run sits in a dir named `run`; its entry names the recipe instead.
+            let label = crate::sweep::entry_of(&run).unwrap_or_else(|| {
+                run.parent().and_then(Path::file_name).map_or_else(
+                    || run.display().to_string(),
+                    |n| n.to_string_lossy().into_owned(),
+                )
+            });
             groups.entry(label).or_default().push(points);
         }
     }
@@ -348,5 +351,28 @@ mod tests {
         let out = tmp.path().join("one.svg");
         draw(&[one], "test_win_rate", &out).unwrap();
         assert!(out.is_file());
+    }
+
+    #[test]
+    fn sweep_runs_are_grouped_by_entry_not_by_their_shared_run_dir_name() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut dirs = Vec::new();
+        for stem in ["a", "b"] {
+            for seed in 0..2 {
+                let dir = tmp
+                    .path()
+                    .join(format!("{stem}/seed{seed}/run/20261218-120000"));
+                std::fs::create_dir_all(&dir).unwrap();
+                std::fs::write(dir.join("metrics.csv"), "t_env,test_win_rate\n0,0\n10,1\n")
+                    .unwrap();
+                dirs.push(dir);
+            }
+        }
+        let series = load_series(&dirs, "test_win_rate").unwrap();
+        let labels: Vec<(&str, usize)> = series
+            .iter()
+            .map(|s| (s.label.as_str(), s.runs.len()))
+            .collect();
+        assert_eq!(labels, [("a", 2), ("b", 2)]);
     }
 }

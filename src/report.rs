@@ -1,8 +1,9 @@
 //! `iie report DIR...`: every run under the given directories, grouped by recipe (the resolved
-//! recipe without `run.seed`, `run.name` and `run.runs_dir`), summarized over seeds as the paper
-//! reports curves: final and best greedy test win rate as mean +- 95% confidence interval
-//! (Student's t over seeds, [`crate::stats`]), env steps to the first test phase at >= 80%, and
-//! wall-clock. Written as Markdown and CSV, with one test-win-rate plot of all groups.
+//! recipe without `run.seed`, `run.name` and `run.runs_dir`; named after the sweep entry or the
+//! `run.name`, without the seed), summarized over seeds as the paper reports curves: final and
+//! best greedy test win rate as mean +- 95% confidence interval (Student's t over seeds,
+//! [`crate::stats`]), env steps to the first test phase at >= 80%, and wall-clock. Written as
+//! Markdown and CSV, with one test-win-rate plot of all groups (mean and 95% band).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -92,6 +93,23 @@ fn recipe_key(dir: &Path) -> Result<(String, String, u64)> {
     Ok((toml::to_string(&table).unwrap_or_default(), name, seed))
 }
 
+/// A group's name: the sweep entry a run dir belongs to (the recipe's file stem and grid
+/// values; every sweep run is named `run`), else `run.name` less a trailing seed tag
+/// (`3m_qmix_seed2` -> `3m_qmix`), as runs named per seed are still one recipe.
+fn group_name(dir: &Path, run_name: &str) -> String {
+    if let Some(entry) = crate::sweep::entry_of(dir) {
+        return entry;
+    }
+    let digits = run_name.trim_end_matches(|c: char| c.is_ascii_digit());
+    match digits.strip_suffix("seed") {
+        Some(base) if digits.len() < run_name.len() && base.len() > 1 => base
+            .strip_suffix(['_', '-', '.'])
+            .unwrap_or(run_name)
+            .to_string(),
+        _ => run_name.to_string(),
+    }
+}
+
 fn summarize_run(dir: &Path, seed: u64) -> Result<RunSummary> {
     let (header, rows) = read_csv(&dir.join("metrics.csv"))?;
     let col = |name: &str| {
@@ -152,7 +170,7 @@ pub fn collect(dirs: &[PathBuf]) -> Result<Vec<Group>> {
         let run = summarize_run(&dir, seed)?;
         groups
             .entry(key)
-            .or_insert_with(|| (name, Vec::new()))
+            .or_insert_with(|| (group_name(&dir, &name), Vec::new()))
             .1
             .push(run);
     }
@@ -273,18 +291,21 @@ pub fn write(dirs: &[PathBuf], out: &Path) -> Result<String> {
 mod tests {
     use super::*;
 
-    fn fake_run(root: &Path, name: &str, seed: u64, lr: f64, wins: &[f64]) {
-        let dir = root.join(name).join(format!("s{seed}"));
-        std::fs::create_dir_all(&dir).unwrap();
-        let recipe = format!(
-            "[algorithm]\nkind = \"qmix\"\nlr = {lr}\n\n[run]\nname = \"{name}\"\nseed = {seed}\nruns_dir = \"x{seed}\"\n"
-        );
+    fn write_run(dir: &Path, recipe: &str, wins: &[f64]) {
+        std::fs::create_dir_all(dir).unwrap();
         std::fs::write(dir.join("recipe.toml"), recipe).unwrap();
         let mut csv = String::from("t_env,test_win_rate,env_steps_per_s\n");
         for (i, w) in wins.iter().enumerate() {
             csv.push_str(&format!("{},{w},100\n", i * 1000));
         }
         std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    }
+
+    fn fake_run(root: &Path, name: &str, seed: u64, lr: f64, wins: &[f64]) {
+        let recipe = format!(
+            "[algorithm]\nkind = \"qmix\"\nlr = {lr}\n\n[run]\nname = \"{name}\"\nseed = {seed}\nruns_dir = \"x{seed}\"\n"
+        );
+        write_run(&root.join(name).join(format!("s{seed}")), &recipe, wins);
     }
 
     #[test]
@@ -311,5 +332,53 @@ mod tests {
             "{table}"
         );
         assert!(table.contains("2k / never"), "{table}");
+    }
+
+    #[test]
+    fn a_sweep_of_two_recipes_reports_one_row_per_recipe_named_after_it() {
+        // What `iie sweep` writes: <out>/<entry>/seed<s>/run/<timestamp>/, run.name = "run".
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("sweeps/s");
+        for (stem, lr) in [
+            ("combat_3m_sparse_qmix", 0.1),
+            ("combat_3m_sparse_iie", 0.2),
+        ] {
+            for seed in 0..3u64 {
+                let home = out.join(stem).join(format!("seed{seed}"));
+                let recipe = format!(
+                    "[algorithm]\nkind = \"qmix\"\nlr = {lr}\n\n[run]\nname = \"run\"\n\
+                     seed = {seed}\nruns_dir = {:?}\n",
+                    home.display().to_string()
+                );
+                let dir = home.join("run").join("20261218-120000");
+                write_run(&dir, &recipe, &[0.0, 0.1 * seed as f64]);
+            }
+        }
+        let groups = collect(&[out]).unwrap();
+        let labels: Vec<&str> = groups.iter().map(|g| g.label.as_str()).collect();
+        assert_eq!(labels, ["combat_3m_sparse_iie", "combat_3m_sparse_qmix"]);
+        assert!(groups.iter().all(|g| g.runs.len() == 3));
+        let table = markdown(&groups);
+        assert!(
+            table.contains("| combat_3m_sparse_qmix | 0 1 2 |"),
+            "{table}"
+        );
+        assert!(!table.contains("\n| run |"), "{table}");
+    }
+
+    #[test]
+    fn a_seed_tag_at_the_end_of_a_run_name_is_not_part_of_the_group() {
+        let dir = Path::new("runs/x/20261218-120000");
+        for (name, label) in [
+            ("3m_qmix_seed2", "3m_qmix"),
+            ("3m-qmix-seed10", "3m-qmix"),
+            ("3m_qmix", "3m_qmix"),
+            ("myseed2", "myseed2"),
+            ("_seed2", "_seed2"),
+            ("seed2", "seed2"),
+            ("3m_seed", "3m_seed"),
+        ] {
+            assert_eq!(group_name(dir, name), label, "{name}");
+        }
     }
 }

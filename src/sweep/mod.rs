@@ -28,6 +28,9 @@ pub mod status;
 
 pub use slurm::slurm_script;
 
+/// The `run.name` every entry trains under, so its runs live at `<out>/<entry>/seed<s>/run/`.
+pub const RUN_NAME: &str = "run";
+
 /// Where the last `iie` process that ran an entry left its exit status (`0`, `75`, `signal 9`),
 /// for `iie sweep status`: a run dir alone cannot tell "failed" from "stopped".
 pub const EXIT_FILE: &str = "last_exit";
@@ -122,7 +125,7 @@ impl SweepFile {
                         combo.iter().map(|(k, v)| format!("{k}={v}")).collect();
                     overrides.push(format!("run.seed={seed}"));
                     overrides.push(format!("run.runs_dir={:?}", home.display().to_string()));
-                    overrides.push("run.name=\"run\"".into());
+                    overrides.push(format!("run.name={RUN_NAME:?}"));
                     out.push(Entry {
                         id,
                         recipe: recipe.clone(),
@@ -151,13 +154,27 @@ pub fn run_dir(entry: &Entry) -> Option<PathBuf> {
 }
 
 fn newest_run(entry: &Entry, keep: impl Fn(&Path) -> bool) -> Option<PathBuf> {
-    let dirs = std::fs::read_dir(entry.home.join("run")).ok()?;
+    let dirs = std::fs::read_dir(entry.home.join(RUN_NAME)).ok()?;
     let mut runs: Vec<PathBuf> = dirs
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.is_dir() && keep(p))
         .collect();
     runs.sort();
     runs.pop()
+}
+
+/// The entry, without its seed (`<recipe stem>[__key=value...]`), that trained the run dir
+/// `<out>/<entry>/seed<s>/run/<timestamp>/`; `None` for a dir not laid out so. Every entry's
+/// `run.name` is [`RUN_NAME`], so only the path tells the recipes of a sweep apart by name.
+pub fn entry_of(run_dir: &Path) -> Option<String> {
+    // A relative argument (`iie report seed0`) has no parents to read until made absolute.
+    let abs = std::fs::canonicalize(run_dir).unwrap_or_else(|_| run_dir.to_path_buf());
+    let name_dir = abs.parent()?;
+    let seed_dir = name_dir.parent()?;
+    let entry = seed_dir.parent()?.file_name()?.to_str()?;
+    let seed = seed_dir.file_name()?.to_str()?.strip_prefix("seed")?;
+    let is_seed = !seed.is_empty() && seed.bytes().all(|b| b.is_ascii_digit());
+    (name_dir.file_name()? == RUN_NAME && is_seed).then(|| entry.to_string())
 }
 
 /// Whether the run in `dir` reached its `t_max` and ran its final test there.
@@ -323,6 +340,21 @@ mod tests {
         assert_eq!(e[0].home, PathBuf::from("out/a__algorithm.lr=0.001/seed0"));
         let ids: std::collections::BTreeSet<_> = e.iter().map(|x| &x.id).collect();
         assert_eq!(ids.len(), 8);
+    }
+
+    #[test]
+    fn a_run_dir_names_its_entry_without_the_seed() {
+        let e = &sweep().entries()[3];
+        let dir = e.home.join(RUN_NAME).join("20261218-120000");
+        assert_eq!(entry_of(&dir).as_deref(), Some("a__algorithm.lr=0.002"));
+        for other in [
+            "runs/3m_qmix/20261218-120000",
+            "x/seed1/other/20261218-120000",
+            "seed0",
+        ] {
+            assert_eq!(entry_of(Path::new(other)), None, "{other}");
+        }
+        assert_eq!(entry_of(Path::new("x/seedling/run/1")), None);
     }
 
     #[test]
