@@ -1,8 +1,9 @@
 //! `iie report DIR...`: every run under the given directories, grouped by recipe (the resolved
-//! recipe without `run.seed`, `run.name` and `run.runs_dir`), summarized over seeds as the paper
-//! reports curves: final and best greedy test win rate as mean +- 95% confidence interval
-//! (Student's t over seeds), env steps to the first test phase at >= 80%, and wall-clock. Written
-//! as Markdown and CSV, with one test-win-rate plot of all groups.
+//! recipe without `run.seed`, `run.name` and `run.runs_dir`; named after the sweep entry or the
+//! `run.name`, without the seed), summarized over seeds as the paper reports curves: final and
+//! best greedy test win rate as mean +- 95% confidence interval (Student's t over seeds,
+//! [`crate::stats`]), env steps to the first test phase at >= 80%, and wall-clock. Written as
+//! Markdown and CSV, with one test-win-rate plot of all groups (mean and 95% band).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -11,6 +12,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{IieError, Result};
 use crate::metrics::read_csv;
 use crate::plot::{draw, Series};
+use crate::stats::mean_ci95;
 
 /// Keys that differ between the seeds of one experiment.
 const PER_RUN_KEYS: [&str; 3] = ["seed", "name", "runs_dir"];
@@ -35,30 +37,6 @@ pub struct RunSummary {
 pub struct Group {
     pub label: String,
     pub runs: Vec<RunSummary>,
-}
-
-/// Mean and half-width of the 95% confidence interval (Student's t; 0 for one value).
-pub fn mean_ci95(values: &[f64]) -> (f64, f64) {
-    let n = values.len();
-    if n == 0 {
-        return (f64::NAN, f64::NAN);
-    }
-    let mean = values.iter().sum::<f64>() / n as f64;
-    if n == 1 {
-        return (mean, 0.0);
-    }
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-    (mean, t_975(n - 1) * (var / n as f64).sqrt())
-}
-
-/// The 97.5% quantile of Student's t with `dof` degrees of freedom.
-fn t_975(dof: usize) -> f64 {
-    const TABLE: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
-        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
-        2.052, 2.048, 2.045, 2.042,
-    ];
-    TABLE.get(dof.wrapping_sub(1)).copied().unwrap_or(1.960)
 }
 
 /// Every directory at or below `root` that holds a run (`metrics.csv` and `recipe.toml`).
@@ -113,6 +91,23 @@ fn recipe_key(dir: &Path) -> Result<(String, String, u64)> {
         }
     }
     Ok((toml::to_string(&table).unwrap_or_default(), name, seed))
+}
+
+/// A group's name: the sweep entry a run dir belongs to (the recipe's file stem and grid
+/// values; every sweep run is named `run`), else `run.name` less a trailing seed tag
+/// (`3m_qmix_seed2` -> `3m_qmix`), as runs named per seed are still one recipe.
+fn group_name(dir: &Path, run_name: &str) -> String {
+    if let Some(entry) = crate::sweep::entry_of(dir) {
+        return entry;
+    }
+    let digits = run_name.trim_end_matches(|c: char| c.is_ascii_digit());
+    match digits.strip_suffix("seed") {
+        Some(base) if digits.len() < run_name.len() && base.len() > 1 => base
+            .strip_suffix(['_', '-', '.'])
+            .unwrap_or(run_name)
+            .to_string(),
+        _ => run_name.to_string(),
+    }
 }
 
 fn summarize_run(dir: &Path, seed: u64) -> Result<RunSummary> {
@@ -175,7 +170,7 @@ pub fn collect(dirs: &[PathBuf]) -> Result<Vec<Group>> {
         let run = summarize_run(&dir, seed)?;
         groups
             .entry(key)
-            .or_insert_with(|| (name, Vec::new()))
+            .or_insert_with(|| (group_name(&dir, &name), Vec::new()))
             .1
             .push(run);
     }
@@ -296,29 +291,21 @@ pub fn write(dirs: &[PathBuf], out: &Path) -> Result<String> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_interval_uses_students_t() {
-        let (m, ci) = mean_ci95(&[0.0, 1.0]);
-        assert_eq!(m, 0.5);
-        // sd = 0.7071, se = 0.5, t(1) = 12.706
-        assert!((ci - 6.353).abs() < 1e-3, "{ci}");
-        assert_eq!(mean_ci95(&[0.3]), (0.3, 0.0));
-        let (_, ci) = mean_ci95(&[1.0, 1.0, 1.0]);
-        assert_eq!(ci, 0.0);
-    }
-
-    fn fake_run(root: &Path, name: &str, seed: u64, lr: f64, wins: &[f64]) {
-        let dir = root.join(name).join(format!("s{seed}"));
-        std::fs::create_dir_all(&dir).unwrap();
-        let recipe = format!(
-            "[algorithm]\nkind = \"qmix\"\nlr = {lr}\n\n[run]\nname = \"{name}\"\nseed = {seed}\nruns_dir = \"x{seed}\"\n"
-        );
+    fn write_run(dir: &Path, recipe: &str, wins: &[f64]) {
+        std::fs::create_dir_all(dir).unwrap();
         std::fs::write(dir.join("recipe.toml"), recipe).unwrap();
         let mut csv = String::from("t_env,test_win_rate,env_steps_per_s\n");
         for (i, w) in wins.iter().enumerate() {
             csv.push_str(&format!("{},{w},100\n", i * 1000));
         }
         std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    }
+
+    fn fake_run(root: &Path, name: &str, seed: u64, lr: f64, wins: &[f64]) {
+        let recipe = format!(
+            "[algorithm]\nkind = \"qmix\"\nlr = {lr}\n\n[run]\nname = \"{name}\"\nseed = {seed}\nruns_dir = \"x{seed}\"\n"
+        );
+        write_run(&root.join(name).join(format!("s{seed}")), &recipe, wins);
     }
 
     #[test]
@@ -345,5 +332,53 @@ mod tests {
             "{table}"
         );
         assert!(table.contains("2k / never"), "{table}");
+    }
+
+    #[test]
+    fn a_sweep_of_two_recipes_reports_one_row_per_recipe_named_after_it() {
+        // What `iie sweep` writes: <out>/<entry>/seed<s>/run/<timestamp>/, run.name = "run".
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("sweeps/s");
+        for (stem, lr) in [
+            ("combat_3m_sparse_qmix", 0.1),
+            ("combat_3m_sparse_iie", 0.2),
+        ] {
+            for seed in 0..3u64 {
+                let home = out.join(stem).join(format!("seed{seed}"));
+                let recipe = format!(
+                    "[algorithm]\nkind = \"qmix\"\nlr = {lr}\n\n[run]\nname = \"run\"\n\
+                     seed = {seed}\nruns_dir = {:?}\n",
+                    home.display().to_string()
+                );
+                let dir = home.join("run").join("20261218-120000");
+                write_run(&dir, &recipe, &[0.0, 0.1 * seed as f64]);
+            }
+        }
+        let groups = collect(&[out]).unwrap();
+        let labels: Vec<&str> = groups.iter().map(|g| g.label.as_str()).collect();
+        assert_eq!(labels, ["combat_3m_sparse_iie", "combat_3m_sparse_qmix"]);
+        assert!(groups.iter().all(|g| g.runs.len() == 3));
+        let table = markdown(&groups);
+        assert!(
+            table.contains("| combat_3m_sparse_qmix | 0 1 2 |"),
+            "{table}"
+        );
+        assert!(!table.contains("\n| run |"), "{table}");
+    }
+
+    #[test]
+    fn a_seed_tag_at_the_end_of_a_run_name_is_not_part_of_the_group() {
+        let dir = Path::new("runs/x/20261218-120000");
+        for (name, label) in [
+            ("3m_qmix_seed2", "3m_qmix"),
+            ("3m-qmix-seed10", "3m-qmix"),
+            ("3m_qmix", "3m_qmix"),
+            ("myseed2", "myseed2"),
+            ("_seed2", "_seed2"),
+            ("seed2", "seed2"),
+            ("3m_seed", "3m_seed"),
+        ] {
+            assert_eq!(group_name(dir, name), label, "{name}");
+        }
     }
 }
