@@ -245,3 +245,48 @@ fn every_iie_recipe_has_a_qmix_twin_and_ablations_change_only_the_prompt() {
     assert!(pairs >= 7, "{pairs} pairs");
     assert!(ablations >= 5, "{ablations} ablations");
 }
+
+/// Share of training episodes that started at a returned state, over the rows after
+/// pretraining, and the run's rows.
+fn returned_starts(overrides: &[&str]) -> (f64, Vec<Vec<f64>>, Vec<String>) {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (recipe, resolved) = parse(tmp.path(), overrides);
+    let dir = Trainer::create(recipe, &resolved)
+        .expect("trainer builds")
+        .run(&TrainOptions {
+            quiet: true,
+            ..Default::default()
+        })
+        .expect("run");
+    let (header, rows) = read_csv(&dir.join("metrics.csv")).expect("metrics.csv");
+    let col = |n: &str| header.iter().position(|h| h == n).expect(n);
+    let started: f64 = rows
+        .iter()
+        .filter(|r| r[col("iie_episodes")] > 0.0)
+        .map(|r| r[col("iie_imagined_share")] * r[col("iie_episodes")])
+        .sum();
+    (started, rows, header)
+}
+
+#[test]
+fn every_returning_method_starts_episodes_through_reset_to() {
+    for method in ["restore", "bc"] {
+        let set = format!("iie.returning=\"{method}\"");
+        let (started, rows, header) = returned_starts(&[&set]);
+        assert!(
+            started >= 1.0,
+            "{method}: some episodes started at a returned state"
+        );
+        let col = |n: &str| header.iter().position(|h| h == n).expect(n);
+        assert!(
+            rows.iter()
+                .any(|r| r[col("iie_init_prey_left")].is_finite()),
+            "{method}: its started states are summarized"
+        );
+        let gpt_steps = rows.last().expect("rows")[col("iie_gpt_steps")];
+        match method {
+            "restore" => assert_eq!(gpt_steps, 0.0, "restore does not train the GPT"),
+            _ => assert!(gpt_steps > 0.0, "bc trains the GPT"),
+        }
+    }
+}
