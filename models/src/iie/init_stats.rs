@@ -137,8 +137,9 @@ mod tests {
     use iie_framework::env_core::EnvCore;
     use iie_framework::episode::EpisodeShape;
 
-    /// An env whose summary is "first" = state[0] and, when state[1] >= 0, "second" = it.
-    struct Summarized(Box<dyn ResettableMultiAgentEnv>);
+    /// Predator-prey with a summary of its own, or (`summarize = false`) none at all: "first"
+    /// = state[0] and, when state[1] >= 0, "second" = it.
+    struct Summarized(Box<dyn ResettableMultiAgentEnv>, bool);
 
     impl ResettableMultiAgentEnv for Summarized {
         fn core(&self) -> &EnvCore {
@@ -151,24 +152,30 @@ mod tests {
             self.0.step(actions)
         }
         fn state_summary_names(&self) -> &[&'static str] {
-            &["first", "second"]
+            if self.1 {
+                &["first", "second"]
+            } else {
+                &[]
+            }
         }
         fn state_summary(&self, state: &[f32]) -> Metrics {
             let mut m = Metrics::default();
-            m.set("first", f64::from(state[0]));
-            if state[1] >= 0.0 {
-                m.set("second", f64::from(state[1]));
+            if self.1 {
+                m.set("first", f64::from(state[0]));
+                if state[1] >= 0.0 {
+                    m.set("second", f64::from(state[1]));
+                }
             }
             m
         }
     }
 
-    fn env() -> Summarized {
+    fn env(summarize: bool) -> Summarized {
         use iie_framework::config::EnvConfig;
         let pp = iie_framework::reference::PredatorPreyConfig::default()
             .build(0)
             .unwrap();
-        Summarized(pp)
+        Summarized(pp, summarize)
     }
 
     fn episode(states: &[[f32; 2]], imagined: usize) -> Episode {
@@ -191,7 +198,7 @@ mod tests {
 
     #[test]
     fn means_at_initialized_states_and_in_real_episodes_at_the_same_timestep() {
-        let env = env();
+        let env = env(true);
         let mut s = InitStats::for_env(&env);
         assert_eq!(
             s.columns(),
@@ -219,23 +226,7 @@ mod tests {
 
     #[test]
     fn envs_without_a_summary_add_no_columns() {
-        use iie_framework::config::EnvConfig;
-        let pp = iie_framework::reference::PredatorPreyConfig::default()
-            .build(0)
-            .unwrap();
-        struct Plain(Box<dyn ResettableMultiAgentEnv>);
-        impl ResettableMultiAgentEnv for Plain {
-            fn core(&self) -> &EnvCore {
-                self.0.core()
-            }
-            fn reset(&mut self, seed: u64) -> iie_framework::Result<()> {
-                self.0.reset(seed)
-            }
-            fn step(&mut self, actions: &[usize]) -> iie_framework::Result<StepResult> {
-                self.0.step(actions)
-            }
-        }
-        let env = Plain(pp);
+        let env = env(false);
         let mut s = InitStats::for_env(&env);
         s.observe(&env, &episode(&[[1.0, 1.0], [1.0, 1.0]], 1));
         assert!(s.columns().is_empty());
