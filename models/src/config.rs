@@ -1,21 +1,30 @@
 //! The learner's recipe tables, `[algorithm]`, `[model]` and `[replay]`, with pymarl's QMIX
-//! defaults.
+//! defaults (and the WQMIX reference's for the weighted variants' central networks).
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 use crate::validate::{invalid, Validate};
 
-/// `kind = "qmix" | "vdn"`.
+/// `kind = "qmix" | "vdn" | "cw_qmix" | "ow_qmix"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AlgorithmKind {
     Qmix,
     Vdn,
+    /// Centrally-weighted QMIX (Rashid et al. 2020).
+    CwQmix,
+    /// Optimistically-weighted QMIX (Rashid et al. 2020).
+    OwQmix,
 }
 
 impl AlgorithmKind {
-    pub const ALL: [&'static str; 2] = ["qmix", "vdn"];
+    pub const ALL: [&'static str; 4] = ["qmix", "vdn", "cw_qmix", "ow_qmix"];
+
+    /// Weighted QMIX: a QMIX learner plus an unrestricted central Q-hat* that builds its targets.
+    pub fn is_weighted(self) -> bool {
+        matches!(self, Self::CwQmix | Self::OwQmix)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -111,6 +120,10 @@ pub struct AlgorithmConfig {
     pub double_q: bool,
     #[serde(default)]
     pub epsilon: EpsilonSchedule,
+    /// Weighted QMIX's alpha (the reference's `w`): the weight of the TD errors its weighting
+    /// discounts. 0.5 is the IIE paper's value; the WQMIX code's yaml ships 0.1.
+    #[serde(default = "d::wqmix_alpha")]
+    pub wqmix_alpha: f64,
 }
 
 /// `[model]`: the networks' sizes and how the GRU runs.
@@ -122,6 +135,11 @@ pub struct ModelConfig {
     pub hypernet_embed: i64,
     /// Run the GRU over whole sequences in one op (false: pymarl's per-step loop, for benches).
     pub fused_gru: bool,
+    /// GRU width of weighted QMIX's central agent network (the reference's
+    /// `central_rnn_hidden_dim`).
+    pub central_rnn_hidden: i64,
+    /// Width of weighted QMIX's feed-forward central mixer (`central_mixing_embed_dim`).
+    pub central_mixing_embed: i64,
 }
 
 impl Default for ModelConfig {
@@ -131,6 +149,8 @@ impl Default for ModelConfig {
             mixing_embed: 32,
             hypernet_embed: 64,
             fused_gru: true,
+            central_rnn_hidden: 64,
+            central_mixing_embed: 256,
         }
     }
 }
@@ -208,6 +228,9 @@ mod d {
     pub fn yes() -> bool {
         true
     }
+    pub fn wqmix_alpha() -> f64 {
+        0.5
+    }
 }
 
 impl AlgorithmConfig {
@@ -226,6 +249,7 @@ impl AlgorithmConfig {
             td_lambda: d::lambda(),
             double_q: true,
             epsilon: EpsilonSchedule::default(),
+            wqmix_alpha: d::wqmix_alpha(),
         }
     }
 }
@@ -270,6 +294,14 @@ impl Validate for AlgorithmConfig {
         {
             return bad("epsilon", "start and finish must be in [0, 1]");
         }
+        if !(self.wqmix_alpha > 0.0 && self.wqmix_alpha <= 1.0) {
+            return bad("wqmix_alpha", "must be in (0, 1] (the IIE paper: 0.5)");
+        }
+        // The reference's weighted learner has no other mode: its targets and CW's weights
+        // are built at the online agents' greedy joint action.
+        if self.kind.is_weighted() && !self.double_q {
+            return bad("double_q", "must be true for cw_qmix and ow_qmix");
+        }
         Ok(())
     }
 }
@@ -280,6 +312,8 @@ impl Validate for ModelConfig {
             ("rnn_hidden", self.rnn_hidden),
             ("mixing_embed", self.mixing_embed),
             ("hypernet_embed", self.hypernet_embed),
+            ("central_rnn_hidden", self.central_rnn_hidden),
+            ("central_mixing_embed", self.central_mixing_embed),
         ] {
             if !(1..=MAX_WIDTH).contains(&v) {
                 return invalid(
@@ -319,52 +353,48 @@ impl Validate for LearnerConfig {
 pub const MAX_WIDTH: i64 = 1 << 16;
 
 impl LearnerConfig {
-    /// Parameters of one copy of the agent and mixer networks for `shape`.
+    /// Parameters of one copy of the agent and mixer networks for `shape` (weighted QMIX: and
+    /// its central agent and mixer).
     pub fn parameter_count(&self, shape: &iie_framework::episode::EpisodeShape) -> u64 {
         let u = |v: usize| v as u64;
-        let (h, a, n) = (
-            self.model.rnn_hidden as u64,
-            u(shape.n_actions),
-            u(shape.n_agents),
-        );
+        let (a, n) = (u(shape.n_actions), u(shape.n_agents));
         let input = u(shape.obs_dim) + a + n;
-        let agent = input * h + h + 6 * h * h + 6 * h + h * a + a;
+        // fc1, the GRU's two weight matrices and biases, fc2.
+        let rnn = |h: u64| input * h + h + 6 * h * h + 6 * h + h * a + a;
+        let agent = rnn(self.model.rnn_hidden as u64);
         let (s, e, k) = (
             u(shape.state_dim),
             self.model.mixing_embed as u64,
             self.model.hypernet_embed as u64,
         );
-        let mixer = match self.algorithm.kind {
-            AlgorithmKind::Vdn => 0,
-            // hyper_w1 (2 layers), hyper_b1, hyper_w_final (2 layers), V (2 layers).
-            AlgorithmKind::Qmix => {
-                s * k
-                    + k
-                    + k * n * e
-                    + n * e
-                    + s * e
-                    + e
-                    + s * k
-                    + k
-                    + k * e
-                    + e
-                    + s * e
-                    + e
-                    + e
-                    + 1
-            }
+        // hyper_w1 (2 layers), hyper_b1, hyper_w_final (2 layers), V (2 layers).
+        let qmix =
+            s * k + k + k * n * e + n * e + s * e + e + s * k + k + k * e + e + s * e + e + e + 1;
+        let central = || {
+            let c = self.model.central_mixing_embed as u64;
+            // Four-layer net on [state, utilities], plus V (2 layers).
+            let mixer = (s + n) * c + c + 2 * (c * c + c) + c + 1 + s * c + c + c + 1;
+            rnn(self.model.central_rnn_hidden as u64) + mixer
         };
-        agent + mixer
+        match self.algorithm.kind {
+            AlgorithmKind::Vdn => agent,
+            AlgorithmKind::Qmix => agent + qmix,
+            AlgorithmKind::CwQmix | AlgorithmKind::OwQmix => agent + qmix + central(),
+        }
     }
 
     /// Rough bytes a learner needs: online, target, gradient and two optimizer copies of the
     /// parameters, plus the GRU activations of one batch for the online and target passes.
     pub fn memory_estimate(&self, shape: &iie_framework::episode::EpisodeShape) -> u64 {
         let params = self.parameter_count(shape).saturating_mul(5 * 4);
+        let mut hidden = self.model.rnn_hidden as u64;
+        if self.algorithm.kind.is_weighted() {
+            hidden = hidden.saturating_add(self.model.central_rnn_hidden as u64);
+        }
         let activations = (self.batch_size as u64)
             .saturating_mul(shape.max_len as u64)
             .saturating_mul(shape.n_agents as u64)
-            .saturating_mul(self.model.rnn_hidden as u64)
+            .saturating_mul(hidden)
             .saturating_mul(2 * 12 * 4);
         params.saturating_add(activations)
     }
@@ -452,5 +482,39 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("algorithm.gamma"));
+    }
+
+    #[test]
+    fn every_listed_kind_parses_and_weighted_settings_are_checked() {
+        use serde::de::{value::Error, IntoDeserializer};
+        let parsed: Vec<AlgorithmKind> = AlgorithmKind::ALL
+            .iter()
+            .map(|name| {
+                AlgorithmKind::deserialize(IntoDeserializer::<Error>::into_deserializer(*name))
+                    .unwrap_or_else(|e| panic!("{name}: {e}"))
+            })
+            .collect();
+        use AlgorithmKind::*;
+        assert_eq!(parsed, [Qmix, Vdn, CwQmix, OwQmix]);
+        let weighted: Vec<bool> = parsed.iter().map(|k| k.is_weighted()).collect();
+        assert_eq!(weighted, [false, false, true, true]);
+        let mut c = AlgorithmConfig::new(AlgorithmKind::CwQmix);
+        assert_eq!(c.wqmix_alpha, 0.5);
+        assert!(c.validate().is_ok());
+        for alpha in [0.0, 1.5, f64::NAN] {
+            let e = AlgorithmConfig {
+                wqmix_alpha: alpha,
+                ..c.clone()
+            };
+            let msg = e.validate().unwrap_err().to_string();
+            assert!(msg.contains("algorithm.wqmix_alpha"), "{alpha}: {msg}");
+        }
+        c.double_q = false;
+        let msg = c.validate().unwrap_err().to_string();
+        assert!(msg.contains("algorithm.double_q"), "{msg}");
+        c.kind = AlgorithmKind::Qmix;
+        assert!(c.validate().is_ok(), "qmix may turn double Q off");
+        let m = ModelConfig::default();
+        assert_eq!((m.central_rnn_hidden, m.central_mixing_embed), (64, 256));
     }
 }

@@ -1,4 +1,5 @@
 //! The QMIX / VDN learner: online and target networks, double-Q TD targets, masked TD loss.
+//! Weighted QMIX (CW / OW) adds its central networks and weighted loss from [`weighted`].
 
 use std::path::Path;
 
@@ -16,6 +17,11 @@ use crate::policy::QPolicy;
 use crate::targets;
 use crate::tensors::to_vec;
 use crate::validate::Validate;
+
+mod weighted;
+
+use weighted::Central;
+pub use weighted::WeightedStats;
 
 /// What one update measured.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -39,14 +45,22 @@ pub struct LearnerCounters {
 pub struct Learner {
     pub config: LearnerConfig,
     pub shape: EpisodeShape,
-    /// Online networks under `agent/` and `mixer/`.
+    /// Online networks under `agent/` and `mixer/` (weighted QMIX: and `central_agent/`,
+    /// `central_mixer/`, so saves, loads, target copies and the optimizer cover them too).
     pub vs: nn::VarStore,
     target_vs: nn::VarStore,
-    /// Acting policy; owns the online agent network.
+    /// Acting policy; owns the online agent network (weighted QMIX acts with its QMIX agents).
     pub policy: QPolicy,
+    /// The QMIX / VDN mixer. For weighted QMIX this is its monotonic QMIX mixer, never the
+    /// central one: IIE's influence (`iie::influence`) goes through `mixer`, so it is measured on
+    /// the Q_tot whose greedy actions the agents take.
     pub mixer: Mixer,
     target_agent: RnnAgent,
     target_mixer: Mixer,
+    /// Weighted QMIX's central Q-hat* networks; `None` for QMIX and VDN.
+    central: Option<Central>,
+    /// What the last weighted update measured beyond [`TrainStats`].
+    last_weighted: Option<WeightedStats>,
     optim: Optimizer,
     pub counters: LearnerCounters,
     /// Leave imagined transitions out of the TD loss (IIE's `imagined_in_loss = false`): the
@@ -65,7 +79,7 @@ impl Learner {
     ) -> Result<Self> {
         config.validate()?;
         check_fits(&config, &shape)?;
-        let (vs, target_vs, agent, mixer, target_agent, target_mixer) =
+        let (vs, target_vs, agent, mixer, target_agent, target_mixer, central) =
             crate::seeding::with_torch_seed(seed as i64, || -> Result<_> {
                 let vs = nn::VarStore::new(device);
                 let mut target_vs = nn::VarStore::new(device);
@@ -83,8 +97,18 @@ impl Learner {
                 };
                 let (agent, mixer) = build(&vs);
                 let (target_agent, target_mixer) = build(&target_vs);
+                // Built after the QMIX networks, which thus start as a QMIX run's of this seed.
+                let central = Central::new(&vs, &target_vs, &config, shape);
                 target_vs.copy(&vs)?;
-                Ok((vs, target_vs, agent, mixer, target_agent, target_mixer))
+                Ok((
+                    vs,
+                    target_vs,
+                    agent,
+                    mixer,
+                    target_agent,
+                    target_mixer,
+                    central,
+                ))
             })?;
         let rule = match config.algorithm.optimizer {
             OptimizerKind::Rmsprop => Rule::Rmsprop {
@@ -108,6 +132,8 @@ impl Learner {
             mixer,
             target_agent,
             target_mixer,
+            central,
+            last_weighted: None,
             optim,
             counters: LearnerCounters::default(),
             mask_imagined: false,
@@ -190,25 +216,36 @@ impl Learner {
         states: &Tensor,
         online_qs: &Tensor,
     ) -> (Tensor, Tensor) {
-        let (b, t) = (batch.batch_size, batch.max_t);
-        let na = self.shape.n_actions as i64;
         let target_tot = tch::no_grad(|| {
             let target_qs = self.target_agent_qs_from(inputs);
-            let avail = self.tensor(
-                &batch.avail,
-                &[b as i64, t as i64, self.shape.n_agents as i64, na],
-            );
-            let unavailable = avail.eq(0.0);
+            let unavailable = self.unavailable(batch);
             let best = if self.config.algorithm.double_q {
-                let masked = online_qs.detach().masked_fill(&unavailable, -1e9);
-                let argmax = masked.argmax(3, true);
+                let argmax = self.greedy_actions(online_qs, &unavailable);
                 target_qs.gather(3, &argmax, false).squeeze_dim(3)
             } else {
                 target_qs.masked_fill(&unavailable, -1e9).amax(3, false)
             };
             self.target_mixer.forward(&best, states)
         });
-        let q: Vec<f32> = to_vec(&target_tot);
+        (self.td_targets(batch, &target_tot), self.loss_mask(batch))
+    }
+
+    /// `[B, T, N, A]`, true where an action is unavailable.
+    fn unavailable(&self, batch: &EpisodeBatch) -> Tensor {
+        let (b, t) = (batch.batch_size as i64, batch.max_t as i64);
+        let (n, a) = (self.shape.n_agents as i64, self.shape.n_actions as i64);
+        self.tensor(&batch.avail, &[b, t, n, a]).eq(0.0)
+    }
+
+    /// The greedy available actions of per-agent Qs `[B, T, N, A]`, as indices `[B, T, N, 1]`.
+    fn greedy_actions(&self, qs: &Tensor, unavailable: &Tensor) -> Tensor {
+        qs.detach().masked_fill(unavailable, -1e9).argmax(3, true)
+    }
+
+    /// TD targets `[B, T-1]` from a bootstrap Q_tot `[B, T]` at every slot (no grad).
+    fn td_targets(&self, batch: &EpisodeBatch, target_tot: &Tensor) -> Tensor {
+        let (b, t) = (batch.batch_size, batch.max_t);
+        let q: Vec<f32> = to_vec(target_tot);
         let gamma = self.config.algorithm.gamma as f32;
         let y = match self.config.algorithm.targets {
             TargetKind::OneStep => {
@@ -225,6 +262,13 @@ impl Learner {
                 self.config.algorithm.td_lambda as f32,
             ),
         };
+        self.tensor(&y, &[b as i64, t as i64 - 1])
+    }
+
+    /// Which transitions the loss counts, `[B, T-1]`: filled ones, less imagined ones where
+    /// `mask_imagined`.
+    fn loss_mask(&self, batch: &EpisodeBatch) -> Tensor {
+        let (b, t) = (batch.batch_size, batch.max_t);
         let mask: Vec<f32> = (0..b)
             .flat_map(|i| {
                 let row = i * t..i * t + t - 1;
@@ -240,8 +284,7 @@ impl Learner {
                     })
             })
             .collect();
-        let shape = [b as i64, t as i64 - 1];
-        (self.tensor(&y, &shape), self.tensor(&mask, &shape))
+        self.tensor(&mask, &[b as i64, t as i64 - 1])
     }
 
     /// One gradient step on `batch`.
@@ -277,10 +320,29 @@ impl Learner {
             .gather(3, &actions.narrow(1, 0, t - 1), false)
             .squeeze_dim(3);
         let chosen_tot = self.mixer.forward(&chosen, &states.narrow(1, 0, t - 1));
-        let (y, mask) = self.targets(batch, &inputs, &states, &qs);
+        let (y, mask, central) = match &self.central {
+            None => {
+                let (y, mask) = self.targets(batch, &inputs, &states, &qs);
+                (y, mask, None)
+            }
+            Some(c) => {
+                let (terms, tape) = c.terms(self, batch, &inputs, &states, &qs, &actions);
+                (
+                    terms.y.shallow_clone(),
+                    self.loss_mask(batch),
+                    Some((c, terms, tape)),
+                )
+            }
+        };
         let td = (&chosen_tot - &y) * &mask;
         let count = mask.sum(Kind::Float).clamp_min(1.0);
-        let loss = td.square().sum(Kind::Float) / &count;
+        let (loss, weighted, central_tape) = match central {
+            None => (td.square().sum(Kind::Float) / &count, None, None),
+            Some((c, terms, tape)) => {
+                let (loss, stats) = c.loss(&chosen_tot, &terms, &mask, &count);
+                (loss, Some(stats), tape)
+            }
+        };
         let loss_value = loss.double_value(&[]);
         let update = self.counters.updates + 1;
         let non_finite = |what: &str| ModelError::NonFinite {
@@ -295,6 +357,9 @@ impl Learner {
         if let Some(tape) = tape {
             tape.backward();
         }
+        if let Some(tape) = central_tape {
+            tape.backward();
+        }
         let grad_norm = self.optim.clip_grad_norm(self.config.algorithm.grad_clip);
         if !grad_norm.is_finite() {
             return Err(non_finite(&format!("the gradient norm ({grad_norm})")));
@@ -305,6 +370,7 @@ impl Learner {
             return Err(non_finite(&format!("parameter `{name}` after the step")));
         }
         self.counters.updates += 1;
+        self.last_weighted = weighted;
         let count = count.double_value(&[]);
         Ok(TrainStats {
             loss: loss_value,
@@ -316,6 +382,12 @@ impl Learner {
                 / count,
             target_mean: (y * &mask).sum(Kind::Float).double_value(&[]) / count,
         })
+    }
+
+    /// CW / OW-QMIX's loss parts and mean weight at the last update; `None` for QMIX and VDN
+    /// (and before the first update).
+    pub fn weighted_stats(&self) -> Option<WeightedStats> {
+        self.last_weighted
     }
 
     /// The name of the first online or target parameter holding a NaN or infinity, if any.
@@ -364,15 +436,24 @@ pub fn check_fits(config: &LearnerConfig, shape: &EpisodeShape) -> Result<()> {
     let need = config.memory_estimate(shape);
     let have = machine_memory().unwrap_or(u64::MAX);
     if need > have {
+        let m = &config.model;
+        let central = if config.algorithm.kind.is_weighted() {
+            format!(
+                ", model.central_rnn_hidden {}, model.central_mixing_embed {}",
+                m.central_rnn_hidden, m.central_mixing_embed
+            )
+        } else {
+            String::new()
+        };
         return Err(ModelError::Config {
             field: "model.rnn_hidden".into(),
             reason: format!(
-                "model.rnn_hidden {}, model.mixing_embed {}, model.hypernet_embed {} and \
-                 replay.batch_size {} need about {:.1} GiB for this env, more than this \
+                "model.rnn_hidden {}, model.mixing_embed {}, model.hypernet_embed {}{central} \
+                 and replay.batch_size {} need about {:.1} GiB for this env, more than this \
                  machine's {:.1} GiB",
-                config.model.rnn_hidden,
-                config.model.mixing_embed,
-                config.model.hypernet_embed,
+                m.rnn_hidden,
+                m.mixing_embed,
+                m.hypernet_embed,
                 config.batch_size,
                 need as f64 / GIB,
                 have as f64 / GIB
@@ -393,197 +474,4 @@ fn machine_memory() -> Option<u64> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::agent::tests::{episode, shape};
-    use crate::config::AlgorithmKind;
-
-    fn learner(kind: AlgorithmKind) -> Learner {
-        let mut c = LearnerConfig::new(kind);
-        c.model.rnn_hidden = 8;
-        c.model.mixing_embed = 4;
-        c.model.hypernet_embed = 8;
-        Learner::new(c, shape(), Device::Cpu, 7).unwrap()
-    }
-
-    #[test]
-    fn padding_does_not_change_the_loss() {
-        // The same episode alone, and padded next to a longer one: the padded slots of the
-        // short episode must not contribute, so its per-step loss terms are unchanged.
-        let l = learner(AlgorithmKind::Qmix);
-        let short = episode(2, 0.0);
-        let long = episode(5, 1.0);
-        let alone = EpisodeBatch::from_episodes(&[&short]);
-        let padded = EpisodeBatch::from_episodes(&[&short, &long]);
-        let terms = |batch: &EpisodeBatch| {
-            let states = l.batch_states(batch);
-            let inputs = l.policy.agent.batch_inputs(batch);
-            let qs = l.agent_qs(batch);
-            let (y, mask) = l.targets(batch, &inputs, &states, &qs);
-            to_vec(&(y * mask).get(0))
-        };
-        let a = terms(&alone);
-        let p = terms(&padded);
-        assert_eq!(a.len(), 2);
-        assert!(p[2..].iter().all(|&v| v == 0.0), "padding leaked: {p:?}");
-        for (x, y) in a.iter().zip(&p) {
-            assert!((x - y).abs() < 1e-5, "{a:?} vs {p:?}");
-        }
-    }
-
-    #[test]
-    fn masking_imagined_steps_drops_exactly_them_from_the_loss() {
-        let mut l = learner(AlgorithmKind::Qmix);
-        let mut e = episode(5, 1.0);
-        e.imagined[..2].iter_mut().for_each(|i| *i = true);
-        let batch = EpisodeBatch::from_episodes(&[&e]);
-        let mask_of = |l: &Learner| {
-            let states = l.batch_states(&batch);
-            let inputs = l.policy.agent.batch_inputs(&batch);
-            let qs = l.agent_qs(&batch);
-            to_vec(&l.targets(&batch, &inputs, &states, &qs).1)
-        };
-        assert_eq!(mask_of(&l), vec![1.0; 5], "imagined steps train by default");
-        l.mask_imagined = true;
-        assert_eq!(mask_of(&l), vec![0.0, 0.0, 1.0, 1.0, 1.0]);
-    }
-
-    #[test]
-    fn training_reduces_loss_on_a_fixed_batch_and_targets_update_on_schedule() {
-        for kind in [AlgorithmKind::Qmix, AlgorithmKind::Vdn] {
-            let mut l = learner(kind);
-            let eps: Vec<_> = (0..4).map(|i| episode(3 + i, i as f32)).collect();
-            let refs: Vec<_> = eps.iter().collect();
-            let batch = EpisodeBatch::from_episodes(&refs);
-            let first = l.train(&batch).unwrap();
-            let mut last = first;
-            for _ in 0..60 {
-                last = l.train(&batch).unwrap();
-            }
-            assert!(last.loss < first.loss, "{kind:?}: {first:?} -> {last:?}");
-            assert!(first.grad_norm > 0.0);
-            assert!(!l.maybe_update_targets(199).unwrap());
-            assert!(l.maybe_update_targets(200).unwrap());
-            assert!(!l.maybe_update_targets(300).unwrap());
-        }
-    }
-
-    #[test]
-    fn a_non_finite_parameter_stops_training_and_is_named() {
-        let mut l = learner(AlgorithmKind::Qmix);
-        assert_eq!(l.first_non_finite_parameter(), None);
-        let batch = EpisodeBatch::from_episodes(&[&episode(4, 1.0)]);
-        l.train(&batch).unwrap();
-        let (name, t) =
-            l.vs.variables()
-                .into_iter()
-                .find(|(k, _)| k.contains("mixer"))
-                .unwrap();
-        tch::no_grad(|| {
-            let _ = t.get(0).fill_(f64::NAN);
-        });
-        let err = l.train(&batch).unwrap_err().to_string();
-        assert!(err.contains("update 2"), "{err}");
-        assert!(err.contains("not finite"), "{err}");
-        // A NaN weight poisons the loss first, before any step is taken.
-        assert!(err.contains("TD loss") || err.contains(&name), "{err}");
-        assert_eq!(l.counters.updates, 1, "the failed update is not counted");
-    }
-
-    #[test]
-    fn a_huge_learning_rate_is_caught_at_the_first_non_finite_value() {
-        let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
-        c.model.rnn_hidden = 8;
-        c.model.mixing_embed = 4;
-        c.model.hypernet_embed = 8;
-        c.algorithm.lr = 1e30;
-        let mut l = Learner::new(c, shape(), Device::Cpu, 7).unwrap();
-        let batch = EpisodeBatch::from_episodes(&[&episode(4, 1.0), &episode(3, 2.0)]);
-        let failed = (0..50).map(|_| l.train(&batch)).find_map(|r| r.err());
-        let err = failed
-            .expect("lr = 1e30 must blow up within 50 updates")
-            .to_string();
-        assert!(err.contains("not finite"), "{err}");
-    }
-
-    #[test]
-    fn sizes_that_cannot_fit_in_memory_are_refused_before_allocating() {
-        let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
-        c.model.rnn_hidden = crate::config::MAX_WIDTH;
-        c.model.hypernet_embed = crate::config::MAX_WIDTH;
-        c.model.mixing_embed = crate::config::MAX_WIDTH;
-        let err = Learner::new(c, shape(), Device::Cpu, 7)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("model.rnn_hidden") && err.contains("GiB"),
-            "{err}"
-        );
-    }
-
-    #[test]
-    fn checkpoint_round_trip_restores_identical_updates() {
-        let dir = std::env::temp_dir().join(format!("iie-models-ckpt-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let eps: Vec<_> = (0..3).map(|i| episode(4, i as f32)).collect();
-        let refs: Vec<_> = eps.iter().collect();
-        let batch = EpisodeBatch::from_episodes(&refs);
-        let mut a = learner(AlgorithmKind::Qmix);
-        a.train(&batch).unwrap();
-        a.save(&dir).unwrap();
-        let mut b = learner(AlgorithmKind::Qmix);
-        // Move b away from a first so the load must do the work.
-        b.train(&EpisodeBatch::from_episodes(&[&eps[0]])).unwrap();
-        b.load(&dir).unwrap();
-        let (sa, sb) = (a.train(&batch).unwrap(), b.train(&batch).unwrap());
-        assert_eq!(sa, sb);
-        std::fs::remove_dir_all(&dir).ok();
-    }
-
-    #[test]
-    fn q_tot_converges_to_the_discounted_return_on_a_fixed_task() {
-        // Every episode: 5 steps, reward 1 each, terminated at the end, one available action.
-        // The only consistent Q_tot at slot t is sum_{k<5-t} gamma^k; an overestimating learner
-        // (wrong bootstrap, masking, or optimizer) drifts above it.
-        let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
-        c.model.rnn_hidden = 16;
-        c.model.mixing_embed = 8;
-        c.model.hypernet_embed = 16;
-        let mut l = Learner::new(c, shape(), Device::Cpu, 3).unwrap();
-        let eps: Vec<_> = (0..8)
-            .map(|i| {
-                let mut e = episode(5, i as f32);
-                e.rewards.iter_mut().for_each(|r| *r = 1.0);
-                e.actions.iter_mut().for_each(|a| *a = 0);
-                // Only action 0 exists, so no untried action can be bootstrapped from.
-                e.avail
-                    .iter_mut()
-                    .enumerate()
-                    .for_each(|(k, a)| *a = f32::from(k % 3 == 0));
-                e
-            })
-            .collect();
-        let refs: Vec<_> = eps.iter().collect();
-        let batch = EpisodeBatch::from_episodes(&refs);
-        for update in 0..1500u64 {
-            l.train(&batch).unwrap();
-            l.maybe_update_targets(update).unwrap();
-        }
-        let states = l.batch_states(&batch);
-        let qs = l.agent_qs(&batch);
-        let actions = Tensor::from_slice(&batch.actions).view([8, 6, 2, 1]);
-        let chosen = qs.gather(3, &actions, false).squeeze_dim(3);
-        let q_tot = to_vec(&l.mix(&chosen, &states));
-        let gamma: f32 = 0.99;
-        for slot in 0..5 {
-            let want: f32 = (0..5 - slot).map(|k| gamma.powi(k as i32)).sum();
-            let got: Vec<f32> = (0..8).map(|e| q_tot[e * 6 + slot]).collect();
-            let mean = got.iter().sum::<f32>() / 8.0;
-            let worst = got.iter().map(|q| (q - want).abs()).fold(0.0, f32::max);
-            assert!(
-                (mean - want).abs() < 0.25 && worst < 0.5,
-                "slot {slot}: Q_tot {got:?} vs return {want}"
-            );
-        }
-    }
-}
+mod tests;

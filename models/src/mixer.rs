@@ -1,5 +1,5 @@
 //! Mixers turn per-agent chosen-action Qs into Q_tot: QMIX (monotonic, state-conditioned
-//! hypernetworks) and VDN (a sum).
+//! hypernetworks), VDN (a sum), and weighted QMIX's unrestricted central mixer.
 
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
@@ -83,13 +83,10 @@ impl Mixer {
         hyper_embed: i64,
     ) -> Self {
         match kind {
-            AlgorithmKind::Qmix => Self::Qmix(QmixMixer::new(
-                path,
-                n_agents,
-                state_dim,
-                embed,
-                hyper_embed,
-            )),
+            // Weighted QMIX's Q_tot is a plain QMIX mixer; its central mixer is separate.
+            AlgorithmKind::Qmix | AlgorithmKind::CwQmix | AlgorithmKind::OwQmix => Self::Qmix(
+                QmixMixer::new(path, n_agents, state_dim, embed, hyper_embed),
+            ),
             AlgorithmKind::Vdn => Self::Vdn,
         }
     }
@@ -100,6 +97,50 @@ impl Mixer {
             Self::Qmix(m) => m.forward(qs, states),
             Self::Vdn => qs.sum_dim_intlist(-1, false, qs.kind()),
         }
+    }
+}
+
+/// Weighted QMIX's central mixer (the reference's `QMixerCentralFF`): a feed-forward network
+/// of the state and the agents' utilities, with no sign constraint, so Q-hat* can represent
+/// joint values that no monotonic mixing can.
+#[derive(Debug)]
+pub struct CentralMixer {
+    net: nn::Sequential,
+    v: nn::Sequential,
+    n_agents: i64,
+    state_dim: i64,
+}
+
+impl CentralMixer {
+    pub fn new(path: nn::Path, n_agents: i64, state_dim: i64, embed: i64) -> Self {
+        let lin = |p: nn::Path, i, o| crate::init::linear(p, i, o);
+        let net = &path / "net";
+        Self {
+            net: nn::seq()
+                .add(lin(&net / "0", state_dim + n_agents, embed))
+                .add_fn(|x| x.relu())
+                .add(lin(&net / "2", embed, embed))
+                .add_fn(|x| x.relu())
+                .add(lin(&net / "4", embed, embed))
+                .add_fn(|x| x.relu())
+                .add(lin(&net / "6", embed, 1)),
+            // V(s) in place of the last layer's bias, as in the reference.
+            v: nn::seq()
+                .add(lin(&path / "v" / "0", state_dim, embed))
+                .add_fn(|x| x.relu())
+                .add(lin(&path / "v" / "2", embed, 1)),
+            n_agents,
+            state_dim,
+        }
+    }
+
+    /// `qs` `[B, T, N]`, `states` `[B, T, S]` -> `[B, T]`.
+    pub fn forward(&self, qs: &Tensor, states: &Tensor) -> Tensor {
+        let size = qs.size();
+        let (b, t) = (size[0], size[1]);
+        let s = states.reshape([-1, self.state_dim]);
+        let inputs = Tensor::cat(&[&s, &qs.reshape([-1, self.n_agents])], 1);
+        (self.net.forward(&inputs) + self.v.forward(&s)).view([b, t])
     }
 }
 
@@ -127,5 +168,35 @@ mod tests {
         let vdn = Mixer::Vdn.forward(&qs, &states);
         let want = qs.sum_dim_intlist(-1, false, Kind::Float);
         assert!((vdn - want).abs().max().double_value(&[]) < 1e-6);
+    }
+
+    #[test]
+    fn the_central_mixer_is_not_monotonic_and_keeps_batch_shape() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let (m, states, qs) = crate::seeding::with_torch_seed(2, || {
+            (
+                CentralMixer::new(vs.root() / "central_mixer", 3, 5, 16),
+                Tensor::randn([4, 2, 5], (Kind::Float, Device::Cpu)),
+                Tensor::randn([4, 2, 3], (Kind::Float, Device::Cpu)),
+            )
+        });
+        let base = m.forward(&qs, &states);
+        assert_eq!(base.size(), vec![4, 2]);
+        // Some agent's rise lowers Q-hat* somewhere: no monotonicity constraint.
+        let fell = (0..3).any(|agent| {
+            let bumped = qs.copy();
+            let _ = bumped.narrow(2, agent, 1).g_add_scalar_(0.5);
+            (m.forward(&bumped, &states) - &base)
+                .min()
+                .double_value(&[])
+                < 0.0
+        });
+        assert!(
+            fell,
+            "the central mixer behaved monotonically on random inputs"
+        );
+        // Rows are independent: the first row alone gives the same values.
+        let one = m.forward(&qs.narrow(0, 0, 1), &states.narrow(0, 0, 1));
+        assert!((one - base.narrow(0, 0, 1)).abs().max().double_value(&[]) < 1e-6);
     }
 }

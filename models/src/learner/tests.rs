@@ -1,0 +1,208 @@
+//! The learner's unit tests (QMIX / VDN; weighted QMIX's are in `weighted_tests.rs`).
+
+use super::*;
+use crate::agent::tests::{episode, shape};
+use crate::config::AlgorithmKind;
+
+fn learner(kind: AlgorithmKind) -> Learner {
+    let mut c = LearnerConfig::new(kind);
+    c.model.rnn_hidden = 8;
+    c.model.mixing_embed = 4;
+    c.model.hypernet_embed = 8;
+    Learner::new(c, shape(), Device::Cpu, 7).unwrap()
+}
+
+#[test]
+fn padding_does_not_change_the_loss() {
+    // The same episode alone, and padded next to a longer one: the padded slots of the
+    // short episode must not contribute, so its per-step loss terms are unchanged.
+    let l = learner(AlgorithmKind::Qmix);
+    let short = episode(2, 0.0);
+    let long = episode(5, 1.0);
+    let alone = EpisodeBatch::from_episodes(&[&short]);
+    let padded = EpisodeBatch::from_episodes(&[&short, &long]);
+    let terms = |batch: &EpisodeBatch| {
+        let states = l.batch_states(batch);
+        let inputs = l.policy.agent.batch_inputs(batch);
+        let qs = l.agent_qs(batch);
+        let (y, mask) = l.targets(batch, &inputs, &states, &qs);
+        to_vec(&(y * mask).get(0))
+    };
+    let a = terms(&alone);
+    let p = terms(&padded);
+    assert_eq!(a.len(), 2);
+    assert!(p[2..].iter().all(|&v| v == 0.0), "padding leaked: {p:?}");
+    for (x, y) in a.iter().zip(&p) {
+        assert!((x - y).abs() < 1e-5, "{a:?} vs {p:?}");
+    }
+}
+
+#[test]
+fn masking_imagined_steps_drops_exactly_them_from_the_loss() {
+    let mut l = learner(AlgorithmKind::Qmix);
+    let mut e = episode(5, 1.0);
+    e.imagined[..2].iter_mut().for_each(|i| *i = true);
+    let batch = EpisodeBatch::from_episodes(&[&e]);
+    let mask_of = |l: &Learner| {
+        let states = l.batch_states(&batch);
+        let inputs = l.policy.agent.batch_inputs(&batch);
+        let qs = l.agent_qs(&batch);
+        to_vec(&l.targets(&batch, &inputs, &states, &qs).1)
+    };
+    assert_eq!(mask_of(&l), vec![1.0; 5], "imagined steps train by default");
+    l.mask_imagined = true;
+    assert_eq!(mask_of(&l), vec![0.0, 0.0, 1.0, 1.0, 1.0]);
+}
+
+#[test]
+fn training_reduces_loss_on_a_fixed_batch_and_targets_update_on_schedule() {
+    let kinds = [
+        AlgorithmKind::Qmix,
+        AlgorithmKind::Vdn,
+        AlgorithmKind::CwQmix,
+        AlgorithmKind::OwQmix,
+    ];
+    for kind in kinds {
+        let mut l = learner(kind);
+        let eps: Vec<_> = (0..4).map(|i| episode(3 + i, i as f32)).collect();
+        let refs: Vec<_> = eps.iter().collect();
+        let batch = EpisodeBatch::from_episodes(&refs);
+        let first = l.train(&batch).unwrap();
+        let mut last = first;
+        for _ in 0..60 {
+            last = l.train(&batch).unwrap();
+        }
+        assert!(last.loss < first.loss, "{kind:?}: {first:?} -> {last:?}");
+        assert!(first.grad_norm > 0.0);
+        assert!(!l.maybe_update_targets(199).unwrap());
+        assert!(l.maybe_update_targets(200).unwrap());
+        assert!(!l.maybe_update_targets(300).unwrap());
+    }
+}
+
+#[test]
+fn a_non_finite_parameter_stops_training_and_is_named() {
+    let mut l = learner(AlgorithmKind::Qmix);
+    assert_eq!(l.first_non_finite_parameter(), None);
+    let batch = EpisodeBatch::from_episodes(&[&episode(4, 1.0)]);
+    l.train(&batch).unwrap();
+    let (name, t) =
+        l.vs.variables()
+            .into_iter()
+            .find(|(k, _)| k.contains("mixer"))
+            .unwrap();
+    tch::no_grad(|| {
+        let _ = t.get(0).fill_(f64::NAN);
+    });
+    let err = l.train(&batch).unwrap_err().to_string();
+    assert!(err.contains("update 2"), "{err}");
+    assert!(err.contains("not finite"), "{err}");
+    // A NaN weight poisons the loss first, before any step is taken.
+    assert!(err.contains("TD loss") || err.contains(&name), "{err}");
+    assert_eq!(l.counters.updates, 1, "the failed update is not counted");
+}
+
+#[test]
+fn a_huge_learning_rate_is_caught_at_the_first_non_finite_value() {
+    let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
+    c.model.rnn_hidden = 8;
+    c.model.mixing_embed = 4;
+    c.model.hypernet_embed = 8;
+    c.algorithm.lr = 1e30;
+    let mut l = Learner::new(c, shape(), Device::Cpu, 7).unwrap();
+    let batch = EpisodeBatch::from_episodes(&[&episode(4, 1.0), &episode(3, 2.0)]);
+    let failed = (0..50).map(|_| l.train(&batch)).find_map(|r| r.err());
+    let err = failed
+        .expect("lr = 1e30 must blow up within 50 updates")
+        .to_string();
+    assert!(err.contains("not finite"), "{err}");
+}
+
+#[test]
+fn sizes_that_cannot_fit_in_memory_are_refused_before_allocating() {
+    let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
+    c.model.rnn_hidden = crate::config::MAX_WIDTH;
+    c.model.hypernet_embed = crate::config::MAX_WIDTH;
+    c.model.mixing_embed = crate::config::MAX_WIDTH;
+    let err = Learner::new(c, shape(), Device::Cpu, 7)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("model.rnn_hidden") && err.contains("GiB"),
+        "{err}"
+    );
+    // Weighted QMIX's central networks count, and the message names their sizes.
+    let mut c = LearnerConfig::new(AlgorithmKind::CwQmix);
+    c.model.central_rnn_hidden = crate::config::MAX_WIDTH;
+    c.model.central_mixing_embed = crate::config::MAX_WIDTH;
+    let err = Learner::new(c, shape(), Device::Cpu, 7)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("model.central_mixing_embed 65536"), "{err}");
+}
+
+#[test]
+fn checkpoint_round_trip_restores_identical_updates() {
+    let dir = std::env::temp_dir().join(format!("iie-models-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let eps: Vec<_> = (0..3).map(|i| episode(4, i as f32)).collect();
+    let refs: Vec<_> = eps.iter().collect();
+    let batch = EpisodeBatch::from_episodes(&refs);
+    let mut a = learner(AlgorithmKind::Qmix);
+    a.train(&batch).unwrap();
+    a.save(&dir).unwrap();
+    let mut b = learner(AlgorithmKind::Qmix);
+    // Move b away from a first so the load must do the work.
+    b.train(&EpisodeBatch::from_episodes(&[&eps[0]])).unwrap();
+    b.load(&dir).unwrap();
+    let (sa, sb) = (a.train(&batch).unwrap(), b.train(&batch).unwrap());
+    assert_eq!(sa, sb);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn q_tot_converges_to_the_discounted_return_on_a_fixed_task() {
+    // Every episode: 5 steps, reward 1 each, terminated at the end, one available action.
+    // The only consistent Q_tot at slot t is sum_{k<5-t} gamma^k; an overestimating learner
+    // (wrong bootstrap, masking, or optimizer) drifts above it.
+    let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
+    c.model.rnn_hidden = 16;
+    c.model.mixing_embed = 8;
+    c.model.hypernet_embed = 16;
+    let mut l = Learner::new(c, shape(), Device::Cpu, 3).unwrap();
+    let eps: Vec<_> = (0..8)
+        .map(|i| {
+            let mut e = episode(5, i as f32);
+            e.rewards.iter_mut().for_each(|r| *r = 1.0);
+            e.actions.iter_mut().for_each(|a| *a = 0);
+            // Only action 0 exists, so no untried action can be bootstrapped from.
+            e.avail
+                .iter_mut()
+                .enumerate()
+                .for_each(|(k, a)| *a = f32::from(k % 3 == 0));
+            e
+        })
+        .collect();
+    let refs: Vec<_> = eps.iter().collect();
+    let batch = EpisodeBatch::from_episodes(&refs);
+    for update in 0..1500u64 {
+        l.train(&batch).unwrap();
+        l.maybe_update_targets(update).unwrap();
+    }
+    let states = l.batch_states(&batch);
+    let qs = l.agent_qs(&batch);
+    let actions = Tensor::from_slice(&batch.actions).view([8, 6, 2, 1]);
+    let chosen = qs.gather(3, &actions, false).squeeze_dim(3);
+    let q_tot = to_vec(&l.mix(&chosen, &states));
+    let gamma: f32 = 0.99;
+    for slot in 0..5 {
+        let want: f32 = (0..5 - slot).map(|k| gamma.powi(k as i32)).sum();
+        let got: Vec<f32> = (0..8).map(|e| q_tot[e * 6 + slot]).collect();
+        let mean = got.iter().sum::<f32>() / 8.0;
+        let worst = got.iter().map(|q| (q - want).abs()).fold(0.0, f32::max);
+        assert!(
+            (mean - want).abs() < 0.25 && worst < 0.5,
+            "slot {slot}: Q_tot {got:?} vs return {want}"
+        );
+    }
+}
