@@ -1,5 +1,6 @@
 //! `iie bench qmix`: update time for batch 32 on SMAC 3m and 8m shapes (fused whole-sequence GRU
-//! and pymarl's per-step formulation) and per-step action-selection latency.
+//! and pymarl's per-step formulation), per-step action-selection latency, and the update time
+//! of CW- and OW-QMIX (fused; they act as QMIX does).
 
 use std::time::Instant;
 
@@ -149,6 +150,17 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
                 if let Some(cpu) = cpu_us {
                     rows.push(BenchRow::new("qmix", case.0, "act_cpu_us", cpu, "us"));
                 }
+            }
+        }
+        for (kind, name) in [
+            (AlgorithmKind::CwQmix, "cw_qmix"),
+            (AlgorithmKind::OwQmix, "ow_qmix"),
+        ] {
+            let mut learner = Learner::new(LearnerConfig::new(kind), shape, device, 0)?;
+            let (ms, cpu_ms) = time_updates(&mut learner, &batch, iters)?;
+            rows.push(BenchRow::new(name, case.0, "update_ms", ms, "ms"));
+            if let Some(cpu) = cpu_ms {
+                rows.push(BenchRow::new(name, case.0, "update_cpu_ms", cpu, "ms"));
             }
         }
     }
