@@ -324,9 +324,15 @@ pub fn changed_keys(a: &str, b: &str) -> Result<Vec<String>, String> {
         flatten("", &toml::Value::Table(table), &mut out);
         Ok(out)
     };
-    // Both sides resolved, so a key added since `a` was written (at its default) is no change.
-    let resolve = |text: &str| {
-        Recipe::parse("recipe", text, &[]).map_or_else(|_| text.to_string(), |(_, r)| r)
+    // Both sides resolved (after moving an old layout's keys), so a key added since `a` was
+    // written, at its default, is no change.
+    let resolve = |text: &str| -> String {
+        let Ok(mut table) = toml::from_str::<toml::Table>(text) else {
+            return text.to_string();
+        };
+        layout::migrate(&mut table);
+        let migrated = toml::to_string(&table).unwrap_or_else(|_| text.to_string());
+        Recipe::parse("recipe", &migrated, &[]).map_or(migrated, |(_, r)| r)
     };
     let (a, b) = (parse(&resolve(a))?, parse(&resolve(b))?);
     let mut keys: Vec<String> = a
