@@ -3,9 +3,12 @@
 use std::path::{Path, PathBuf};
 
 use iie::commands;
-use iie::metrics::{read_csv, TIMING_COLUMNS};
+use iie::metrics::read_csv;
 use iie::recipe::Recipe;
-use iie::train::{TrainOptions, Trainer};
+use iie::train::Trainer;
+
+mod common;
+use common::{quiet, seeded_metrics};
 
 const RECIPE: &str = r#"
 [env]
@@ -38,29 +41,6 @@ fn trainer(runs: &Path, overrides: &[&str]) -> Trainer {
     set.extend(overrides.iter().map(|s| s.to_string()));
     let (recipe, resolved) = Recipe::parse("test.toml", RECIPE, &set).expect("recipe parses");
     Trainer::create(recipe, &resolved).expect("trainer builds")
-}
-
-fn quiet(crash_at: Option<u64>) -> TrainOptions {
-    TrainOptions {
-        quiet: true,
-        crash_at,
-        ..Default::default()
-    }
-}
-
-/// Metrics rows without wall-time columns.
-fn seeded_metrics(dir: &Path) -> Vec<Vec<String>> {
-    let (header, rows) = read_csv(&dir.join("metrics.csv")).expect("metrics.csv");
-    rows.iter()
-        .map(|r| {
-            header
-                .iter()
-                .zip(r)
-                .filter(|(h, _)| !TIMING_COLUMNS.contains(&h.as_str()))
-                .map(|(h, v)| format!("{h}={v}"))
-                .collect()
-        })
-        .collect()
 }
 
 #[test]

@@ -6,6 +6,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+use iie::metrics::{read_csv, TIMING_COLUMNS};
 use iie::train::TrainOptions;
 
 /// Predator-prey 5x5, 3 predators, 1 prey, 25 steps; QMIX with batch 4 from a buffer of 100.
@@ -23,6 +24,22 @@ pub fn quiet(crash_at: Option<u64>) -> TrainOptions {
         crash_at,
         ..Default::default()
     }
+}
+
+/// A run's metrics rows as `name=value` cells, without the wall-time columns: what two runs
+/// of the same recipe and seed must agree on.
+pub fn seeded_metrics(dir: &Path) -> Vec<Vec<String>> {
+    let (header, rows) = read_csv(&dir.join("metrics.csv")).expect("metrics.csv");
+    rows.iter()
+        .map(|r| {
+            header
+                .iter()
+                .zip(r)
+                .filter(|(h, _)| !TIMING_COLUMNS.contains(&h.as_str()))
+                .map(|(h, v)| format!("{h}={v}"))
+                .collect()
+        })
+        .collect()
 }
 
 /// Runs the `iie` binary in `cwd`.
