@@ -7,7 +7,8 @@ Cases: `native` (a Rust loop, no Python: the ceiling), `raw_loop` (a Python loop
 `iie_envs.Env`: `sample_actions` + `step`), `smac_loop` (what a pymarl runner does per step:
 `get_state`, `get_obs`, `get_avail_actions`, `step`), `parallel_loop` (the PettingZoo dict
 API), and `vec_env_nN_tT` (`VecEnv` with N envs on T threads: `sample_actions` + `step`,
-counting N env steps per call).
+counting N env steps per call; the median over `--rounds` rounds interleaved with `native`, and
+the median same-round ratio to `native` as `..._vs_native`).
 """
 
 from __future__ import annotations
@@ -15,7 +16,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import time
+
+# numpy's OpenBLAS threads spin after import and took ~3% of the samples from VecEnv's two
+# threads (perf, 3m); nothing here uses BLAS.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import iie_envs
 from iie_envs import _native
@@ -31,10 +37,8 @@ ENVS = [
 ]
 
 
-def row(case: str, value: float) -> str:
-    return json.dumps(
-        {"bench": "python", "case": case, "metric": "steps_per_s", "value": value, "unit": "steps/s"}
-    )
+def row(case: str, value: float, metric: str = "steps_per_s", unit: str = "steps/s") -> str:
+    return json.dumps({"bench": "python", "case": case, "metric": metric, "value": value, "unit": unit})
 
 
 def best(fn, steps: int, repeats: int) -> float:
@@ -109,6 +113,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="a tenth of the steps")
     parser.add_argument("--only", help="only envs whose case name contains this")
     parser.add_argument("--n-envs", type=int, default=256, help="envs per VecEnv")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved VecEnv/native rounds (medians)")
     args = parser.parse_args()
     budget = 5_000 if args.quick else 50_000
     cores = os.cpu_count() or 1
@@ -120,9 +125,21 @@ def main() -> None:
         print(row(f"{name}/native", native), flush=True)
         for face, make in [("raw_loop", raw_loop), ("smac_loop", smac_loop), ("parallel_loop", parallel_loop)]:
             print(row(f"{name}/{face}", best(make(kind, config), steps, 3)), flush=True)
-        for threads in sorted({1, cores}):
-            value = best(vec_loop(kind, config, args.n_envs, threads), 4 * steps, 3)
-            print(row(f"{name}/vec_env_n{args.n_envs}_t{threads}", value), flush=True)
+        # VecEnv against the native loop, interleaved round by round: this machine's speed
+        # drifts by +-30-40% within a minute, so only same-round ratios are comparable.
+        threads = sorted({1, cores})
+        vec = {t: vec_loop(kind, config, args.n_envs, t) for t in threads}
+        rates = {t: [] for t in threads}
+        ratios = {t: [] for t in threads}
+        for _ in range(args.rounds):
+            base = best(lambda n: _native.native_steps_per_second(kind, config_json(config), n), 4 * steps, 1)
+            for t in threads:
+                rates[t].append(best(vec[t], 4 * steps, 1))
+                ratios[t].append(rates[t][-1] / base)
+        for t in threads:
+            case = f"{name}/vec_env_n{args.n_envs}_t{t}"
+            print(row(case, statistics.median(rates[t])), flush=True)
+            print(row(f"{case}_vs_native", statistics.median(ratios[t]), "ratio", "x"), flush=True)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@
 
 use std::sync::Mutex;
 
-use iie_framework::env::{check_actions, StepResult};
+use iie_framework::env::{check_actions, ResettableMultiAgentEnv, StepResult};
 use iie_framework::error::Error;
 use numpy::ndarray::Array;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1};
@@ -19,69 +19,118 @@ use rayon::prelude::*;
 use crate::core::{parse_config, Slot};
 use crate::{poisoned, report_dict, to_py};
 
-/// One env and what its last step left behind.
+/// One env and the actions of its next step.
 struct Lane {
     slot: Slot,
     actions: Vec<usize>,
+}
+
+/// What one lane's step returns besides its views.
+#[derive(Default)]
+struct Outcome {
     result: StepResult,
-    /// The views an ending step left, before the auto-reset replaced them.
-    next_obs: Vec<f32>,
-    next_state: Vec<f32>,
-    next_avail: Vec<bool>,
     /// Return and length of the episode this step ended (or of the running one).
     episode_return: f64,
     episode_length: usize,
     error: Option<Error>,
 }
 
+/// One lane's rows of the arrays a step returns. Every per-lane pass (checking actions,
+/// stepping, writing views, sampling) runs on the thread that owns the lane: serial passes
+/// under the GIL (stacking views, then reading each env's masks and results) pulled every
+/// env's memory across cores and kept two threads at ~1.2x one (3m).
+struct LaneRows<'a> {
+    obs: &'a mut [f32],
+    state: &'a mut [f32],
+    avail: &'a mut [i8],
+    next_obs: &'a mut [f32],
+    next_state: &'a mut [f32],
+    next_avail: &'a mut [i8],
+    outcome: &'a mut Outcome,
+}
+
+/// One lane's row of the actions array and what checking it found.
+struct ActionRow<'a> {
+    actions: &'a [i64],
+    error: Option<BadActions>,
+}
+
+enum BadActions {
+    Negative { agent: usize, action: i64 },
+    Env(Error),
+}
+
+impl BadActions {
+    fn into_py(self, env: usize) -> PyErr {
+        match self {
+            Self::Negative { agent, action } => PyValueError::new_err(format!(
+                "env {env}: agent {agent}: action {action} is negative"
+            )),
+            Self::Env(e) => to_py(&e, Some(&format!("env {env}"))),
+        }
+    }
+}
+
+fn write_views(
+    env: &dyn ResettableMultiAgentEnv,
+    obs: &mut [f32],
+    state: &mut [f32],
+    avail: &mut [i8],
+) {
+    obs.copy_from_slice(env.obs());
+    state.copy_from_slice(env.state());
+    for (out, &a) in avail.iter_mut().zip(env.avail_actions()) {
+        *out = i8::from(a);
+    }
+}
+
 impl Lane {
-    fn next_obs(&self) -> &[f32] {
-        if self.result.done() {
-            &self.next_obs
-        } else {
-            self.slot.env.obs()
-        }
-    }
-
-    fn next_state(&self) -> &[f32] {
-        if self.result.done() {
-            &self.next_state
-        } else {
-            self.slot.env.state()
-        }
-    }
-
-    fn next_avail(&self) -> &[bool] {
-        if self.result.done() {
-            &self.next_avail
-        } else {
-            self.slot.env.avail_actions()
-        }
-    }
-
-    /// Steps, keeps the next views, and starts the next episode if this one ended.
-    fn advance(&mut self) {
-        self.error = None;
-        match self.slot.step(&self.actions) {
-            Ok(r) => {
-                self.result = r;
-                self.episode_return = self.slot.episode_return;
-                self.episode_length = self.slot.episode_length;
-                if r.done() {
-                    // Only an ending step needs its views kept: the reset replaces them.
-                    let env = &self.slot.env;
-                    self.next_obs.clear();
-                    self.next_obs.extend_from_slice(env.obs());
-                    self.next_state.clear();
-                    self.next_state.extend_from_slice(env.state());
-                    self.next_avail.clear();
-                    self.next_avail.extend_from_slice(env.avail_actions());
-                    if let Err(e) = self.slot.reset(None) {
-                        self.error = Some(e);
-                    }
+    /// Takes this lane's actions from `row`, or says why they cannot be played.
+    fn take_actions(&mut self, row: &mut ActionRow<'_>) {
+        for (agent, (slot, &a)) in self.actions.iter_mut().zip(row.actions).enumerate() {
+            match usize::try_from(a) {
+                Ok(a) => *slot = a,
+                Err(_) => {
+                    row.error = Some(BadActions::Negative { agent, action: a });
+                    return;
                 }
             }
-            Err(e) => self.error = Some(e),
+        }
+        let env = &self.slot.env;
+        let checked = if self.slot.started {
+            check_actions(env.spec(), env.avail_actions(), &self.actions)
+        } else {
+            Err(Error::NotReset)
+        };
+        row.error = checked.err().map(BadActions::Env);
+    }
+
+    /// Steps, writes the next views, and starts the next episode if this one ended (writing
+    /// its first views as the current ones).
+    fn advance(&mut self, rows: &mut LaneRows<'_>) {
+        let out = &mut *rows.outcome;
+        out.error = None;
+        match self.slot.step(&self.actions) {
+            Ok(r) => {
+                out.result = r;
+                out.episode_return = self.slot.episode_return;
+                out.episode_length = self.slot.episode_length;
+                let env = self.slot.env.as_ref();
+                write_views(env, rows.next_obs, rows.next_state, rows.next_avail);
+                if r.done() {
+                    if let Err(e) = self.slot.reset(None) {
+                        out.error = Some(e);
+                        return;
+                    }
+                    let env = self.slot.env.as_ref();
+                    write_views(env, rows.obs, rows.state, rows.avail);
+                } else {
+                    rows.obs.copy_from_slice(rows.next_obs);
+                    rows.state.copy_from_slice(rows.next_state);
+                    rows.avail.copy_from_slice(rows.next_avail);
+                }
+            }
+            Err(e) => out.error = Some(e),
         }
     }
 }
@@ -89,6 +138,19 @@ impl Lane {
 struct Inner {
     lanes: Vec<Lane>,
     pool: Option<rayon::ThreadPool>,
+}
+
+/// A `(n, rows, cols)` array that takes over `data` without copying it.
+fn array3<T: numpy::Element>(
+    py: Python<'_>,
+    data: Vec<T>,
+    n: usize,
+    rows: usize,
+    cols: usize,
+) -> PyResult<Bound<'_, PyArray3<T>>> {
+    let array = Array::from_shape_vec((n, rows, cols), data)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(array.into_pyarray(py))
 }
 
 /// `VecEnv(kind, config_json, seeds, num_threads=0)`: one env per seed; `num_threads=0` uses
@@ -116,30 +178,37 @@ type Views<'py> = (
 );
 
 impl VecEnv {
-    fn run(inner: &mut Inner, f: impl Fn(&mut Lane) + Sync + Send) {
+    /// Runs `f` on every lane with its rows, on the pool when there is more than one thread.
+    fn run<R: Send>(
+        inner: &mut Inner,
+        rows: &mut [R],
+        f: impl Fn(&mut Lane, &mut R) + Sync + Send,
+    ) {
         let threads = inner
             .pool
             .as_ref()
             .map_or_else(rayon::current_num_threads, |p| p.current_num_threads());
         if threads <= 1 || inner.lanes.len() == 1 {
             // Waking a pool thread costs more than it brings with nothing to share.
-            inner.lanes.iter_mut().for_each(f);
+            inner
+                .lanes
+                .iter_mut()
+                .zip(rows.iter_mut())
+                .for_each(|(l, r)| f(l, r));
             return;
         }
+        // Small jobs: on a busy machine a descheduled thread then holds back little work.
+        let par = |lanes: &mut [Lane], rows: &mut [R]| {
+            lanes
+                .par_iter_mut()
+                .zip(rows.par_iter_mut())
+                .with_max_len(4)
+                .for_each(|(l, r)| f(l, r))
+        };
         match &inner.pool {
-            // Small jobs: on a busy machine a descheduled thread then holds back little work.
-            Some(pool) => pool.install(|| inner.lanes.par_iter_mut().with_max_len(4).for_each(&f)),
-            None => inner.lanes.par_iter_mut().with_max_len(4).for_each(&f),
+            Some(pool) => pool.install(|| par(&mut inner.lanes, rows)),
+            None => par(&mut inner.lanes, rows),
         }
-    }
-
-    fn first_error(inner: &mut Inner) -> PyResult<()> {
-        for (i, lane) in inner.lanes.iter_mut().enumerate() {
-            if let Some(e) = lane.error.take() {
-                return Err(to_py(&e, Some(&format!("env {i}"))));
-            }
-        }
-        Ok(())
     }
 
     /// Stacks one view of every lane into a `(n_envs, rows, cols)` array.
@@ -189,13 +258,6 @@ impl VecEnv {
             lanes.push(Lane {
                 slot,
                 actions: vec![0; n],
-                result: StepResult::default(),
-                next_obs: Vec::new(),
-                next_state: Vec::new(),
-                next_avail: Vec::new(),
-                episode_return: 0.0,
-                episode_length: 0,
-                error: None,
             });
         }
         let pool = match num_threads {
@@ -292,47 +354,91 @@ impl VecEnv {
             )));
         }
         let raw = actions.as_array();
-        for (i, lane) in inner.lanes.iter_mut().enumerate() {
-            for (agent, slot) in lane.actions.iter_mut().enumerate() {
-                let a = raw[[i, agent]];
-                *slot = usize::try_from(a).map_err(|_| {
-                    PyValueError::new_err(format!("env {i}: agent {agent}: action {a} is negative"))
-                })?;
-            }
-            let env = &lane.slot.env;
-            if !lane.slot.started {
-                return Err(to_py(&Error::NotReset, Some(&format!("env {i}"))));
-            }
-            check_actions(env.spec(), env.avail_actions(), &lane.actions)
-                .map_err(|e| to_py(&e, Some(&format!("env {i}"))))?;
+        let raw = raw.as_standard_layout();
+        let raw = raw
+            .as_slice()
+            .ok_or_else(|| PyValueError::new_err("actions: expected a contiguous array"))?;
+        let na = self.n_agents;
+        // Every action is checked before any env moves, so a bad one changes nothing.
+        let mut checks: Vec<ActionRow<'_>> = raw
+            .chunks(na.max(1))
+            .map(|actions| ActionRow {
+                actions,
+                error: None,
+            })
+            .collect();
+        py.detach(|| Self::run(inner, &mut checks, Lane::take_actions));
+        if let Some((i, e)) = checks
+            .iter_mut()
+            .enumerate()
+            .find_map(|(i, c)| c.error.take().map(|e| (i, e)))
+        {
+            return Err(e.into_py(i));
         }
-        py.detach(|| Self::run(inner, Lane::advance));
-        Self::first_error(inner)?;
-        let (obs, state, avail) = self.views(py, &inner.lanes)?;
-        let lanes = &inner.lanes;
-        let (na, od, sd, nx) = (self.n_agents, self.obs_dim, self.state_dim, self.n_actions);
+        drop(checks);
+        let (od, sd, nx) = (self.obs_dim, self.state_dim, self.n_actions);
+        let mut obs = vec![0f32; n * na * od];
+        let mut state = vec![0f32; n * sd];
+        let mut avail = vec![0i8; n * na * nx];
+        let (mut next_obs, mut next_state, mut next_avail) =
+            (obs.clone(), state.clone(), avail.clone());
+        let mut outcomes: Vec<Outcome> = (0..n).map(|_| Outcome::default()).collect();
+        let mut rows: Vec<LaneRows<'_>> = obs
+            .chunks_mut(na * od)
+            .zip(state.chunks_mut(sd))
+            .zip(avail.chunks_mut(na * nx))
+            .zip(next_obs.chunks_mut(na * od))
+            .zip(next_state.chunks_mut(sd))
+            .zip(next_avail.chunks_mut(na * nx))
+            .zip(outcomes.iter_mut())
+            .map(
+                |((((((obs, state), avail), next_obs), next_state), next_avail), outcome)| {
+                    LaneRows {
+                        obs,
+                        state,
+                        avail,
+                        next_obs,
+                        next_state,
+                        next_avail,
+                        outcome,
+                    }
+                },
+            )
+            .collect();
+        py.detach(|| Self::run(inner, &mut rows, Lane::advance));
+        drop(rows);
+        for (i, out) in outcomes.iter_mut().enumerate() {
+            if let Some(e) = out.error.take() {
+                return Err(to_py(&e, Some(&format!("env {i}"))));
+            }
+        }
         let info = PyDict::new(py);
         // A lane that did not end is still in the episode its step ended in.
-        let next_obs = self.stack(py, lanes, na, od, Lane::next_obs, |v| v)?;
-        info.set_item("next_obs", next_obs)?;
-        let next_state = self.stack(py, lanes, 1, sd, Lane::next_state, |v| v)?;
-        info.set_item("next_state", next_state.reshape([n, sd])?)?;
-        let next_avail = self.stack(py, lanes, na, nx, Lane::next_avail, i8::from)?;
-        info.set_item("next_avail_actions", next_avail)?;
-        let col = |f: fn(&Lane) -> bool| lanes.iter().map(f).collect::<Vec<bool>>();
-        info.set_item("won", PyArray1::from_vec(py, col(|l| l.result.won)))?;
-        let ret: Vec<f64> = lanes.iter().map(|l| l.episode_return).collect();
+        info.set_item("next_obs", array3(py, next_obs, n, na, od)?)?;
+        info.set_item(
+            "next_state",
+            array3(py, next_state, n, 1, sd)?.reshape([n, sd])?,
+        )?;
+        info.set_item("next_avail_actions", array3(py, next_avail, n, na, nx)?)?;
+        let (obs, state, avail) = (
+            array3(py, obs, n, na, od)?,
+            array3(py, state, n, 1, sd)?.reshape([n, sd])?,
+            array3(py, avail, n, na, nx)?,
+        );
+        let col = |f: fn(&Outcome) -> bool| outcomes.iter().map(f).collect::<Vec<bool>>();
+        info.set_item("won", PyArray1::from_vec(py, col(|o| o.result.won)))?;
+        let ret: Vec<f64> = outcomes.iter().map(|o| o.episode_return).collect();
         info.set_item("episode_return", PyArray1::from_vec(py, ret))?;
-        let len: Vec<i64> = lanes.iter().map(|l| l.episode_length as i64).collect();
+        let len: Vec<i64> = outcomes.iter().map(|o| o.episode_length as i64).collect();
         info.set_item("episode_length", PyArray1::from_vec(py, len))?;
-        let reward: Vec<f32> = lanes.iter().map(|l| l.result.reward).collect();
+        let reward: Vec<f32> = outcomes.iter().map(|o| o.result.reward).collect();
         Ok((
             obs,
             state,
             avail,
             PyArray1::from_vec(py, reward),
-            PyArray1::from_vec(py, col(|l| l.result.terminated)),
-            PyArray1::from_vec(py, col(|l| l.result.truncated)),
+            PyArray1::from_vec(py, col(|o| o.result.terminated)),
+            PyArray1::from_vec(py, col(|o| o.result.truncated)),
             info,
         ))
     }
@@ -346,12 +452,19 @@ impl VecEnv {
     /// Random available actions, `(n_envs, n_agents)` int64, each env from its own RNG.
     fn sample_actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<i64>>> {
         let mut inner = self.inner.lock().map_err(poisoned)?;
-        let mut out = Vec::with_capacity(inner.lanes.len() * self.n_agents);
-        let mut row = vec![0usize; self.n_agents];
-        for lane in inner.lanes.iter_mut() {
-            lane.slot.sample_actions(&mut row);
-            out.extend(row.iter().map(|&a| a as i64));
-        }
+        let inner = &mut *inner;
+        let na = self.n_agents;
+        let mut out = vec![0i64; inner.lanes.len() * na];
+        let mut rows: Vec<&mut [i64]> = out.chunks_mut(na.max(1)).collect();
+        py.detach(|| {
+            Self::run(inner, &mut rows, |lane, row| {
+                lane.slot.sample_actions(&mut lane.actions);
+                for (o, &a) in row.iter_mut().zip(&lane.actions) {
+                    *o = a as i64;
+                }
+            })
+        });
+        drop(rows);
         PyArray1::from_vec(py, out).reshape([inner.lanes.len(), self.n_agents])
     }
 
