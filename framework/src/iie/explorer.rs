@@ -27,6 +27,18 @@ impl WarmStartPolicy for RandomPolicy {
     fn warm_step(&mut self, _obs: &[f32], _avail: &[bool], _actions: &[usize]) {}
 }
 
+/// Where an initialized episode starts: what a returning method proposes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Start {
+    /// A prefix from s0 (imagined, or a recorded one): the env is reset to its last state, the
+    /// policy's recurrent state is warmed over it, and it is stitched before the explored part.
+    Prefix(Episode),
+    /// A state alone, with no path to it (generative baselines: CVAE-GAN, CG-diffusion): the
+    /// env is reset there with the clock at 0, the policy starts fresh, and the episode is
+    /// the explored part only.
+    State(Vec<f32>),
+}
+
 /// Produces an imagined prefix from the env's initial state. The returned episode starts at
 /// `(obs0, s0, avail0)`; its transitions are imagined (it may be empty: nothing to imagine).
 pub trait Imagine {
@@ -37,6 +49,18 @@ pub trait Imagine {
         avail0: &[bool],
         rng: &mut dyn RngCore,
     ) -> Result<Episode>;
+
+    /// What to start at. The default is the imagined prefix; a method that proposes only a
+    /// state overrides this (and may answer `imagine` with its own path, or an error).
+    fn propose(
+        &mut self,
+        s0: &[f32],
+        obs0: &[f32],
+        avail0: &[bool],
+        rng: &mut dyn RngCore,
+    ) -> Result<Start> {
+        self.imagine(s0, obs0, avail0, rng).map(Start::Prefix)
+    }
 }
 
 /// What the episode clock does at `reset_to`.
@@ -65,6 +89,8 @@ pub enum InitializeSource {
     /// decode and `reset_to` of its last state, same GRU warm-up), so any difference from
     /// `Imagined` is the model's.
     Restore,
+    /// A generative model's proposed state, without a prefix ([`Start::State`]).
+    Generated,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -138,12 +164,30 @@ impl IieExplorer {
         if t == 0 {
             return Err(FallbackReason::Empty);
         }
+        self.reset_env_to(env, prefix.state_at(t), t)
+    }
+
+    /// Decodes `state` and resets the env there, its clock at 0 (`Restart`) or `t`
+    /// (`Continue`; a state without a prefix has `t = 0`).
+    fn reset_env_to(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        state: &[f32],
+        t: usize,
+    ) -> std::result::Result<ProjectionReport, FallbackReason> {
+        let state_dim = env.spec().state_dim;
+        if state.len() != state_dim {
+            return Err(FallbackReason::DecodeFailed(format!(
+                "the proposed state has {} features, the env's state {state_dim}",
+                state.len()
+            )));
+        }
         let env = env.reset_support().ok_or(FallbackReason::NoEncoder)?;
         let decoded = env
             .encoder()
-            .decode(prefix.state_at(t))
+            .decode(state)
             .map_err(|e| FallbackReason::DecodeFailed(e.to_string()))?;
-        let dim = prefix.shape.state_dim.max(1) as f32;
+        let dim = state_dim.max(1) as f32;
         let rms = decoded.report.distance / dim.sqrt();
         if !rms.is_finite() || rms > self.config.max_projection_rms {
             return Err(FallbackReason::TooFar { rms });
@@ -227,8 +271,9 @@ impl IieExplorer {
         explore: bool,
         rng: &mut dyn RngCore,
     ) -> Result<std::result::Result<Episode, FallbackReason>> {
-        let prefix = match imaginer.imagine(env.state(), env.obs(), env.avail_actions(), rng) {
-            Ok(p) => p,
+        let prefix = match imaginer.propose(env.state(), env.obs(), env.avail_actions(), rng) {
+            Ok(Start::Prefix(p)) => p,
+            Ok(Start::State(state)) => return self.explore_from_state(env, policy, &state, explore),
             Err(e) => return Ok(Err(FallbackReason::ImagineFailed(e.to_string()))),
         };
         // reset_to needs a timestep below the episode limit; a prefix is at most E_max - 1
@@ -276,6 +321,38 @@ impl IieExplorer {
         self.diagnostics.started_from_imagination += 1;
         self.diagnostics.imagined_steps_sum += t as u64;
         Ok(Ok(Episode::stitch(prefix, &rest)))
+    }
+
+    /// [`Start::State`]: reset to the proposed state and explore from it; the episode is
+    /// the explored part alone.
+    fn explore_from_state(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        policy: &mut dyn WarmStartPolicy,
+        state: &[f32],
+        explore: bool,
+    ) -> Result<std::result::Result<Episode, FallbackReason>> {
+        if let Some(i) = state.iter().position(|v| !v.is_finite()) {
+            let what = format!("the proposed state's feature {i} is {}", state[i]);
+            return Ok(Err(FallbackReason::ImagineFailed(what)));
+        }
+        let report = match self.reset_env_to(env, state, 0) {
+            Ok(r) => r,
+            Err(reason) => return Ok(Err(reason)),
+        };
+        // The projection distance is this start's state error; there are no predicted
+        // observations to compare, so the prefix error means leave it out.
+        let d = &mut self.diagnostics;
+        d.projection_distance_sum += f64::from(report.distance);
+        d.projection_count += 1;
+        policy.begin_episode(env.spec().n_agents);
+        let rest = match play(env, policy, explore) {
+            Ok(rest) => rest,
+            Err(Error::EpisodeFinished) => return Ok(Err(FallbackReason::Terminal)),
+            Err(e) => return Err(e),
+        };
+        self.diagnostics.started_from_imagination += 1;
+        Ok(Ok(rest))
     }
 }
 

@@ -366,3 +366,106 @@ impl Policy for Still {
 impl WarmStartPolicy for Still {
     fn warm_step(&mut self, _obs: &[f32], _avail: &[bool], _actions: &[usize]) {}
 }
+
+/// A generative baseline's shape: proposes the end state of a replayed prefix, with no path.
+struct Proposing {
+    replay: Replaying,
+    /// Overrides the proposed state (wrong length, non-finite values).
+    state: Option<Vec<f32>>,
+}
+
+impl Imagine for Proposing {
+    fn imagine(
+        &mut self,
+        _s0: &[f32],
+        _obs0: &[f32],
+        _avail0: &[bool],
+        _rng: &mut dyn RngCore,
+    ) -> Result<Episode> {
+        Err(Error::Config {
+            field: "test".into(),
+            reason: "a state proposer has no prefix".into(),
+        })
+    }
+
+    fn propose(
+        &mut self,
+        s0: &[f32],
+        obs0: &[f32],
+        avail0: &[bool],
+        rng: &mut dyn RngCore,
+    ) -> Result<Start> {
+        if let Some(state) = &self.state {
+            return Ok(Start::State(state.clone()));
+        }
+        let prefix = self.replay.imagine(s0, obs0, avail0, rng)?;
+        Ok(Start::State(prefix.state_at(prefix.len()).to_vec()))
+    }
+}
+
+#[test]
+fn a_proposed_state_is_reset_to_at_clock_zero_and_the_episode_is_the_explored_part() {
+    let mut env = env();
+    let mut pol = policy();
+    let mut im = Proposing {
+        replay: imaginer(6, 0.0),
+        state: None,
+    };
+    // Even with a continuing clock: there is no prefix whose length the clock could keep.
+    let mut explorer = continuing();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let out = explorer
+        .run_episode(&mut env, &mut pol, Some(&mut im), 3, true, &mut rng)
+        .unwrap();
+    assert!(out.from_imagination, "{:?}", out.fallback);
+    assert_eq!(env.reset_to_calls, 1);
+    let target = env.last_target.clone().unwrap();
+    assert_eq!(target.timestep, 0);
+    assert!(pol.warmed.is_empty(), "nothing to warm the GRU over");
+    assert_eq!(pol.begun, 1);
+    let e = &out.episode;
+    assert!(e.imagined.iter().all(|&i| !i), "no imagined steps");
+    // The episode begins at the proposed state as the env decoded it.
+    let mut check = PredatorPrey::new(PredatorPreyConfig::default()).unwrap();
+    check.reset_to(&target).unwrap();
+    assert_eq!(e.state_at(0), check.state());
+    let d = &explorer.diagnostics;
+    assert_eq!(d.started_from_imagination, 1);
+    assert_eq!(d.imagined_steps_sum, 0);
+    assert_eq!(d.projection_count, 1);
+    assert_eq!(d.error_count, 0, "no predicted observations to score");
+}
+
+#[test]
+fn bad_proposed_states_fall_back_to_s0_with_a_reason() {
+    let dim = env().spec().state_dim;
+    let cases = [
+        (vec![0.5; dim + 1], "features"),
+        (
+            {
+                let mut s = vec![0.5; dim];
+                s[2] = f32::NAN;
+                s
+            },
+            "feature 2",
+        ),
+    ];
+    for (state, says) in cases {
+        let mut env = env();
+        let mut pol = policy();
+        let mut im = Proposing {
+            replay: imaginer(6, 0.0),
+            state: Some(state),
+        };
+        let mut explorer = IieExplorer::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let out = explorer
+            .run_episode(&mut env, &mut pol, Some(&mut im), 3, true, &mut rng)
+            .unwrap();
+        assert!(!out.from_imagination);
+        assert_eq!(env.reset_to_calls, 0);
+        let reason = format!("{:?}", out.fallback);
+        assert!(reason.contains(says), "{reason} should mention {says}");
+        assert!(!out.episode.is_empty(), "played from s0 instead");
+    }
+}

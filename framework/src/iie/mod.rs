@@ -17,7 +17,7 @@ pub mod store;
 pub use diagnostics::IieDiagnostics;
 pub use explorer::{
     ExploreClock, FallbackReason, IieEpisode, IieExplorer, Imagine, InitializeConfig,
-    InitializeSource, WarmStartPolicy,
+    InitializeSource, Start, WarmStartPolicy,
 };
 pub use influence::{InfluenceNorm, InfluenceScale, INFLUENCE_LEVELS};
 pub use prompt::{Prompt, PromptAblation, PromptSpace, RETURN_LEVELS};
