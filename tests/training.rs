@@ -154,9 +154,9 @@ fn a_finished_run_extends_to_a_larger_t_max() {
 
 /// The shipped predator-prey IIE recipe, shrunk: imagination starts at 200 steps, the GPT trains
 /// every other s0 episode, checkpoints every 400 steps.
-fn iie_trainer(runs: &Path) -> Trainer {
+fn iie_trainer(runs: &Path, extra: &[&str]) -> Trainer {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/predator_prey_iie.toml");
-    let set: Vec<String> = [
+    let mut set: Vec<String> = [
         format!("run.runs_dir={:?}", runs.display().to_string()),
         "run.t_max=1300".into(),
         "run.test_interval=300".into(),
@@ -172,29 +172,38 @@ fn iie_trainer(runs: &Path) -> Trainer {
         "iie.train_batch_size=4".into(),
     ]
     .into();
+    set.extend(extra.iter().map(|s| s.to_string()));
     let (recipe, resolved) = Recipe::load(&path, &set).expect("recipe loads");
     Trainer::create(recipe, &resolved).expect("trainer builds")
 }
 
 #[test]
 fn resumed_iie_run_matches_an_uninterrupted_one() {
+    resumed_iie_run_matches(&[], "iie_store_size");
+}
+
+/// CVAE-GAN's networks, optimizers and loss window are checkpointed too.
+#[test]
+fn resumed_cvae_gan_run_matches_an_uninterrupted_one() {
+    resumed_iie_run_matches(&["iie.returning=\"cvae_gan\""], "iie_cvae_reconstruction");
+}
+
+/// Crash at 1000 steps, resume from the checkpoint before, and compare every seeded metric
+/// (`column` must be among them) with an uninterrupted run.
+fn resumed_iie_run_matches(extra: &[&str], column: &str) {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let full = iie_trainer(&tmp.path().join("a"))
+    let full = iie_trainer(&tmp.path().join("a"), extra)
         .run(&quiet(None))
         .expect("full run");
-    let crashed = iie_trainer(&tmp.path().join("b"))
+    let crashed = iie_trainer(&tmp.path().join("b"), extra)
         .run(&quiet(Some(1000)))
         .expect("crashed run");
     let resumed = Trainer::resume(&crashed).expect("IIE runs resume");
     let at = resumed.state.t_env;
     assert!((400..1000).contains(&at), "resumes from a checkpoint: {at}");
     assert!(
-        resumed
-            .source
-            .columns()
-            .iter()
-            .any(|c| c == "iie_store_size"),
-        "resumes as IIE (the store's size is compared with the full run's below)"
+        resumed.source.columns().iter().any(|c| c == column),
+        "resumes as IIE (its {column} is compared with the full run's below)"
     );
     resumed.run(&quiet(None)).expect("resumed run");
     let (a, b) = (seeded_metrics(&full), seeded_metrics(&crashed));

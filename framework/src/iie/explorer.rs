@@ -29,6 +29,8 @@ impl WarmStartPolicy for RandomPolicy {
 
 /// Where an initialized episode starts: what a returning method proposes.
 #[derive(Debug, Clone, PartialEq)]
+// One start per episode: boxing the prefix would buy nothing but an allocation.
+#[allow(clippy::large_enum_variant)]
 pub enum Start {
     /// A prefix from s0 (imagined, or a recorded one): the env is reset to its last state, the
     /// policy's recurrent state is warmed over it, and it is stitched before the explored part.
@@ -273,7 +275,9 @@ impl IieExplorer {
     ) -> Result<std::result::Result<Episode, FallbackReason>> {
         let prefix = match imaginer.propose(env.state(), env.obs(), env.avail_actions(), rng) {
             Ok(Start::Prefix(p)) => p,
-            Ok(Start::State(state)) => return self.explore_from_state(env, policy, &state, explore),
+            Ok(Start::State(state)) => {
+                return self.explore_from_state(env, policy, &state, explore)
+            }
             Err(e) => return Ok(Err(FallbackReason::ImagineFailed(e.to_string()))),
         };
         // reset_to needs a timestep below the episode limit; a prefix is at most E_max - 1

@@ -9,6 +9,7 @@ use iie_framework::iie::{
 };
 
 use crate::error::Result;
+use crate::iie::cvae_gan::CvaeGanConfig;
 use crate::iie::imaginer::TrainSchedule;
 use crate::validate::{invalid, Validate};
 
@@ -41,6 +42,9 @@ pub enum Returning {
     /// segments, without prompts (no timestep, return, influence or demonstration tokens);
     /// the sampled timestep-to-go only decides how long it imagines.
     Bc,
+    /// CVAE-GAN ([`crate::iie::cvae_gan`]): a generator conditioned on s0 and the sampled
+    /// prompt proposes the state alone, with no path to it (the GPT is not trained).
+    CvaeGan,
 }
 
 impl Returning {
@@ -49,6 +53,7 @@ impl Returning {
         match self {
             Self::Imagination | Self::Bc => InitializeSource::Imagined,
             Self::Restore => InitializeSource::Restore,
+            Self::CvaeGan => InitializeSource::Generated,
         }
     }
 }
@@ -102,8 +107,10 @@ pub struct IieConfig {
     pub store_half_life: f64,
     pub imagination: ImaginationConfig,
     pub prompt: PromptGeneratorConfig,
+    /// The generator, discriminator and loss weights of `returning = "cvae_gan"`.
+    pub cvae_gan: CvaeGanConfig,
     /// What proposes the initialized states: `imagination` (IIE), `restore` (the control:
-    /// a real stored segment's end) or `bc` (the GPT without prompts).
+    /// a real stored segment's end), `bc` (the GPT without prompts) or `cvae_gan`.
     pub returning: Returning,
     /// `restart` (the paper: the real part gets the whole episode limit) or `continue`.
     pub explore_clock: ExploreClock,
@@ -140,6 +147,7 @@ impl Default for IieConfig {
             store_half_life: 1000.0,
             imagination: ImaginationConfig::default(),
             prompt: PromptGeneratorConfig::default(),
+            cvae_gan: CvaeGanConfig::default(),
             returning: Returning::Imagination,
             explore_clock: ExploreClock::Restart,
             max_projection_rms: InitializeConfig::default().max_projection_rms,
@@ -166,7 +174,9 @@ impl IieConfig {
                 influence: false,
                 demonstration: false,
             },
-            Returning::Imagination | Returning::Restore => self.prompt_variant.ablation(),
+            Returning::Imagination | Returning::Restore | Returning::CvaeGan => {
+                self.prompt_variant.ablation()
+            }
         }
     }
 
@@ -345,6 +355,7 @@ impl Validate for IieConfig {
         let bad = |field: &str, reason: String| invalid(&format!("iie.{field}"), &reason);
         self.imagination.validate()?;
         self.prompt.validate()?;
+        self.cvae_gan.validate()?;
         let a = &self.alpha;
         for (name, p) in [("alpha.start", a.start), ("alpha.end", a.end)] {
             if !(0.0..=1.0).contains(&p) {

@@ -6,10 +6,13 @@
 use std::path::Path;
 
 use iie_framework::episode::Episode;
-use iie_framework::iie::{DemoStore, Imagine, InfluenceScale, InitializeSource, Prompt, Segment};
+use iie_framework::iie::{
+    DemoStore, Imagine, InfluenceScale, InitializeSource, Prompt, Segment, Start,
+};
 use iie_framework::Result;
-use rand::{Rng, RngCore};
+use rand::{Rng, RngCore, SeedableRng};
 
+use crate::iie::cvae_gan::CvaeGan;
 use crate::iie::imagination::ImaginationModel;
 use crate::iie::prompt_generator::PromptGenerator;
 use crate::iie::trainer::{GptTrainer, TrainJob, TrainReport};
@@ -47,6 +50,8 @@ pub struct Imaginer {
     /// Levels of stored segments' influence are computed with it when they are used.
     pub scale: InfluenceScale,
     pub source: InitializeSource,
+    /// With `source = Generated`: what proposes the state (CVAE-GAN).
+    pub state_generator: Option<CvaeGan>,
     /// The prompt of the latest imagination (for logging).
     pub last_prompt: Option<Prompt>,
     /// Wall-clock seconds spent in [`Imagine::imagine`] (for profiling).
@@ -81,6 +86,7 @@ impl Imaginer {
             store: DemoStore::new(store_capacity),
             scale: InfluenceScale::default(),
             source: InitializeSource::Imagined,
+            state_generator: None,
             last_prompt: None,
             imagine_secs: 0.0,
             timestep_cap: usize::MAX,
@@ -173,7 +179,10 @@ impl Imaginer {
             )));
         }
         let seed = rng.next_u64();
-        if self.source == InitializeSource::Restore || set.is_empty() {
+        if let Some(g) = self.state_generator.as_mut() {
+            train_state_generator(g, &set, schedule, rng)?;
+        }
+        if self.source != InitializeSource::Imagined || set.is_empty() {
             return Ok((prompt_loss, None));
         }
         let job = TrainJob {
@@ -199,6 +208,15 @@ impl Imaginer {
         Ok((prompt_loss, handed))
     }
 
+    fn count_prompt(&mut self, prompt: Prompt) {
+        self.last_prompt = Some(prompt);
+        let st = &mut self.stats;
+        st.prompts += 1;
+        st.timestep_sum += prompt.timestep_to_go as f64;
+        st.return_sum += prompt.return_to_go as f64;
+        st.influence_sum += prompt.influence as f64;
+    }
+
     /// Reads and clears the rollout statistics.
     pub fn take_stats(&mut self) -> ImagineStats {
         std::mem::take(&mut self.stats)
@@ -210,6 +228,9 @@ impl Imaginer {
     pub fn save(&mut self, dir: &Path, name: &str) -> crate::error::Result<Option<TrainReport>> {
         self.generator
             .save(dir, &format!("{name}_prompt_generator"))?;
+        if let Some(g) = &self.state_generator {
+            g.save(dir, &format!("{name}_cvae_gan"))?;
+        }
         let path = dir.join(format!("{name}_rollout.ot"));
         self.model.var_store().save(&path)?;
         self.trainer.save(dir, name)
@@ -224,6 +245,9 @@ impl Imaginer {
     ) -> crate::error::Result<()> {
         self.generator
             .load(dir, &format!("{name}_prompt_generator"))?;
+        if let Some(g) = self.state_generator.as_mut() {
+            g.load(dir, &format!("{name}_cvae_gan"))?;
+        }
         let path = dir.join(format!("{name}_rollout.ot"));
         self.model.var_store_mut().load(&path).map_err(|e| {
             crate::error::ModelError::Checkpoint {
@@ -235,7 +259,53 @@ impl Imaginer {
     }
 }
 
+/// `epochs` passes of the state generator over `set`, in minibatches like the prompt
+/// generator's; a non-finite loss stops the run.
+fn train_state_generator<R: Rng + ?Sized>(
+    g: &mut CvaeGan,
+    set: &[Segment],
+    schedule: &TrainSchedule,
+    rng: &mut R,
+) -> crate::error::Result<()> {
+    let mut order: Vec<usize> = (0..set.len()).collect();
+    let mut draw = rand_chacha::ChaCha8Rng::seed_from_u64(rng.next_u64());
+    for _ in 0..schedule.epochs {
+        rand::seq::SliceRandom::shuffle(order.as_mut_slice(), &mut draw);
+        for chunk in order.chunks(schedule.batch_size.max(1)) {
+            let refs: Vec<&Segment> = chunk.iter().map(|&i| &set[i]).collect();
+            let losses = g.train_step(&refs, &mut draw);
+            if CvaeGan::non_finite(&losses) {
+                return Err(crate::error::ModelError::NonFiniteIie(format!(
+                    "the CVAE-GAN's losses ({losses:?})"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 impl Imagine for Imaginer {
+    /// With a state generator, a proposed state ([`Start::State`]) from s0 and an Algorithm 1
+    /// prompt; otherwise the imagined (or restored) prefix.
+    fn propose(
+        &mut self,
+        s0: &[f32],
+        obs0: &[f32],
+        avail0: &[bool],
+        rng: &mut dyn RngCore,
+    ) -> Result<Start> {
+        let started = std::time::Instant::now();
+        let high = self.timestep_high();
+        let Some(g) = &self.state_generator else {
+            return self.imagine(s0, obs0, avail0, rng).map(Start::Prefix);
+        };
+        let prompt = self.generator.sample_below(s0, high, rng);
+        let state = g.propose(s0, &prompt, rng);
+        self.count_prompt(prompt);
+        self.imagine_secs += started.elapsed().as_secs_f64();
+        Ok(Start::State(state))
+    }
+
     fn imagine(
         &mut self,
         s0: &[f32],
@@ -245,12 +315,7 @@ impl Imagine for Imaginer {
     ) -> Result<Episode> {
         let started = std::time::Instant::now();
         let prompt = self.generator.sample_below(s0, self.timestep_high(), rng);
-        self.last_prompt = Some(prompt);
-        let st = &mut self.stats;
-        st.prompts += 1;
-        st.timestep_sum += prompt.timestep_to_go as f64;
-        st.return_sum += prompt.return_to_go as f64;
-        st.influence_sum += prompt.influence as f64;
+        self.count_prompt(prompt);
         let ablation = self.model.ablation;
         let restore = self.source == InitializeSource::Restore;
         let demo = if ablation.demonstration || restore {

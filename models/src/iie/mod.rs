@@ -5,6 +5,7 @@
 #[cfg(feature = "bench")]
 pub mod bench;
 pub mod config;
+pub mod cvae_gan;
 pub mod gpt;
 pub mod host;
 mod host_math;

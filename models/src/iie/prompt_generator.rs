@@ -117,34 +117,39 @@ impl PromptGenerator {
         }
     }
 
-    fn batch(&self, segments: &[&Segment]) -> (Tensor, Tensor, Tensor, Tensor) {
+    /// The prompt levels of `segments` as `[B]` int64 labels: I, T, R.
+    fn labels(&self, segments: &[&Segment]) -> (Tensor, Tensor, Tensor) {
         let dev = self.device();
-        let mut s0 = Vec::with_capacity(segments.len() * self.state_dim);
         let (mut i, mut t, mut r) = (Vec::new(), Vec::new(), Vec::new());
         for g in segments {
-            s0.extend_from_slice(g.episode.state_at(0));
             i.push(g.prompt.influence.min(INFLUENCE_LEVELS - 1) as i64);
             t.push(g.prompt.timestep_to_go.min(self.space.max_timestep) as i64);
             r.push(g.prompt.return_to_go.min(RETURN_LEVELS - 1) as i64);
         }
         let long = |v: &[i64]| Tensor::from_slice(v).to_device(dev);
-        (
-            Tensor::from_slice(&s0)
-                .view([segments.len() as i64, self.state_dim as i64])
-                .to_device(dev),
-            long(&i),
-            long(&t),
-            long(&r),
-        )
+        (long(&i), long(&t), long(&r))
     }
 
-    /// Summed cross-entropy of the three heads (means over the batch).
-    pub fn loss(&self, segments: &[&Segment]) -> Tensor {
-        let (s0, i, t, r) = self.batch(segments);
-        let l = self.forward(&s0, &i, &t);
+    /// Summed cross-entropy of the three heads at `states` (`[B, state_dim]`) against
+    /// `segments`' prompts (means over the batch).
+    pub fn loss_at(&self, states: &Tensor, segments: &[&Segment]) -> Tensor {
+        let (i, t, r) = self.labels(segments);
+        let l = self.forward(states, &i, &t);
         l.influence.cross_entropy_for_logits(&i)
             + l.timestep.cross_entropy_for_logits(&t)
             + l.ret.cross_entropy_for_logits(&r)
+    }
+
+    /// Summed cross-entropy at the segments' initial states (P(s0), Algorithm 1).
+    pub fn loss(&self, segments: &[&Segment]) -> Tensor {
+        let mut s0 = Vec::with_capacity(segments.len() * self.state_dim);
+        for g in segments {
+            s0.extend_from_slice(g.episode.state_at(0));
+        }
+        let s0 = Tensor::from_slice(&s0)
+            .view([segments.len() as i64, self.state_dim as i64])
+            .to_device(self.device());
+        self.loss_at(&s0, segments)
     }
 
     /// One Adam step; returns the loss before the step.
@@ -153,6 +158,17 @@ impl PromptGenerator {
             return 0.0;
         }
         let loss = self.loss(segments);
+        self.opt.backward_step(&loss, None);
+        f64::try_from(&loss).unwrap_or(f64::NAN)
+    }
+
+    /// One Adam step of the heads at `states` (a classifier C(P | s) of other states than
+    /// s0, e.g. CVAE-GAN's on segment end states); the loss before the step.
+    pub fn train_step_at(&mut self, states: &Tensor, segments: &[&Segment]) -> f64 {
+        if segments.is_empty() {
+            return 0.0;
+        }
+        let loss = self.loss_at(states, segments);
         self.opt.backward_step(&loss, None);
         f64::try_from(&loss).unwrap_or(f64::NAN)
     }

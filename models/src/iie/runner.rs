@@ -21,6 +21,8 @@ use iie_framework::iie::{
 
 use crate::episode_source::EpisodeSource;
 use crate::error::{ModelError, Result};
+use crate::iie::config::Returning;
+use crate::iie::cvae_gan::{CvaeGan, CVAE_GAN_COLUMNS};
 use crate::iie::init_stats::InitStats;
 use crate::iie::{
     segments_from_episodes, IieConfig, ImaginationModel, ImagineStats, Imaginer, PromptGenerator,
@@ -159,6 +161,23 @@ impl IieRunner {
             Ok::<_, String>((generator, model))
         })
         .map_err(ModelError::Unsupported)?;
+        // Seeded apart from the other networks, so adding it changes none of theirs.
+        let state_generator = match config.returning {
+            Returning::CvaeGan => Some(
+                crate::seeding::with_torch_seed(seed as i64 ^ 0xC6A, || {
+                    CvaeGan::new(
+                        spec.state_dim,
+                        space,
+                        spec.state_layout.bounds(),
+                        config.cvae_gan.clone(),
+                        config.prompt.clone(),
+                        device,
+                    )
+                })
+                .map_err(ModelError::Unsupported)?,
+            ),
+            _ => None,
+        };
         let mut imaginer = Imaginer::new(
             generator,
             model,
@@ -167,6 +186,7 @@ impl IieRunner {
         )
         .map_err(ModelError::Unsupported)?;
         imaginer.source = config.returning.source();
+        imaginer.state_generator = state_generator;
         imaginer.scale = InfluenceScale::new(config.influence_norm);
         imaginer.half_life = config.store_half_life;
         imaginer.clamp_rewards = config.clamp_imagined_rewards;
@@ -184,8 +204,13 @@ impl IieRunner {
             clock: config.explore_clock,
         });
         let init_stats = InitStats::for_env(env);
+        let method_columns: &[&str] = match imaginer.state_generator {
+            Some(_) => &CVAE_GAN_COLUMNS,
+            None => &[],
+        };
         let columns = IIE_COLUMNS
             .iter()
+            .chain(method_columns)
             .map(|c| c.to_string())
             .chain(init_stats.columns())
             .collect();
@@ -374,8 +399,17 @@ impl EpisodeSource for IieRunner {
     fn take_row(&mut self, t_env: u64) -> Vec<f64> {
         let named = self.named_row(t_env);
         debug_assert!(named.iter().map(|(n, _)| *n).eq(IIE_COLUMNS));
+        let method = match self.imaginer.state_generator.as_mut() {
+            Some(g) => g.take_row(),
+            None => Vec::new(),
+        };
         let summary = self.init_stats.take_row();
-        named.into_iter().map(|(_, v)| v).chain(summary).collect()
+        named
+            .into_iter()
+            .map(|(_, v)| v)
+            .chain(method)
+            .chain(summary)
+            .collect()
     }
 
     fn save(&mut self, dir: &std::path::Path) -> Result<()> {

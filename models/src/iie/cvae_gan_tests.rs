@@ -1,0 +1,183 @@
+use super::*;
+use iie_framework::episode::{Episode, EpisodeShape};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+const SPACE: PromptSpace = PromptSpace {
+    max_timestep: 10,
+    return_low: 0.0,
+    return_high: 20.0,
+};
+
+/// Feature 0 in [0, 1], feature 1 in [-2, 2].
+fn bounds() -> (Vec<f32>, Vec<f32>) {
+    (vec![0.0, -2.0], vec![1.0, 2.0])
+}
+
+fn gan(seed: i64) -> CvaeGan {
+    crate::seeding::with_torch_seed(seed, || {
+        CvaeGan::new(
+            2,
+            SPACE,
+            bounds(),
+            CvaeGanConfig::default(),
+            PromptGeneratorConfig::default(),
+            Device::Cpu,
+        )
+    })
+    .expect("cvae-gan")
+}
+
+/// Segments whose end state is set by the return level: R = 0 ends at (0.1, -1.5), R = 5 at
+/// (0.9, 1.5), both from the same s0.
+fn segments() -> Vec<Segment> {
+    let shape = EpisodeShape {
+        n_agents: 1,
+        obs_dim: 1,
+        state_dim: 2,
+        n_actions: 2,
+        max_len: 10,
+    };
+    (0..32)
+        .map(|i| {
+            let high = i % 2 == 1;
+            let mut e = Episode::new(shape, &[0.0], &[0.5, 0.0], &[true, true]);
+            let end = if high { [0.9, 1.5] } else { [0.1, -1.5] };
+            e.push(&[0], 0.0, false, false, &[0.0], &end, &[true, true]);
+            Segment {
+                episode: e,
+                prompt: Prompt {
+                    timestep_to_go: 1,
+                    return_to_go: if high { 5 } else { 0 },
+                    influence: 5,
+                },
+                end_influence: 1.0,
+            }
+        })
+        .collect()
+}
+
+fn prompt(r: usize) -> Prompt {
+    Prompt {
+        timestep_to_go: 1,
+        return_to_go: r,
+        influence: 5,
+    }
+}
+
+fn train(g: &mut CvaeGan, steps: usize, rng: &mut ChaCha8Rng) -> (CvaeGanLosses, CvaeGanLosses) {
+    let segs = segments();
+    let refs: Vec<&Segment> = segs.iter().collect();
+    let first = g.train_step(&refs, rng);
+    let mut last = first;
+    for _ in 0..steps {
+        last = g.train_step(&refs, rng);
+    }
+    (first, last)
+}
+
+fn mean_first_feature(g: &CvaeGan, r: usize, rng: &mut ChaCha8Rng) -> f32 {
+    let n = 64;
+    (0..n)
+        .map(|_| g.propose(&[0.5, 0.0], &prompt(r), rng)[0])
+        .sum::<f32>()
+        / n as f32
+}
+
+#[test]
+fn proposals_have_the_state_shape_and_stay_in_the_layout_bounds() {
+    let g = gan(0);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let (low, high) = bounds();
+    for r in [0, 5, 20] {
+        let s = g.propose(&[0.5, 0.0], &prompt(r), &mut rng);
+        assert_eq!(s.len(), 2);
+        for i in 0..2 {
+            assert!(
+                s[i] >= low[i] && s[i] <= high[i],
+                "{s:?} outside the bounds"
+            );
+        }
+    }
+}
+
+#[test]
+fn training_lowers_the_losses_and_the_prompt_steers_the_proposed_state() {
+    let mut g = gan(0);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (first, last) = train(&mut g, 300, &mut rng);
+    assert!(
+        last.reconstruction < first.reconstruction * 0.3,
+        "reconstruction {} -> {}",
+        first.reconstruction,
+        last.reconstruction
+    );
+    assert!(
+        last.classifier < first.classifier,
+        "classifier {} -> {}",
+        first.classifier,
+        last.classifier
+    );
+    for v in [last.kl, last.discriminator, last.feature_matching] {
+        assert!(v.is_finite());
+    }
+    // The condition carries the return level: R = 5 segments end at feature 0 = 0.9, R = 0
+    // at 0.1, so proposals for the two prompts must come apart in that direction.
+    let high = mean_first_feature(&g, 5, &mut rng);
+    let low = mean_first_feature(&g, 0, &mut rng);
+    assert!(high > low + 0.3, "R = 5 -> {high}, R = 0 -> {low}");
+}
+
+#[test]
+fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them() {
+    let run = || {
+        let mut g = gan(7);
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let (_, last) = train(&mut g, 20, &mut rng);
+        let s = g.propose(&[0.5, 0.0], &prompt(5), &mut rng);
+        (g, last, s, rng)
+    };
+    let (g, losses, proposal, _) = run();
+    let (_, losses2, proposal2, _) = run();
+    assert_eq!(losses, losses2);
+    assert_eq!(proposal, proposal2);
+
+    let dir = tempfile::tempdir().expect("tempdir");
+    g.save(dir.path(), "cvae").expect("save");
+    let mut restored = gan(123);
+    restored.load(dir.path(), "cvae").expect("load");
+    let mut a = ChaCha8Rng::seed_from_u64(4);
+    let mut b = ChaCha8Rng::seed_from_u64(4);
+    assert_eq!(
+        g.propose(&[0.5, 0.0], &prompt(0), &mut a),
+        restored.propose(&[0.5, 0.0], &prompt(0), &mut b)
+    );
+}
+
+#[test]
+fn bad_bounds_and_settings_are_refused_with_the_field() {
+    let make = |bounds, config| {
+        CvaeGan::new(
+            2,
+            SPACE,
+            bounds,
+            config,
+            PromptGeneratorConfig::default(),
+            Device::Cpu,
+        )
+    };
+    let e = make((vec![0.0], vec![1.0]), CvaeGanConfig::default()).unwrap_err();
+    assert!(e.contains("bounds"), "{e}");
+    let e = make(
+        (vec![0.0, f32::NEG_INFINITY], vec![1.0, 1.0]),
+        CvaeGanConfig::default(),
+    )
+    .unwrap_err();
+    assert!(e.contains("feature 1"), "{e}");
+    let config = CvaeGanConfig {
+        discriminator_hidden: vec![],
+        ..CvaeGanConfig::default()
+    };
+    let e = make(bounds(), config).unwrap_err();
+    assert!(e.contains("iie.cvae_gan.discriminator_hidden"), "{e}");
+}
