@@ -270,7 +270,7 @@ fn returned_starts(overrides: &[&str]) -> (f64, Vec<Vec<f64>>, Vec<String>) {
 
 #[test]
 fn every_returning_method_starts_episodes_through_reset_to() {
-    for method in ["restore", "bc", "cvae_gan"] {
+    for method in ["restore", "bc", "cvae_gan", "cg_diffusion"] {
         let set = format!("iie.returning=\"{method}\"");
         let (started, rows, header) = returned_starts(&[&set]);
         assert!(
@@ -288,20 +288,29 @@ fn every_returning_method_starts_episodes_through_reset_to() {
             "bc" => assert!(gpt_steps > 0.0, "bc trains the GPT"),
             _ => assert_eq!(gpt_steps, 0.0, "{method} does not train the GPT"),
         }
-        let trained = rows.iter().any(|r| {
-            header
-                .iter()
-                .position(|h| h == "iie_cvae_reconstruction")
-                .is_some_and(|c| r[c].is_finite())
-        });
+        let logged = |column: &str| {
+            rows.iter().any(|r| {
+                header
+                    .iter()
+                    .position(|h| h == column)
+                    .is_some_and(|c| r[c].is_finite())
+            })
+        };
         assert_eq!(
-            trained,
+            logged("iie_cvae_reconstruction"),
             method == "cvae_gan",
             "{method}: CVAE-GAN losses are logged exactly when it trains"
         );
-        if method == "cvae_gan" {
+        assert_eq!(
+            logged("iie_diffusion_loss"),
+            method == "cg_diffusion",
+            "{method}: CG-diffusion losses are logged exactly when it trains"
+        );
+        if method == "cvae_gan" || method == "cg_diffusion" {
             // A proposed state has no path to it: no imagined steps are stitched.
-            assert!(rows.iter().all(|r| !(r[col("iie_imagined_len")] > 0.0)));
+            assert!(rows
+                .iter()
+                .all(|r| r[col("iie_imagined_len")].is_nan() || r[col("iie_imagined_len")] == 0.0));
         }
     }
 }

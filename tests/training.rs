@@ -188,6 +188,17 @@ fn resumed_cvae_gan_run_matches_an_uninterrupted_one() {
     resumed_iie_run_matches(&["iie.returning=\"cvae_gan\""], "iie_cvae_reconstruction");
 }
 
+#[test]
+fn resumed_cg_diffusion_run_matches_an_uninterrupted_one() {
+    resumed_iie_run_matches(
+        &[
+            "iie.returning=\"cg_diffusion\"",
+            "iie.cg_diffusion={ steps = 10, hidden = [32, 32] }",
+        ],
+        "iie_diffusion_loss",
+    );
+}
+
 /// Crash at 1000 steps, resume from the checkpoint before, and compare every seeded metric
 /// (`column` must be among them) with an uninterrupted run.
 fn resumed_iie_run_matches(extra: &[&str], column: &str) {

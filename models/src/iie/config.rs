@@ -9,6 +9,7 @@ use iie_framework::iie::{
 };
 
 use crate::error::Result;
+use crate::iie::cg_diffusion::CgDiffusionConfig;
 use crate::iie::cvae_gan::CvaeGanConfig;
 use crate::iie::imaginer::TrainSchedule;
 use crate::validate::{invalid, Validate};
@@ -45,6 +46,10 @@ pub enum Returning {
     /// CVAE-GAN ([`crate::iie::cvae_gan`]): a generator conditioned on s0 and the sampled
     /// prompt proposes the state alone, with no path to it (the GPT is not trained).
     CvaeGan,
+    /// Classifier-guided diffusion ([`crate::iie::cg_diffusion`]): a denoiser of end states
+    /// given s0, guided towards the sampled prompt by a noise-aware prompt classifier,
+    /// proposes the state alone (the GPT is not trained).
+    CgDiffusion,
 }
 
 impl Returning {
@@ -53,7 +58,7 @@ impl Returning {
         match self {
             Self::Imagination | Self::Bc => InitializeSource::Imagined,
             Self::Restore => InitializeSource::Restore,
-            Self::CvaeGan => InitializeSource::Generated,
+            Self::CvaeGan | Self::CgDiffusion => InitializeSource::Generated,
         }
     }
 }
@@ -109,8 +114,10 @@ pub struct IieConfig {
     pub prompt: PromptGeneratorConfig,
     /// The generator, discriminator and loss weights of `returning = "cvae_gan"`.
     pub cvae_gan: CvaeGanConfig,
+    /// The denoiser, schedule and guidance of `returning = "cg_diffusion"`.
+    pub cg_diffusion: CgDiffusionConfig,
     /// What proposes the initialized states: `imagination` (IIE), `restore` (the control:
-    /// a real stored segment's end), `bc` (the GPT without prompts) or `cvae_gan`.
+    /// a real stored segment's end), `bc` (the GPT without prompts), `cvae_gan` or `cg_diffusion`.
     pub returning: Returning,
     /// `restart` (the paper: the real part gets the whole episode limit) or `continue`.
     pub explore_clock: ExploreClock,
@@ -148,6 +155,7 @@ impl Default for IieConfig {
             imagination: ImaginationConfig::default(),
             prompt: PromptGeneratorConfig::default(),
             cvae_gan: CvaeGanConfig::default(),
+            cg_diffusion: CgDiffusionConfig::default(),
             returning: Returning::Imagination,
             explore_clock: ExploreClock::Restart,
             max_projection_rms: InitializeConfig::default().max_projection_rms,
@@ -174,9 +182,10 @@ impl IieConfig {
                 influence: false,
                 demonstration: false,
             },
-            Returning::Imagination | Returning::Restore | Returning::CvaeGan => {
-                self.prompt_variant.ablation()
-            }
+            Returning::Imagination
+            | Returning::Restore
+            | Returning::CvaeGan
+            | Returning::CgDiffusion => self.prompt_variant.ablation(),
         }
     }
 
@@ -356,6 +365,7 @@ impl Validate for IieConfig {
         self.imagination.validate()?;
         self.prompt.validate()?;
         self.cvae_gan.validate()?;
+        self.cg_diffusion.validate()?;
         let a = &self.alpha;
         for (name, p) in [("alpha.start", a.start), ("alpha.end", a.end)] {
             if !(0.0..=1.0).contains(&p) {

@@ -13,7 +13,7 @@
 
 use std::path::Path;
 
-use rand::{Rng, RngCore};
+use rand::RngCore;
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module, ModuleT};
 use tch::{Device, Kind, Tensor};
@@ -23,6 +23,7 @@ use iie_framework::iie::{Prompt, PromptSpace, Segment, INFLUENCE_LEVELS, RETURN_
 use crate::error::{ModelError, Result};
 use crate::iie::config::PromptGeneratorConfig;
 use crate::iie::prompt_generator::PromptGenerator;
+use crate::iie::state_generator::{checked_widths, load_json, normals, save_json, StateGenerator};
 use crate::optim::{load_network, save_network, Optimizer, Params, Rule};
 use crate::validate::{invalid, Validate};
 
@@ -155,17 +156,6 @@ impl std::fmt::Debug for CvaeGan {
     }
 }
 
-/// `n` standard normal draws from `rng` (Box-Muller).
-fn normals(rng: &mut dyn RngCore, n: usize) -> Vec<f32> {
-    (0..n)
-        .map(|_| {
-            let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-            let u2: f64 = rng.random();
-            ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
-        })
-        .collect()
-}
-
 impl CvaeGan {
     /// `bounds`: each state feature's (low, high), e.g. `EnvSpec::state_layout.bounds()`.
     pub fn new(
@@ -177,21 +167,8 @@ impl CvaeGan {
         device: Device,
     ) -> std::result::Result<Self, String> {
         config.validate().map_err(|e| e.to_string())?;
-        let (low, high) = bounds;
-        if low.len() != state_dim || high.len() != state_dim {
-            return Err(format!(
-                "state bounds have {} / {} features, the state {state_dim}",
-                low.len(),
-                high.len()
-            ));
-        }
-        if let Some(i) = (0..state_dim).find(|&i| !(low[i].is_finite() && high[i] >= low[i])) {
-            return Err(format!(
-                "state feature {i} has bounds [{}, {}]: CVAE-GAN needs finite ranges",
-                low[i], high[i]
-            ));
-        }
-        let width: Vec<f32> = high.iter().zip(&low).map(|(h, l)| h - l).collect();
+        let width = checked_widths(state_dim, &bounds, "CVAE-GAN")?;
+        let low = bounds.0;
         let cond = (state_dim + INFLUENCE_LEVELS + space.timestep_classes() + RETURN_LEVELS) as i64;
         let (s, h, z) = (
             state_dim as i64,
@@ -238,28 +215,6 @@ impl CvaeGan {
             classifier,
             window: LossWindow::default(),
         })
-    }
-
-    /// The means of [`CVAE_GAN_COLUMNS`] since the last call (NaN: no step), and a new window.
-    pub fn take_row(&mut self) -> Vec<f64> {
-        let w = std::mem::take(&mut self.window);
-        let mean = |v: f64| {
-            if w.steps == 0 {
-                f64::NAN
-            } else {
-                v / w.steps as f64
-            }
-        };
-        let l = w.sums;
-        [
-            l.reconstruction,
-            l.kl,
-            l.discriminator,
-            l.feature_matching,
-            l.classifier,
-        ]
-        .map(mean)
-        .to_vec()
     }
 
     fn device(&self) -> Device {
@@ -315,7 +270,7 @@ impl CvaeGan {
 
     /// One step of C, D and (E, G) on `segments` (their initial states, prompts and end
     /// states); the losses before the step. Segments without transitions are skipped.
-    pub fn train_step(&mut self, segments: &[&Segment], rng: &mut dyn RngCore) -> CvaeGanLosses {
+    pub fn step(&mut self, segments: &[&Segment], rng: &mut dyn RngCore) -> CvaeGanLosses {
         let segs: Vec<&Segment> = segments
             .iter()
             .copied()
@@ -413,9 +368,21 @@ impl CvaeGan {
         .iter()
         .all(|v| v.is_finite())
     }
+}
 
-    /// A state for `s0` under `prompt`: G at a prior draw, batch norm in inference mode.
-    pub fn propose(&self, s0: &[f32], prompt: &Prompt, rng: &mut dyn RngCore) -> Vec<f32> {
+impl StateGenerator for CvaeGan {
+    fn train_step(&mut self, segments: &[&Segment], rng: &mut dyn RngCore) -> Result<()> {
+        let losses = self.step(segments, rng);
+        if Self::non_finite(&losses) {
+            return Err(ModelError::NonFiniteIie(format!(
+                "the CVAE-GAN's losses ({losses:?})"
+            )));
+        }
+        Ok(())
+    }
+
+    /// G at a prior draw, batch norm in inference mode.
+    fn propose(&self, s0: &[f32], prompt: &Prompt, rng: &mut dyn RngCore) -> Vec<f32> {
         tch::no_grad(|| {
             let c = self.condition(s0, std::slice::from_ref(prompt));
             let z = self.noise(rng, 1);
@@ -423,25 +390,39 @@ impl CvaeGan {
         })
     }
 
-    /// Writes the networks and their Adam states as `<name>_{gen,disc,classifier}` and the
-    /// open loss window as `<name>_window.json` in `dir`.
-    pub fn save(&self, dir: &Path, name: &str) -> Result<()> {
+    fn columns(&self) -> &'static [&'static str] {
+        &CVAE_GAN_COLUMNS
+    }
+
+    fn take_row(&mut self) -> Vec<f64> {
+        let w = std::mem::take(&mut self.window);
+        let mean = |v: f64| {
+            if w.steps == 0 {
+                f64::NAN
+            } else {
+                v / w.steps as f64
+            }
+        };
+        let l = w.sums;
+        [
+            l.reconstruction,
+            l.kl,
+            l.discriminator,
+            l.feature_matching,
+            l.classifier,
+        ]
+        .map(mean)
+        .to_vec()
+    }
+
+    fn save(&self, dir: &Path, name: &str) -> Result<()> {
         save_network(&self.vs, &self.opt, dir, &format!("{name}_gen"))?;
         save_network(&self.d_vs, &self.d_opt, dir, &format!("{name}_disc"))?;
         self.classifier.save(dir, &format!("{name}_classifier"))?;
-        let path = dir.join(format!("{name}_window.json"));
-        let json = serde_json::to_string(&self.window).map_err(|e| ModelError::Checkpoint {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        std::fs::write(&path, json).map_err(|source| ModelError::Io {
-            path: path.display().to_string(),
-            source,
-        })
+        save_json(&self.window, dir, name)
     }
 
-    /// Restores what [`save`](Self::save) wrote.
-    pub fn load(&mut self, dir: &Path, name: &str) -> Result<()> {
+    fn load(&mut self, dir: &Path, name: &str) -> Result<()> {
         load_network(&mut self.vs, &mut self.opt, dir, &format!("{name}_gen"))?;
         load_network(
             &mut self.d_vs,
@@ -450,15 +431,7 @@ impl CvaeGan {
             &format!("{name}_disc"),
         )?;
         self.classifier.load(dir, &format!("{name}_classifier"))?;
-        let path = dir.join(format!("{name}_window.json"));
-        let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        self.window = serde_json::from_str(&text).map_err(|e| ModelError::Checkpoint {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        self.window = load_json(dir, name)?;
         Ok(())
     }
 }

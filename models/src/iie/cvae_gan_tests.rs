@@ -1,4 +1,5 @@
 use super::*;
+use crate::iie::state_generator::StateGenerator;
 use iie_framework::episode::{Episode, EpisodeShape};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -68,10 +69,10 @@ fn prompt(r: usize) -> Prompt {
 fn train(g: &mut CvaeGan, steps: usize, rng: &mut ChaCha8Rng) -> (CvaeGanLosses, CvaeGanLosses) {
     let segs = segments();
     let refs: Vec<&Segment> = segs.iter().collect();
-    let first = g.train_step(&refs, rng);
+    let first = g.step(&refs, rng);
     let mut last = first;
     for _ in 0..steps {
-        last = g.train_step(&refs, rng);
+        last = g.step(&refs, rng);
     }
     (first, last)
 }

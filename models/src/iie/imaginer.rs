@@ -12,9 +12,9 @@ use iie_framework::iie::{
 use iie_framework::Result;
 use rand::{Rng, RngCore, SeedableRng};
 
-use crate::iie::cvae_gan::CvaeGan;
 use crate::iie::imagination::ImaginationModel;
 use crate::iie::prompt_generator::PromptGenerator;
+use crate::iie::state_generator::StateGenerator;
 use crate::iie::trainer::{GptTrainer, TrainJob, TrainReport};
 
 /// How both networks train after an s0 episode.
@@ -50,8 +50,8 @@ pub struct Imaginer {
     /// Levels of stored segments' influence are computed with it when they are used.
     pub scale: InfluenceScale,
     pub source: InitializeSource,
-    /// With `source = Generated`: what proposes the state (CVAE-GAN).
-    pub state_generator: Option<CvaeGan>,
+    /// With `source = Generated`: what proposes the state (CVAE-GAN, CG-diffusion).
+    pub state_generator: Option<Box<dyn StateGenerator>>,
     /// The prompt of the latest imagination (for logging).
     pub last_prompt: Option<Prompt>,
     /// Wall-clock seconds spent in [`Imagine::imagine`] (for profiling).
@@ -180,7 +180,7 @@ impl Imaginer {
         }
         let seed = rng.next_u64();
         if let Some(g) = self.state_generator.as_mut() {
-            train_state_generator(g, &set, schedule, rng)?;
+            train_state_generator(g.as_mut(), &set, schedule, rng)?;
         }
         if self.source != InitializeSource::Imagined || set.is_empty() {
             return Ok((prompt_loss, None));
@@ -229,7 +229,7 @@ impl Imaginer {
         self.generator
             .save(dir, &format!("{name}_prompt_generator"))?;
         if let Some(g) = &self.state_generator {
-            g.save(dir, &format!("{name}_cvae_gan"))?;
+            g.save(dir, &format!("{name}_state_generator"))?;
         }
         let path = dir.join(format!("{name}_rollout.ot"));
         self.model.var_store().save(&path)?;
@@ -246,7 +246,7 @@ impl Imaginer {
         self.generator
             .load(dir, &format!("{name}_prompt_generator"))?;
         if let Some(g) = self.state_generator.as_mut() {
-            g.load(dir, &format!("{name}_cvae_gan"))?;
+            g.load(dir, &format!("{name}_state_generator"))?;
         }
         let path = dir.join(format!("{name}_rollout.ot"));
         self.model.var_store_mut().load(&path).map_err(|e| {
@@ -260,9 +260,9 @@ impl Imaginer {
 }
 
 /// `epochs` passes of the state generator over `set`, in minibatches like the prompt
-/// generator's; a non-finite loss stops the run.
+/// generator's (from a stream of their own, drawn from `rng`).
 fn train_state_generator<R: Rng + ?Sized>(
-    g: &mut CvaeGan,
+    g: &mut dyn StateGenerator,
     set: &[Segment],
     schedule: &TrainSchedule,
     rng: &mut R,
@@ -273,12 +273,7 @@ fn train_state_generator<R: Rng + ?Sized>(
         rand::seq::SliceRandom::shuffle(order.as_mut_slice(), &mut draw);
         for chunk in order.chunks(schedule.batch_size.max(1)) {
             let refs: Vec<&Segment> = chunk.iter().map(|&i| &set[i]).collect();
-            let losses = g.train_step(&refs, &mut draw);
-            if CvaeGan::non_finite(&losses) {
-                return Err(crate::error::ModelError::NonFiniteIie(format!(
-                    "the CVAE-GAN's losses ({losses:?})"
-                )));
-            }
+            g.train_step(&refs, &mut draw)?;
         }
     }
     Ok(())

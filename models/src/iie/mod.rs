@@ -4,6 +4,7 @@
 
 #[cfg(feature = "bench")]
 pub mod bench;
+pub mod cg_diffusion;
 pub mod config;
 pub mod cvae_gan;
 pub mod gpt;
@@ -21,6 +22,7 @@ pub mod qmix;
 pub mod rollout;
 pub mod runner;
 mod runner_saved;
+pub mod state_generator;
 pub mod tokens;
 pub mod trainer;
 

@@ -117,14 +117,14 @@ impl PromptGenerator {
         }
     }
 
-    /// The prompt levels of `segments` as `[B]` int64 labels: I, T, R.
-    fn labels(&self, segments: &[&Segment]) -> (Tensor, Tensor, Tensor) {
+    /// Prompt levels as `[B]` int64 labels: I, T, R.
+    fn labels<'a>(&self, prompts: impl Iterator<Item = &'a Prompt>) -> (Tensor, Tensor, Tensor) {
         let dev = self.device();
         let (mut i, mut t, mut r) = (Vec::new(), Vec::new(), Vec::new());
-        for g in segments {
-            i.push(g.prompt.influence.min(INFLUENCE_LEVELS - 1) as i64);
-            t.push(g.prompt.timestep_to_go.min(self.space.max_timestep) as i64);
-            r.push(g.prompt.return_to_go.min(RETURN_LEVELS - 1) as i64);
+        for p in prompts {
+            i.push(p.influence.min(INFLUENCE_LEVELS - 1) as i64);
+            t.push(p.timestep_to_go.min(self.space.max_timestep) as i64);
+            r.push(p.return_to_go.min(RETURN_LEVELS - 1) as i64);
         }
         let long = |v: &[i64]| Tensor::from_slice(v).to_device(dev);
         (long(&i), long(&t), long(&r))
@@ -133,7 +133,16 @@ impl PromptGenerator {
     /// Summed cross-entropy of the three heads at `states` (`[B, state_dim]`) against
     /// `segments`' prompts (means over the batch).
     pub fn loss_at(&self, states: &Tensor, segments: &[&Segment]) -> Tensor {
-        let (i, t, r) = self.labels(segments);
+        self.loss_for(states, segments.iter().map(|g| &g.prompt))
+    }
+
+    /// [`loss_at`](Self::loss_at) against given prompts: `-log P(I, T, R | state)` (mean).
+    pub fn loss_for<'a>(
+        &self,
+        states: &Tensor,
+        prompts: impl Iterator<Item = &'a Prompt>,
+    ) -> Tensor {
+        let (i, t, r) = self.labels(prompts);
         let l = self.forward(states, &i, &t);
         l.influence.cross_entropy_for_logits(&i)
             + l.timestep.cross_entropy_for_logits(&t)

@@ -21,9 +21,11 @@ use iie_framework::iie::{
 
 use crate::episode_source::EpisodeSource;
 use crate::error::{ModelError, Result};
+use crate::iie::cg_diffusion::CgDiffusion;
 use crate::iie::config::Returning;
-use crate::iie::cvae_gan::{CvaeGan, CVAE_GAN_COLUMNS};
+use crate::iie::cvae_gan::CvaeGan;
 use crate::iie::init_stats::InitStats;
+use crate::iie::state_generator::StateGenerator;
 use crate::iie::{
     segments_from_episodes, IieConfig, ImaginationModel, ImagineStats, Imaginer, PromptGenerator,
     TrainReport,
@@ -162,20 +164,34 @@ impl IieRunner {
         })
         .map_err(ModelError::Unsupported)?;
         // Seeded apart from the other networks, so adding it changes none of theirs.
-        let state_generator = match config.returning {
-            Returning::CvaeGan => Some(
+        let bounds = spec.state_layout.bounds();
+        let state_generator: Option<Box<dyn StateGenerator>> = match config.returning {
+            Returning::CvaeGan => Some(Box::new(
                 crate::seeding::with_torch_seed(seed as i64 ^ 0xC6A, || {
                     CvaeGan::new(
                         spec.state_dim,
                         space,
-                        spec.state_layout.bounds(),
+                        bounds,
                         config.cvae_gan.clone(),
                         config.prompt.clone(),
                         device,
                     )
                 })
                 .map_err(ModelError::Unsupported)?,
-            ),
+            )),
+            Returning::CgDiffusion => Some(Box::new(
+                crate::seeding::with_torch_seed(seed as i64 ^ 0xD1F, || {
+                    CgDiffusion::new(
+                        spec.state_dim,
+                        space,
+                        bounds,
+                        config.cg_diffusion.clone(),
+                        config.prompt.clone(),
+                        device,
+                    )
+                })
+                .map_err(ModelError::Unsupported)?,
+            )),
             _ => None,
         };
         let mut imaginer = Imaginer::new(
@@ -204,8 +220,8 @@ impl IieRunner {
             clock: config.explore_clock,
         });
         let init_stats = InitStats::for_env(env);
-        let method_columns: &[&str] = match imaginer.state_generator {
-            Some(_) => &CVAE_GAN_COLUMNS,
+        let method_columns: &[&str] = match &imaginer.state_generator {
+            Some(g) => g.columns(),
             None => &[],
         };
         let columns = IIE_COLUMNS
