@@ -277,7 +277,7 @@ impl CgDiffusion {
         (denoise, classifier)
     }
 
-    /// The reverse process from noise (DDPM posterior mean, shifted by
+    /// The reverse process from noise (DDPM posterior mean from the clipped x0 estimate, shifted by
     /// `guidance_scale * sigma_t^2 * grad log P(prompt | x_t, t)`), unscaled into the bounds.
     fn sample(&self, s0: &[f32], prompt: &Prompt, rng: &mut dyn RngCore) -> Tensor {
         let s0 = tch::no_grad(|| self.scale(&self.rows(s0, 1)));
@@ -302,8 +302,13 @@ impl CgDiffusion {
                 None
             };
             x = tch::no_grad(|| {
+                // Diffuser's `clip_denoised`: the x0 the noise prediction implies, clipped to
+                // the scaled range, then the posterior mean q(x_{t-1} | x_t, x0). Without the
+                // clip, early reverse steps overshoot and samples pile up at the bounds.
                 let eps = self.predict_noise(&x, &s0, &temb);
-                let mean = (&x - eps * (beta / (1.0 - cum).sqrt())) / (1.0 - beta).sqrt();
+                let x0 = ((&x - eps * (1.0 - cum).sqrt()) / cum.sqrt()).clamp(-1.0, 1.0);
+                let mean = x0 * (beta * prev.sqrt() / (1.0 - cum))
+                    + &x * ((1.0 - prev) * (1.0 - beta).sqrt() / (1.0 - cum));
                 // The posterior variance of DDPM, beta_t (1 - cum_{t-1}) / (1 - cum_t).
                 let var = beta * (1.0 - prev) / (1.0 - cum);
                 let mean = match &grad {
