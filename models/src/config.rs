@@ -1,12 +1,13 @@
 //! The learner's recipe tables, `[algorithm]`, `[model]` and `[replay]`, with pymarl's QMIX
-//! defaults (and the WQMIX reference's for the weighted variants' central networks).
+//! defaults (the WQMIX reference's for the weighted variants' central networks, pymarl2's
+//! `qplex.yaml` for QPLEX's mixer).
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 use crate::validate::{invalid, Validate};
 
-/// `kind = "qmix" | "vdn" | "cw_qmix" | "ow_qmix"`.
+/// `kind = "qmix" | "vdn" | "cw_qmix" | "ow_qmix" | "qplex"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AlgorithmKind {
@@ -16,10 +17,12 @@ pub enum AlgorithmKind {
     CwQmix,
     /// Optimistically-weighted QMIX (Rashid et al. 2020).
     OwQmix,
+    /// QPLEX's duplex dueling mixer (Wang et al. 2021), as pymarl2's `dmaq_qatten`.
+    Qplex,
 }
 
 impl AlgorithmKind {
-    pub const ALL: [&'static str; 4] = ["qmix", "vdn", "cw_qmix", "ow_qmix"];
+    pub const ALL: [&'static str; 5] = ["qmix", "vdn", "cw_qmix", "ow_qmix", "qplex"];
 
     /// Weighted QMIX: a QMIX learner plus an unrestricted central Q-hat* that builds its targets.
     pub fn is_weighted(self) -> bool {
@@ -140,6 +143,17 @@ pub struct ModelConfig {
     pub central_rnn_hidden: i64,
     /// Width of weighted QMIX's feed-forward central mixer (`central_mixing_embed_dim`).
     pub central_mixing_embed: i64,
+    /// Layers (1, 2 or 3) of each of QPLEX's attention extractors (`adv_hypernet_layers`).
+    pub qplex_adv_hypernet_layers: i64,
+    /// Hidden width of those extractors (`adv_hypernet_embed`).
+    pub qplex_adv_hypernet_embed: i64,
+    /// Attention heads of QPLEX's advantage weights lambda (`num_kernel`).
+    pub qplex_num_kernel: i64,
+    /// Transform each Q_i and V_i by w_i(s) * x + b_i(s) before mixing (`weighted_head`).
+    pub qplex_weighted_head: bool,
+    /// Q_tot = sum Q_i + sum (lambda_i - 1) A_i (true) or sum Q_i + sum lambda_i A_i
+    /// (`is_minus_one`).
+    pub qplex_is_minus_one: bool,
 }
 
 impl Default for ModelConfig {
@@ -151,6 +165,12 @@ impl Default for ModelConfig {
             fused_gru: true,
             central_rnn_hidden: 64,
             central_mixing_embed: 256,
+            // pymarl2's qplex.yaml; the QPLEX authors' qplex_sc2.yaml has 1 layer, also 4 heads.
+            qplex_adv_hypernet_layers: 2,
+            qplex_adv_hypernet_embed: 64,
+            qplex_num_kernel: 4,
+            qplex_weighted_head: true,
+            qplex_is_minus_one: true,
         }
     }
 }
@@ -302,6 +322,10 @@ impl Validate for AlgorithmConfig {
         if self.kind.is_weighted() && !self.double_q {
             return bad("double_q", "must be true for cw_qmix and ow_qmix");
         }
+        // pymarl2's QPLEX learner refuses to run without it ("Use Double Q").
+        if self.kind == AlgorithmKind::Qplex && !self.double_q {
+            return bad("double_q", "must be true for qplex");
+        }
         Ok(())
     }
 }
@@ -314,6 +338,7 @@ impl Validate for ModelConfig {
             ("hypernet_embed", self.hypernet_embed),
             ("central_rnn_hidden", self.central_rnn_hidden),
             ("central_mixing_embed", self.central_mixing_embed),
+            ("qplex_adv_hypernet_embed", self.qplex_adv_hypernet_embed),
         ] {
             if !(1..=MAX_WIDTH).contains(&v) {
                 return invalid(
@@ -321,6 +346,18 @@ impl Validate for ModelConfig {
                     &format!("must be in 1..={MAX_WIDTH}"),
                 );
             }
+        }
+        if !(1..=3).contains(&self.qplex_adv_hypernet_layers) {
+            return invalid(
+                "model.qplex_adv_hypernet_layers",
+                "must be 1, 2 or 3 (pymarl2: 2)",
+            );
+        }
+        if !(1..=MAX_HEADS).contains(&self.qplex_num_kernel) {
+            return invalid(
+                "model.qplex_num_kernel",
+                &format!("must be in 1..={MAX_HEADS} (pymarl2: 4)"),
+            );
         }
         Ok(())
     }
@@ -352,6 +389,9 @@ impl Validate for LearnerConfig {
 /// Widest layer a recipe may ask for; wider ones cannot be trained on any one machine.
 pub const MAX_WIDTH: i64 = 1 << 16;
 
+/// Most attention heads QPLEX may ask for (both references use 4).
+pub const MAX_HEADS: i64 = 1024;
+
 impl LearnerConfig {
     /// Parameters of one copy of the agent and mixer networks for `shape` (weighted QMIX: and
     /// its central agent and mixer).
@@ -380,7 +420,25 @@ impl LearnerConfig {
             AlgorithmKind::Vdn => agent,
             AlgorithmKind::Qmix => agent + qmix,
             AlgorithmKind::CwQmix | AlgorithmKind::OwQmix => agent + qmix + central(),
+            AlgorithmKind::Qplex => agent + self.qplex_parameters(s, n, a),
         }
+    }
+
+    /// QPLEX's mixer for `s` state features, `n` agents and `a` actions: w_i(s) and b_i(s)
+    /// (two layers each), then per head the key, agent and action extractors.
+    fn qplex_parameters(&self, s: u64, n: u64, a: u64) -> u64 {
+        let m = &self.model;
+        let k = m.hypernet_embed as u64;
+        let head = 2 * (s * k + k + k * n + n);
+        let e = m.qplex_adv_hypernet_embed as u64;
+        let hidden = m.qplex_adv_hypernet_layers.saturating_sub(1) as u64;
+        // An MLP from `i` to `o`: `hidden` layers of width e (the first from i, the others e x e).
+        let mlp = |i: u64, o: u64| match hidden {
+            0 => i * o + o,
+            _ => i * e + e + (hidden - 1) * (e * e + e) + e * o + o,
+        };
+        let per_head = mlp(s, 1) + mlp(s, n) + mlp(s + n * a, n);
+        head + m.qplex_num_kernel as u64 * per_head
     }
 
     /// Rough bytes a learner needs: online, target, gradient and two optimizer copies of the
@@ -401,120 +459,5 @@ impl LearnerConfig {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn non_finite_and_out_of_range_numbers_are_refused_by_field() {
-        type Edit = fn(&mut LearnerConfig);
-        let cases: [(&str, Edit); 10] = [
-            ("algorithm.lr", |c| c.algorithm.lr = f64::NAN),
-            ("algorithm.lr", |c| c.algorithm.lr = f64::INFINITY),
-            ("algorithm.grad_clip", |c| c.algorithm.grad_clip = f64::NAN),
-            ("algorithm.grad_clip", |c| c.algorithm.grad_clip = -1.0),
-            ("algorithm.rms_eps", |c| c.algorithm.rms_eps = -1.0),
-            ("algorithm.rms_alpha", |c| c.algorithm.rms_alpha = 5.0),
-            ("algorithm.gamma", |c| c.algorithm.gamma = f64::NAN),
-            ("model.rnn_hidden", |c| c.model.rnn_hidden = MAX_WIDTH + 1),
-            ("model.mixing_embed", |c| c.model.mixing_embed = 0),
-            ("replay.batch_size", |c| c.batch_size = 0),
-        ];
-        for (field, edit) in cases {
-            let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
-            edit(&mut c);
-            match c.validate() {
-                Err(ModelError::Config { field: f, .. }) => assert_eq!(f, field),
-                other => panic!("{field}: expected a config error, got {other:?}"),
-            }
-        }
-        assert!(LearnerConfig::new(AlgorithmKind::Qmix).validate().is_ok());
-    }
-
-    #[test]
-    fn a_batch_larger_than_the_buffer_is_refused_naming_both() {
-        let r = ReplaySettings {
-            buffer_size: 10,
-            batch_size: 11,
-            ..Default::default()
-        };
-        let e = r.validate().unwrap_err().to_string();
-        assert!(
-            e.contains("`replay.batch_size`") && e.contains("replay.buffer_size"),
-            "{e}"
-        );
-        assert!(ReplaySettings::default().validate().is_ok());
-    }
-
-    #[test]
-    fn epsilon_decays_linearly_then_holds() {
-        let s = EpsilonSchedule::default();
-        assert_eq!(s.at(0), 1.0);
-        assert!((s.at(25_000) - 0.525).abs() < 1e-12);
-        assert!((s.at(50_000) - 0.05).abs() < 1e-12);
-        assert!((s.at(1_000_000) - 0.05).abs() < 1e-12);
-        let flat = EpsilonSchedule {
-            anneal_steps: 0,
-            ..s
-        };
-        assert_eq!(flat.at(0), 0.05);
-    }
-
-    #[test]
-    fn defaults_are_pymarl_qmix() {
-        let c = AlgorithmConfig::new(AlgorithmKind::Qmix);
-        assert_eq!((c.lr, c.rms_alpha, c.rms_eps), (5e-4, 0.99, 1e-5));
-        assert_eq!((c.gamma, c.grad_clip), (0.99, 10.0));
-        assert_eq!(c.target_update_episodes, 200);
-        assert!(c.validate().is_ok());
-        let m = ModelConfig::default();
-        assert_eq!(
-            (m.rnn_hidden, m.mixing_embed, m.hypernet_embed),
-            (64, 32, 64)
-        );
-        let r = ReplaySettings::default();
-        assert_eq!(
-            (r.buffer_size, r.batch_size, r.save_replay),
-            (5000, 32, true)
-        );
-        let bad = AlgorithmConfig { gamma: 1.5, ..c };
-        assert!(bad
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("algorithm.gamma"));
-    }
-
-    #[test]
-    fn every_listed_kind_parses_and_weighted_settings_are_checked() {
-        use serde::de::{value::Error, IntoDeserializer};
-        let parsed: Vec<AlgorithmKind> = AlgorithmKind::ALL
-            .iter()
-            .map(|name| {
-                AlgorithmKind::deserialize(IntoDeserializer::<Error>::into_deserializer(*name))
-                    .unwrap_or_else(|e| panic!("{name}: {e}"))
-            })
-            .collect();
-        use AlgorithmKind::*;
-        assert_eq!(parsed, [Qmix, Vdn, CwQmix, OwQmix]);
-        let weighted: Vec<bool> = parsed.iter().map(|k| k.is_weighted()).collect();
-        assert_eq!(weighted, [false, false, true, true]);
-        let mut c = AlgorithmConfig::new(AlgorithmKind::CwQmix);
-        assert_eq!(c.wqmix_alpha, 0.5);
-        assert!(c.validate().is_ok());
-        for alpha in [0.0, 1.5, f64::NAN] {
-            let e = AlgorithmConfig {
-                wqmix_alpha: alpha,
-                ..c.clone()
-            };
-            let msg = e.validate().unwrap_err().to_string();
-            assert!(msg.contains("algorithm.wqmix_alpha"), "{alpha}: {msg}");
-        }
-        c.double_q = false;
-        let msg = c.validate().unwrap_err().to_string();
-        assert!(msg.contains("algorithm.double_q"), "{msg}");
-        c.kind = AlgorithmKind::Qmix;
-        assert!(c.validate().is_ok(), "qmix may turn double Q off");
-        let m = ModelConfig::default();
-        assert_eq!((m.central_rnn_hidden, m.central_mixing_embed), (64, 256));
-    }
-}
+#[path = "config_tests.rs"]
+mod tests;

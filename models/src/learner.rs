@@ -1,5 +1,6 @@
-//! The QMIX / VDN learner: online and target networks, double-Q TD targets, masked TD loss.
-//! Weighted QMIX (CW / OW) adds its central networks and weighted loss from [`weighted`].
+//! The QMIX / VDN / QPLEX learner: online and target networks, double-Q TD targets, masked TD
+//! loss. Weighted QMIX (CW / OW) adds its central networks and weighted loss from [`weighted`];
+//! QPLEX's mixer also takes the agents' values and the joint action ([`joint`]).
 
 use std::path::Path;
 
@@ -18,6 +19,7 @@ use crate::targets;
 use crate::tensors::to_vec;
 use crate::validate::Validate;
 
+mod joint;
 mod weighted;
 
 use weighted::Central;
@@ -88,10 +90,8 @@ impl Learner {
                     let mixer = Mixer::new(
                         config.algorithm.kind,
                         vs.root() / "mixer",
-                        shape.n_agents as i64,
-                        shape.state_dim as i64,
-                        config.model.mixing_embed,
-                        config.model.hypernet_embed,
+                        &shape,
+                        &config.model,
                     );
                     (agent, mixer)
                 };
@@ -172,7 +172,8 @@ impl Learner {
         })
     }
 
-    /// Online mixer on arbitrary chosen-action Qs `[B, T, N]` and states `[B, T, S]` -> `[B, T]`.
+    /// Online mixer on arbitrary chosen-action Qs `[B, T, N]` and states `[B, T, S]` -> `[B, T]`
+    /// (QPLEX: with the Qs as the agents' values too, see [`Mixer::forward`]).
     /// For influence measures: replace one agent's column and call again.
     pub fn mix(&self, qs: &Tensor, states: &Tensor) -> Tensor {
         self.mixer.forward(qs, states)
@@ -219,13 +220,14 @@ impl Learner {
         let target_tot = tch::no_grad(|| {
             let target_qs = self.target_agent_qs_from(inputs);
             let unavailable = self.unavailable(batch);
-            let best = if self.config.algorithm.double_q {
-                let argmax = self.greedy_actions(online_qs, &unavailable);
-                target_qs.gather(3, &argmax, false).squeeze_dim(3)
+            // Double Q: the online agents pick u', the target networks value it.
+            let chooser = if self.config.algorithm.double_q {
+                online_qs
             } else {
-                target_qs.masked_fill(&unavailable, -1e9).amax(3, false)
+                &target_qs
             };
-            self.target_mixer.forward(&best, states)
+            let best = self.greedy_actions(chooser, &unavailable);
+            Self::mixed(&self.target_mixer, &target_qs, &best, &unavailable, states)
         });
         (self.td_targets(batch, &target_tot), self.loss_mask(batch))
     }
@@ -315,11 +317,13 @@ impl Learner {
         let actions = Tensor::from_slice(&batch.actions)
             .view([b, t, n, 1])
             .to_device(self.device());
-        let chosen = qs
-            .narrow(1, 0, t - 1)
-            .gather(3, &actions.narrow(1, 0, t - 1), false)
-            .squeeze_dim(3);
-        let chosen_tot = self.mixer.forward(&chosen, &states.narrow(1, 0, t - 1));
+        let chosen_tot = Self::mixed(
+            &self.mixer,
+            &qs.narrow(1, 0, t - 1),
+            &actions.narrow(1, 0, t - 1),
+            &self.unavailable(batch).narrow(1, 0, t - 1),
+            &states.narrow(1, 0, t - 1),
+        );
         let (y, mask, central) = match &self.central {
             None => {
                 let (y, mask) = self.targets(batch, &inputs, &states, &qs);
@@ -337,7 +341,11 @@ impl Learner {
         let td = (&chosen_tot - &y) * &mask;
         let count = mask.sum(Kind::Float).clamp_min(1.0);
         let (loss, weighted, central_tape) = match central {
-            None => (td.square().sum(Kind::Float) / &count, None, None),
+            None => (
+                td.square().sum(Kind::Float) / &count * self.loss_scale(),
+                None,
+                None,
+            ),
             Some((c, terms, tape)) => {
                 let (loss, stats) = c.loss(&chosen_tot, &terms, &mask, &count);
                 (loss, Some(stats), tape)
@@ -437,13 +445,16 @@ pub fn check_fits(config: &LearnerConfig, shape: &EpisodeShape) -> Result<()> {
     let have = machine_memory().unwrap_or(u64::MAX);
     if need > have {
         let m = &config.model;
-        let central = if config.algorithm.kind.is_weighted() {
-            format!(
+        let central = match config.algorithm.kind {
+            k if k.is_weighted() => format!(
                 ", model.central_rnn_hidden {}, model.central_mixing_embed {}",
                 m.central_rnn_hidden, m.central_mixing_embed
-            )
-        } else {
-            String::new()
+            ),
+            crate::config::AlgorithmKind::Qplex => format!(
+                ", model.qplex_num_kernel {}, model.qplex_adv_hypernet_embed {}",
+                m.qplex_num_kernel, m.qplex_adv_hypernet_embed
+            ),
+            _ => String::new(),
         };
         return Err(ModelError::Config {
             field: "model.rnn_hidden".into(),

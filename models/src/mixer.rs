@@ -1,10 +1,16 @@
 //! Mixers turn per-agent chosen-action Qs into Q_tot: QMIX (monotonic, state-conditioned
-//! hypernetworks), VDN (a sum), and weighted QMIX's unrestricted central mixer.
+//! hypernetworks), VDN (a sum), weighted QMIX's unrestricted central mixer, and QPLEX's duplex
+//! dueling mixer ([`qplex`]), which also takes the agents' values and the joint action.
 
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
-use crate::config::AlgorithmKind;
+use iie_framework::episode::EpisodeShape;
+
+use crate::config::{AlgorithmKind, ModelConfig};
+
+pub(crate) mod qplex;
+pub use qplex::QplexMixer;
 
 /// QMIX with two-layer hypernetworks for the weights, as in pymarl's `hypernet_layers = 2`.
 #[derive(Debug)]
@@ -71,31 +77,61 @@ impl QmixMixer {
 pub enum Mixer {
     Qmix(QmixMixer),
     Vdn,
+    Qplex(QplexMixer),
 }
 
 impl Mixer {
+    /// The mixer of `kind` for `shape`, sized by `model`.
     pub fn new(
         kind: AlgorithmKind,
         path: nn::Path,
-        n_agents: i64,
-        state_dim: i64,
-        embed: i64,
-        hyper_embed: i64,
+        shape: &EpisodeShape,
+        model: &ModelConfig,
     ) -> Self {
+        let (n, s) = (shape.n_agents as i64, shape.state_dim as i64);
         match kind {
             // Weighted QMIX's Q_tot is a plain QMIX mixer; its central mixer is separate.
             AlgorithmKind::Qmix | AlgorithmKind::CwQmix | AlgorithmKind::OwQmix => Self::Qmix(
-                QmixMixer::new(path, n_agents, state_dim, embed, hyper_embed),
+                QmixMixer::new(path, n, s, model.mixing_embed, model.hypernet_embed),
             ),
             AlgorithmKind::Vdn => Self::Vdn,
+            AlgorithmKind::Qplex => {
+                Self::Qplex(QplexMixer::new(path, n, shape.n_actions as i64, s, model))
+            }
         }
     }
 
-    /// Q_tot `[B, T]` from chosen-action Qs `[B, T, N]` and states `[B, T, S]`.
+    /// Whether Q_tot depends on more than the chosen Qs (QPLEX: the values and joint action),
+    /// so callers build those only where they count.
+    pub fn needs_joint_action(&self) -> bool {
+        matches!(self, Self::Qplex(_))
+    }
+
+    /// Q_tot `[B, T]` from chosen-action Qs `[B, T, N]` and states `[B, T, S]`. QPLEX takes
+    /// `qs` as the agents' values too (every advantage 0), which is its Q_tot of the greedy
+    /// joint action when `qs` are the max Qs; for any other joint action use
+    /// [`forward_joint`](Self::forward_joint).
     pub fn forward(&self, qs: &Tensor, states: &Tensor) -> Tensor {
         match self {
             Self::Qmix(m) => m.forward(qs, states),
             Self::Vdn => qs.sum_dim_intlist(-1, false, qs.kind()),
+            Self::Qplex(m) => m.forward_values(qs, states),
+        }
+    }
+
+    /// Q_tot `[B, T]` of the joint action `actions` (int64 `[B, T, N]`) with the agents' Qs of
+    /// it `chosen` and their values `values` (max over available actions), each `[B, T, N]`.
+    /// Only QPLEX reads `values` and `actions`.
+    pub fn forward_joint(
+        &self,
+        chosen: &Tensor,
+        values: &Tensor,
+        actions: &Tensor,
+        states: &Tensor,
+    ) -> Tensor {
+        match self {
+            Self::Qplex(m) => m.forward(chosen, values, actions, states),
+            _ => self.forward(chosen, states),
         }
     }
 }
@@ -153,7 +189,7 @@ mod tests {
     fn qmix_is_monotonic_in_each_agent_q_and_vdn_sums() {
         tch::manual_seed(1);
         let vs = nn::VarStore::new(Device::Cpu);
-        let m = Mixer::new(AlgorithmKind::Qmix, vs.root() / "mixer", 3, 5, 8, 16);
+        let m = QmixMixer::new(vs.root() / "mixer", 3, 5, 8, 16);
         let states = Tensor::randn([4, 2, 5], (Kind::Float, Device::Cpu));
         let qs = Tensor::randn([4, 2, 3], (Kind::Float, Device::Cpu));
         let base = m.forward(&qs, &states);

@@ -1,13 +1,40 @@
 //! Influence through the mixer:
 //! `I(s) = max_a [ Q_tot(s, tau, u) - mean_{u' available to a} Q_tot(s, tau, (u', u^-a)) ]`,
 //! all counterfactuals (every agent, every action) mixed in one batched call.
+//!
+//! With QPLEX, Q_tot depends on the joint action beyond the chosen Qs (its lambda weights) and
+//! on each agent's value V_i = max over available actions of Q_i: each counterfactual joint
+//! action is mixed with its own one-hot and the state's unchanged V_i, so the influence is
+//! measured on QPLEX's actual Q_tot(s, (u', u^-a)), not on its chosen-Q part alone.
 
 use tch::{Kind, Tensor};
 
-/// A monotonic mixer: chosen-action Qs `[B, T, N]` and states `[B, T, S]` to Q_tot (`[B, T]`
-/// or `[B, T, 1]`). Must treat `T` as a plain batch dimension (any length).
+/// A mixer: chosen-action Qs `[B, T, N]` and states `[B, T, S]` to Q_tot (`[B, T]` or
+/// `[B, T, 1]`). Must treat `T` as a plain batch dimension (any length).
 pub trait JointQ {
     fn mix(&self, agent_qs: &Tensor, states: &Tensor) -> Tensor;
+
+    /// Whether Q_tot also reads the agents' values and the joint action ([`mix_joint`]'s
+    /// extra arguments), so [`influence`] builds them only for such mixers (QPLEX).
+    ///
+    /// [`mix_joint`]: JointQ::mix_joint
+    fn needs_joint_action(&self) -> bool {
+        false
+    }
+
+    /// Q_tot of the joint actions `actions` (int64 `[B, T, N]`) with their Qs `agent_qs` and
+    /// the agents' values `values` (max over available actions), each `[B, T, N]`. By default
+    /// [`mix`](JointQ::mix), which needs neither.
+    fn mix_joint(
+        &self,
+        agent_qs: &Tensor,
+        values: &Tensor,
+        actions: &Tensor,
+        states: &Tensor,
+    ) -> Tensor {
+        let _ = (values, actions);
+        self.mix(agent_qs, states)
+    }
 }
 
 /// Influence per (episode, timestep): `[B, T]`.
@@ -39,9 +66,14 @@ pub fn influence(
             .view([b, t, 1, 1, sd])
             .expand([b, t, n, a, sd], false)
             .reshape([b, t * n * a, sd]);
-        let q_cf = mixer
-            .mix(&cf.reshape([b, t * n * a, n]), &cf_states)
-            .reshape([b, t, n, a]);
+        let cf = cf.reshape([b, t * n * a, n]);
+        let q_cf = if mixer.needs_joint_action() {
+            let (cf_values, cf_actions) = joint_counterfactuals(q_all, actions, avail);
+            mixer.mix_joint(&cf, &cf_values, &cf_actions, &cf_states)
+        } else {
+            mixer.mix(&cf, &cf_states)
+        }
+        .reshape([b, t, n, a]);
         // Q_tot(u): agent 0 "swapping" to its own action
         let q_tot = q_cf
             .select(2, 0)
@@ -51,6 +83,25 @@ pub fn influence(
             / avail.sum_dim_intlist(-1, false, Kind::Float).clamp_min(1.0);
         (q_tot - baseline).amax(-1, false)
     })
+}
+
+/// The agents' values and the joint actions of every counterfactual, each `[B, T*N*A, N]`
+/// in [`influence`]'s order: slot (i, u) is the taken joint action with agent i's set to u.
+fn joint_counterfactuals(q_all: &Tensor, actions: &Tensor, avail: &Tensor) -> (Tensor, Tensor) {
+    let size = q_all.size();
+    let (b, t, n, a) = (size[0], size[1], size[2], size[3]);
+    let values = q_all
+        .masked_fill(&avail.eq(0.0), -1e9)
+        .amax(3, false)
+        .view([b, t, 1, 1, n])
+        .expand([b, t, n, a, n], false)
+        .reshape([b, t * n * a, n]);
+    let dev = q_all.device();
+    let eye = Tensor::eye(n, (Kind::Int64, dev)).view([1, 1, n, 1, n]);
+    let u = Tensor::arange(a, (Kind::Int64, dev)).view([1, 1, 1, a, 1]);
+    let taken = actions.view([b, t, 1, 1, n]);
+    let joint: Tensor = taken * (eye.neg() + 1) + u * &eye; // [B, T, N, A, N]
+    (values, joint.reshape([b, t * n * a, n]))
 }
 
 #[cfg(test)]

@@ -61,6 +61,7 @@ fn training_reduces_loss_on_a_fixed_batch_and_targets_update_on_schedule() {
         AlgorithmKind::Vdn,
         AlgorithmKind::CwQmix,
         AlgorithmKind::OwQmix,
+        AlgorithmKind::Qplex,
     ];
     for kind in kinds {
         let mut l = learner(kind);

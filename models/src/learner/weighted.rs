@@ -82,7 +82,7 @@ impl Central {
         let variant = match config.algorithm.kind {
             AlgorithmKind::CwQmix => Variant::Centrally,
             AlgorithmKind::OwQmix => Variant::Optimistically,
-            AlgorithmKind::Qmix | AlgorithmKind::Vdn => return None,
+            AlgorithmKind::Qmix | AlgorithmKind::Vdn | AlgorithmKind::Qplex => return None,
         };
         let m = &config.model;
         let build = |vs: &nn::VarStore| {

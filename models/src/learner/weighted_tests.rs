@@ -263,6 +263,7 @@ fn parameter_count_covers_the_central_networks_and_qmix_starts_as_qmix() {
         AlgorithmKind::Vdn,
         AlgorithmKind::CwQmix,
         AlgorithmKind::OwQmix,
+        AlgorithmKind::Qplex,
     ];
     for kind in all {
         let l = learner(kind, 1);
