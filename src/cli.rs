@@ -113,7 +113,8 @@ enum Command {
     },
     /// Run the adapter conformance suite on a recipe's env.
     Conformance { recipe: PathBuf },
-    /// Benchmarks: `qmix` (learner update and action selection), `train` (whole QMIX trainings:
+    /// Benchmarks: `qmix` (learner update and action selection), `qplex` (the same for QPLEX,
+    /// next to QMIX's update), `train` (whole QMIX trainings:
     /// env steps/s on 3m and 8m, minutes to 95% on 3m), `iie` (imagination model
     /// training and rollouts, 3m-sized), `combat`, `particles`, `pettingzoo`, `mujoco`.
     Bench {

@@ -209,6 +209,8 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
     match what {
         #[cfg(feature = "bench")]
         "qmix" => Ok(iie_models::bench::qmix_rows(quick, tch::Device::Cpu)?),
+        #[cfg(feature = "bench")]
+        "qplex" => Ok(iie_models::bench::qplex_rows(quick, tch::Device::Cpu)?),
         #[cfg(all(feature = "bench", feature = "combat"))]
         "train" => crate::bench_train::rows(quick),
         #[cfg(not(all(feature = "bench", feature = "combat")))]
@@ -226,7 +228,7 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             Ok(iie_models::iie::bench::bench_iie(case))
         }
         #[cfg(not(feature = "bench"))]
-        "qmix" | "iie" => Err(not_built("bench")),
+        "qmix" | "qplex" | "iie" => Err(not_built("bench")),
         other => {
             if let Some(feature) = crate::registry::missing_feature(other) {
                 return Err(not_built(feature));
@@ -242,7 +244,7 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             match crate::registry::find(other).and_then(|a| a.bench) {
                 Some(run) => run(quick).map_err(|e| IieError::Run(format!("bench {other}: {e}"))),
                 None => Err(IieError::Run(format!(
-                    "unknown bench `{other}`; valid: qmix, train, iie, {}",
+                    "unknown bench `{other}`; valid: qmix, qplex, train, iie, {}",
                     benches.join(", ")
                 ))),
             }

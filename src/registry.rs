@@ -206,9 +206,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         let expected = if cfg!(feature = "full") {
-            "valid: qmix, train, iie, combat, particles, mujoco, pettingzoo"
+            "valid: qmix, qplex, train, iie, combat, particles, mujoco, pettingzoo"
         } else {
-            "valid: qmix, train, iie, combat, particles"
+            "valid: qmix, qplex, train, iie, combat, particles"
         };
         assert!(err.contains(expected), "{err}");
     }

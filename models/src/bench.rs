@@ -1,6 +1,7 @@
 //! `iie bench qmix`: update time for batch 32 on SMAC 3m and 8m shapes (fused whole-sequence GRU
 //! and pymarl's per-step formulation), per-step action-selection latency, and the update time
-//! of CW- and OW-QMIX (fused; they act as QMIX does).
+//! of CW- and OW-QMIX (fused; they act as QMIX does). `iie bench qplex`: QPLEX's update and act
+//! times on the same batches, next to QMIX's update measured in the same call.
 
 use std::time::Instant;
 
@@ -161,6 +162,40 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
             rows.push(BenchRow::new(name, case.0, "update_ms", ms, "ms"));
             if let Some(cpu) = cpu_ms {
                 rows.push(BenchRow::new(name, case.0, "update_cpu_ms", cpu, "ms"));
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// `iie bench qplex`: QPLEX (the recipe defaults, pymarl2's qplex.yaml mixer) on the 3m and
+/// 8m batches: update time (fused GRU) and per-step act time, plus QMIX's update time measured
+/// alongside, so the ratio holds on a loaded machine. QPLEX acts with the same RNN agents as
+/// QMIX (the mixer only trains), so its act rows are a check, not a difference.
+pub fn qplex_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
+    crate::init_torch_threads();
+    let iters = if quick { 3 } else { 15 };
+    let mut rows = Vec::new();
+    for case in CASES {
+        let (shape, episodes) = case_episodes(case.0).expect("CASES names its own maps");
+        let refs: Vec<&Episode> = episodes.iter().collect();
+        let batch = EpisodeBatch::from_episodes(&refs);
+        for (kind, name) in [
+            (AlgorithmKind::Qplex, "qplex"),
+            (AlgorithmKind::Qmix, "qmix"),
+        ] {
+            let mut learner = Learner::new(LearnerConfig::new(kind), shape, device, 0)?;
+            let (ms, cpu_ms) = time_updates(&mut learner, &batch, iters)?;
+            rows.push(BenchRow::new(name, case.0, "update_ms", ms, "ms"));
+            if let Some(cpu) = cpu_ms {
+                rows.push(BenchRow::new(name, case.0, "update_cpu_ms", cpu, "ms"));
+            }
+            if kind == AlgorithmKind::Qplex {
+                let (us, cpu_us) = act_us(&mut learner, &episodes[0], quick);
+                rows.push(BenchRow::new(name, case.0, "act_us", us, "us"));
+                if let Some(cpu) = cpu_us {
+                    rows.push(BenchRow::new(name, case.0, "act_cpu_us", cpu, "us"));
+                }
             }
         }
     }
