@@ -38,17 +38,17 @@ fn an_update_has_the_targets_and_loss_of_the_definition() {
             .step_by(n)
             .for_each(|u| *u = 2 * (*u / 2));
         let batch = EpisodeBatch::from_episodes(&[&e1, &episode(2, 1.0)]);
-        // One update, then noise on the target agent, so the online networks' greedy actions
-        // (double Q's u') differ from the targets' own somewhere.
+        // One update, then the target agent tilted towards an action the online agent 0 does
+        // not pick at slot 0, so double Q's u' (online) and the targets' own greedy actions
+        // differ there (a fixed tilt: libtorch's global RNG is shared with parallel tests).
         l.train(&batch).unwrap();
-        crate::seeding::with_torch_seed(4, || {
-            tch::no_grad(|| {
-                for (name, mut v) in l.target_vs.variables() {
-                    if name.starts_with("agent.") {
-                        let _ = v.g_add_(&(v.randn_like()));
-                    }
-                }
-            })
+        let q0 = to_vec(&l.agent_qs(&batch));
+        let online0 = if q0[0] >= q0[2] { 0 } else { 2 };
+        let mut tilt = [0f32; 3];
+        tilt[2 - online0] = 10.0;
+        tch::no_grad(|| {
+            let mut bias = l.target_vs.variables()["agent.fc2.bias"].shallow_clone();
+            let _ = bias.g_add_(&Tensor::from_slice(&tilt));
         });
         let (b, t) = (2usize, batch.max_t);
         let qs = to_vec(&l.agent_qs(&batch));
