@@ -225,7 +225,9 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             if quick {
                 case.repeats = 1;
             }
-            Ok(iie_models::iie::bench::bench_iie(case))
+            let mut rows = iie_models::iie::bench::bench_iie(case);
+            rows.extend(iie_models::iie::bench::bench_state_generators(case));
+            Ok(rows)
         }
         #[cfg(not(feature = "bench"))]
         "qmix" | "qplex" | "iie" => Err(not_built("bench")),

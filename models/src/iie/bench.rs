@@ -155,6 +155,93 @@ pub fn bench_iie(case: IieBenchCase) -> Vec<BenchRow> {
     rows
 }
 
+/// The generative returning baselines at their default sizes on the case's shape: median
+/// wall-clock of one training step on `batch` segments and of one proposal (CG-diffusion's
+/// runs its `steps` reverse steps, each with a classifier gradient).
+pub fn bench_state_generators(case: IieBenchCase) -> Vec<BenchRow> {
+    use crate::iie::cg_diffusion::{CgDiffusion, CgDiffusionConfig};
+    use crate::iie::config::PromptGeneratorConfig;
+    use crate::iie::cvae_gan::{CvaeGan, CvaeGanConfig};
+    use crate::iie::state_generator::StateGenerator;
+
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let space = PromptSpace {
+        max_timestep: case.shape.max_len - 1,
+        return_low: 0.0,
+        return_high: 20.0,
+    };
+    let segs: Vec<Segment> = (0..case.batch)
+        .map(|_| synthetic_segment(case.shape, case.steps, &mut rng))
+        .collect();
+    let refs: Vec<&Segment> = segs.iter().collect();
+    let d = case.shape.state_dim;
+    let bounds = || (vec![0.0; d], vec![1.0; d]);
+    let dev = tch::Device::Cpu;
+    let prompt = PromptGeneratorConfig::default();
+    let mut generators: Vec<(&str, Box<dyn StateGenerator>)> = Vec::new();
+    if let Ok(g) = CvaeGan::new(
+        d,
+        space,
+        bounds(),
+        CvaeGanConfig::default(),
+        prompt.clone(),
+        dev,
+    ) {
+        generators.push(("cvae_gan", Box::new(g)));
+    }
+    if let Ok(g) = CgDiffusion::new(
+        d,
+        space,
+        bounds(),
+        CgDiffusionConfig::default(),
+        prompt,
+        dev,
+    ) {
+        generators.push(("cg_diffusion", Box::new(g)));
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    let s0 = segs[0].episode.state_at(0).to_vec();
+    let mut rows = Vec::new();
+    for (name, mut g) in generators {
+        let mut timed = |f: &mut dyn FnMut(&mut ChaCha8Rng)| {
+            f(&mut rng); // warm-up
+            let v = (0..case.repeats.max(1))
+                .map(|_| {
+                    let t = Instant::now();
+                    f(&mut rng);
+                    t.elapsed().as_secs_f64()
+                })
+                .collect();
+            median(v) * 1e3
+        };
+        let train = timed(&mut |r| {
+            let _ = g.train_step(&refs, r);
+        });
+        let propose = timed(&mut |r| {
+            g.propose(&s0, &segs[0].prompt, r);
+        });
+        let case_name = format!("{} B={}", case.name, case.batch);
+        rows.push(BenchRow::new(
+            "iie",
+            &case_name,
+            &format!("{name}_train_step"),
+            train,
+            "ms",
+        ));
+        rows.push(BenchRow::new(
+            "iie",
+            &case_name,
+            &format!("{name}_propose"),
+            propose,
+            "ms",
+        ));
+    }
+    rows
+}
+
 /// Median wall seconds and mean CPU seconds of `repeats` rollouts (after one warm-up), each
 /// with the same random draws.
 fn time_rollouts(

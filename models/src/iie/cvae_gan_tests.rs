@@ -182,3 +182,4 @@ fn bad_bounds_and_settings_are_refused_with_the_field() {
     let e = make(bounds(), config).unwrap_err();
     assert!(e.contains("iie.cvae_gan.discriminator_hidden"), "{e}");
 }
+
