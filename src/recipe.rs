@@ -9,6 +9,7 @@
 //! | table | keys |
 //! |---|---|
 //! | `[algorithm]` | `kind`, `gamma`, `lr`, `optimizer`, `rms_alpha`, `rms_eps`, `grad_clip`, `target_update_episodes`, `targets`, `td_lambda`, `double_q`, `epsilon` |
+//! | `[algorithm.ppo]` | MAPPO / IPPO only: [`iie_models::ppo::PpoSettings`] (new) |
 //! | `[model]` | `rnn_hidden`, `mixing_embed`, `hypernet_embed`, `fused_gru` (were `[algorithm]`) |
 //! | `[replay]` | `buffer_size`, `batch_size` (were `[algorithm]`), `save_replay` (was `[run]`) |
 //! | `[iie]` | [`iie_models::iie::IieConfig`], unchanged |
@@ -122,11 +123,39 @@ impl Validate for Recipe {
         if let Some(iie) = &self.iie {
             iie.validate()?;
         }
-        self.run.validate()
+        self.run.validate()?;
+        check_on_policy(self)
     }
 }
 
 /// A recipe that could not be loaded, with where and why.
+/// MAPPO / IPPO: no `[iie]` (its influence and returning need a value-based mixer), and at
+/// most one minibatch per episode of a rollout (`run.parallel_envs` episodes).
+fn check_on_policy(r: &Recipe) -> iie_models::Result<()> {
+    if !r.algorithm.kind.is_on_policy() {
+        return Ok(());
+    }
+    if r.iie.is_some() {
+        return invalid(
+            "iie",
+            "IIE runs on the value-based kinds only (qmix, vdn, cw_qmix, ow_qmix: its \
+             influence goes through their mixer); remove [iie] to train mappo or ippo",
+        );
+    }
+    let minis = r.algorithm.ppo.as_ref().map_or(1, |p| p.mini_batches);
+    if minis as usize > r.run.parallel_envs {
+        return invalid(
+            "algorithm.ppo.mini_batches",
+            &format!(
+                "{minis} minibatches of a rollout of run.parallel_envs = {} episodes: must be \
+                 at most run.parallel_envs (minibatches are split by episode)",
+                r.run.parallel_envs
+            ),
+        );
+    }
+    Ok(())
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecipeError {
     pub file: String,
@@ -236,6 +265,7 @@ impl Recipe {
                     err
                 })?;
         }
+        recipe.algorithm.resolve();
         recipe
             .validate()
             .map_err(|e| invalid_field(file, text, overrides, e))?;

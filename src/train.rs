@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use iie_framework::env::ResettableMultiAgentEnv;
-use iie_framework::episode::{Episode, EpisodeShape};
+use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::replay::ReplayBuffer;
 use iie_framework::runner::rollout;
 use iie_models::episode_source::{EpisodeSource, FromReset};
@@ -341,7 +341,7 @@ impl Trainer {
             t_max: self.recipe.run.t_max,
             test_win_rate: self.state.last_test_win_rate,
             return_mean: self.state.last_return,
-            epsilon: self.learner.policy.schedule.at(self.state.t_env),
+            epsilon: self.learner.policy.epsilon_at(self.state.t_env),
         }
     }
 
@@ -382,15 +382,26 @@ impl Trainer {
                 .map_err(|e| {
                     IieError::Run(format!("training env, at t_env {}: {e}", self.state.t_env))
                 })?;
+            // On-policy learners (MAPPO / IPPO) train on this round's episodes, then drop
+            // them; the others store them and sample replay.
+            let on_policy = self.learner.is_on_policy() && !episodes.is_empty();
+            let rollout = on_policy
+                .then(|| EpisodeBatch::from_episodes(&episodes.iter().collect::<Vec<&Episode>>()));
             for episode in episodes {
                 // An imagined prefix is not env interaction: t_env counts real steps only.
                 self.state.t_env += episode.real_steps() as u64;
                 self.state.episodes += 1;
                 self.state.window.add_episode(&episode);
-                self.buffer.insert(episode);
+                if !on_policy {
+                    self.buffer.insert(episode);
+                }
             }
             // One update per round of `parallel_envs` episodes (pymarl2's protocol).
-            if let Some(batch) = self.buffer.sample(&mut self.state.sample_rng) {
+            let batch = match rollout {
+                Some(b) => Some(b),
+                None => self.buffer.sample(&mut self.state.sample_rng),
+            };
+            if let Some(batch) = batch {
                 let stats = self.learner.train(&batch).map_err(|e| self.stopped(e))?;
                 self.state.window.add_stats(&stats);
             }
@@ -499,7 +510,7 @@ impl Trainer {
         set("return_mean", per(w.returns, w.episodes));
         set("win_rate", per(w.wins, w.episodes));
         set("ep_length_mean", per(w.lengths, w.episodes));
-        set("epsilon", self.learner.policy.schedule.at(self.state.t_env));
+        set("epsilon", self.learner.policy.epsilon_at(self.state.t_env));
         for (name, v) in [
             "loss",
             "grad_norm",

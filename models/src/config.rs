@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ModelError, Result};
 use crate::validate::{invalid, Validate};
 
-/// `kind = "qmix" | "vdn" | "cw_qmix" | "ow_qmix"`.
+/// `kind = "qmix" | "vdn" | "cw_qmix" | "ow_qmix" | "mappo" | "ippo"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AlgorithmKind {
@@ -16,10 +16,19 @@ pub enum AlgorithmKind {
     CwQmix,
     /// Optimistically-weighted QMIX (Rashid et al. 2020).
     OwQmix,
+    /// PPO with a centralised critic on the global state (Yu et al. 2022), see [`crate::ppo`].
+    Mappo,
+    /// PPO with each agent's critic on its own observation, see [`crate::ppo`].
+    Ippo,
 }
 
 impl AlgorithmKind {
-    pub const ALL: [&'static str; 4] = ["qmix", "vdn", "cw_qmix", "ow_qmix"];
+    pub const ALL: [&'static str; 6] = ["qmix", "vdn", "cw_qmix", "ow_qmix", "mappo", "ippo"];
+
+    /// On-policy actor-critic (MAPPO / IPPO): trains on each round's fresh episodes, no replay.
+    pub fn is_on_policy(self) -> bool {
+        matches!(self, Self::Mappo | Self::Ippo)
+    }
 
     /// Weighted QMIX: a QMIX learner plus an unrestricted central Q-hat* that builds its targets.
     pub fn is_weighted(self) -> bool {
@@ -124,6 +133,10 @@ pub struct AlgorithmConfig {
     /// discounts. 0.5 is the IIE paper's value; the WQMIX code's yaml ships 0.1.
     #[serde(default = "d::wqmix_alpha")]
     pub wqmix_alpha: f64,
+    /// `[algorithm.ppo]`: MAPPO / IPPO's settings; only for those kinds (filled with the
+    /// defaults by [`AlgorithmConfig::resolve`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ppo: Option<crate::ppo::PpoSettings>,
 }
 
 /// `[model]`: the networks' sizes and how the GRU runs.
@@ -250,6 +263,15 @@ impl AlgorithmConfig {
             double_q: true,
             epsilon: EpsilonSchedule::default(),
             wqmix_alpha: d::wqmix_alpha(),
+            ppo: kind.is_on_policy().then(crate::ppo::PpoSettings::default),
+        }
+    }
+
+    /// Fills what the kind implies but a recipe may leave out (PPO's defaults), so the
+    /// resolved recipe names every setting the run used.
+    pub fn resolve(&mut self) {
+        if self.kind.is_on_policy() && self.ppo.is_none() {
+            self.ppo = Some(crate::ppo::PpoSettings::default());
         }
     }
 }
@@ -302,7 +324,7 @@ impl Validate for AlgorithmConfig {
         if self.kind.is_weighted() && !self.double_q {
             return bad("double_q", "must be true for cw_qmix and ow_qmix");
         }
-        Ok(())
+        crate::ppo::config::check_algorithm(self)
     }
 }
 
@@ -380,6 +402,9 @@ impl LearnerConfig {
             AlgorithmKind::Vdn => agent,
             AlgorithmKind::Qmix => agent + qmix,
             AlgorithmKind::CwQmix | AlgorithmKind::OwQmix => agent + qmix + central(),
+            AlgorithmKind::Mappo | AlgorithmKind::Ippo => {
+                agent + crate::ppo::critic::parameter_count(self, shape)
+            }
         }
     }
 
@@ -495,9 +520,11 @@ mod tests {
             })
             .collect();
         use AlgorithmKind::*;
-        assert_eq!(parsed, [Qmix, Vdn, CwQmix, OwQmix]);
+        assert_eq!(parsed, [Qmix, Vdn, CwQmix, OwQmix, Mappo, Ippo]);
         let weighted: Vec<bool> = parsed.iter().map(|k| k.is_weighted()).collect();
-        assert_eq!(weighted, [false, false, true, true]);
+        assert_eq!(weighted, [false, false, true, true, false, false]);
+        let on_policy: Vec<bool> = parsed.iter().map(|k| k.is_on_policy()).collect();
+        assert_eq!(on_policy, [false, false, false, false, true, true]);
         let mut c = AlgorithmConfig::new(AlgorithmKind::CwQmix);
         assert_eq!(c.wqmix_alpha, 0.5);
         assert!(c.validate().is_ok());

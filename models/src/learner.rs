@@ -13,7 +13,8 @@ use crate::config::{LearnerConfig, OptimizerKind, TargetKind};
 use crate::error::{ModelError, Result};
 use crate::mixer::Mixer;
 use crate::optim::{Optimizer, Params, Rule};
-use crate::policy::QPolicy;
+use crate::policy::{Exploration, QPolicy};
+use crate::ppo::Ppo;
 use crate::targets;
 use crate::tensors::to_vec;
 use crate::validate::Validate;
@@ -61,6 +62,9 @@ pub struct Learner {
     central: Option<Central>,
     /// What the last weighted update measured beyond [`TrainStats`].
     last_weighted: Option<WeightedStats>,
+    /// MAPPO / IPPO's critic, its optimiser and value normaliser; `None` for the value-based
+    /// kinds. With it, `policy.agent` is the actor and `optim` steps it (Adam).
+    pub ppo: Option<Ppo>,
     optim: Optimizer,
     pub counters: LearnerCounters,
     /// Leave imagined transitions out of the TD loss (IIE's `imagined_in_loss = false`): the
@@ -110,19 +114,29 @@ impl Learner {
                     central,
                 ))
             })?;
-        let rule = match config.algorithm.optimizer {
-            OptimizerKind::Rmsprop => Rule::Rmsprop {
+        let rule = match (&config.algorithm.ppo, config.algorithm.optimizer) {
+            (Some(p), _) if config.algorithm.kind.is_on_policy() => crate::ppo::learner::adam(p),
+            (_, OptimizerKind::Rmsprop) => Rule::Rmsprop {
                 alpha: config.algorithm.rms_alpha,
                 eps: config.algorithm.rms_eps,
             },
-            OptimizerKind::Adam => Rule::ADAM,
+            (_, OptimizerKind::Adam) => Rule::ADAM,
         };
         let optim = Optimizer::new(&vs, Params::ByName, rule, config.algorithm.lr);
-        let policy = QPolicy::new(
+        let mut policy = QPolicy::new(
             agent,
             config.algorithm.epsilon,
             seed ^ 0x9E37_79B9_7F4A_7C15,
         );
+        // Built after the actor, which thus starts as a QMIX agent of this seed would.
+        let ppo = config
+            .algorithm
+            .kind
+            .is_on_policy()
+            .then(|| Ppo::new(&config, shape, device, seed));
+        if ppo.is_some() {
+            policy.exploration = Exploration::Softmax;
+        }
         Ok(Self {
             config,
             shape,
@@ -134,6 +148,7 @@ impl Learner {
             target_mixer,
             central,
             last_weighted: None,
+            ppo,
             optim,
             counters: LearnerCounters::default(),
             mask_imagined: false,
@@ -142,6 +157,12 @@ impl Learner {
 
     pub fn device(&self) -> Device {
         self.vs.device()
+    }
+
+    /// MAPPO / IPPO: trains on each round's fresh episodes ([`train`](Self::train) takes the
+    /// rollout) instead of replay samples.
+    pub fn is_on_policy(&self) -> bool {
+        self.ppo.is_some()
     }
 
     fn tensor(&self, data: &[f32], shape: &[i64]) -> Tensor {
@@ -197,6 +218,9 @@ impl Learner {
 
     /// Copies online weights into the targets if `target_update_episodes` have passed.
     pub fn maybe_update_targets(&mut self, episode: u64) -> Result<bool> {
+        if self.ppo.is_some() {
+            return Ok(false); // PPO has no target networks
+        }
         if episode - self.counters.last_target_update_episode
             >= self.config.algorithm.target_update_episodes
         {
@@ -287,7 +311,8 @@ impl Learner {
         self.tensor(&mask, &[b as i64, t as i64 - 1])
     }
 
-    /// One gradient step on `batch`.
+    /// One gradient step on `batch` (MAPPO / IPPO: one PPO update, `epochs` x `mini_batches`
+    /// steps, on the rollout `batch`).
     pub fn train(&mut self, batch: &EpisodeBatch) -> Result<TrainStats> {
         if batch.shape != self.shape {
             return Err(ModelError::Shape(format!(
@@ -297,6 +322,19 @@ impl Learner {
         }
         if batch.max_t < 2 {
             return Err(ModelError::Shape("batch has no transitions".into()));
+        }
+        if let Some(ppo) = self.ppo.as_mut() {
+            let update = self.counters.updates + 1;
+            let stats = ppo.train(&self.policy.agent, &mut self.optim, batch, update)?;
+            self.policy.invalidate_weights();
+            if let Some(name) = self.first_non_finite_parameter() {
+                return Err(ModelError::NonFinite {
+                    update,
+                    what: format!("parameter `{name}` after the step"),
+                });
+            }
+            self.counters.updates = update;
+            return Ok(stats);
         }
         let (b, t, n) = (
             batch.batch_size as i64,
@@ -408,12 +446,16 @@ impl Learner {
             .into_iter()
             .find(|(_, t)| t.isfinite().all().int64_value(&[]) == 0)
             .map(|(k, _)| k)
+            .or_else(|| self.ppo.as_ref()?.first_non_finite_parameter())
     }
 
     /// Writes networks, targets and optimizer state into `dir` (which must exist).
     pub fn save(&self, dir: &Path) -> Result<()> {
         self.vs.save(dir.join("online.ot"))?;
         self.target_vs.save(dir.join("target.ot"))?;
+        if let Some(ppo) = &self.ppo {
+            ppo.save(dir)?;
+        }
         self.optim.save(&dir.join("optimizer.ot"))
     }
 
@@ -426,6 +468,9 @@ impl Learner {
             crate::tensors::load_var_store(vs, &dir.join(name))?;
         }
         self.policy.invalidate_weights();
+        if let Some(ppo) = self.ppo.as_mut() {
+            ppo.load(dir)?;
+        }
         self.optim.load(&dir.join("optimizer.ot"))
     }
 }

@@ -14,6 +14,7 @@ pub mod learner;
 pub mod mixer;
 pub mod optim;
 pub mod policy;
+pub mod ppo;
 pub mod seeding;
 pub mod targets;
 pub mod tensors;

@@ -87,7 +87,8 @@ impl Mixer {
             AlgorithmKind::Qmix | AlgorithmKind::CwQmix | AlgorithmKind::OwQmix => Self::Qmix(
                 QmixMixer::new(path, n_agents, state_dim, embed, hyper_embed),
             ),
-            AlgorithmKind::Vdn => Self::Vdn,
+            // PPO has no mixer: the VDN sum has no parameters and nothing trains through it.
+            AlgorithmKind::Vdn | AlgorithmKind::Mappo | AlgorithmKind::Ippo => Self::Vdn,
         }
     }
 

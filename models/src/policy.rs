@@ -1,5 +1,6 @@
 //! Decentralised action selection with the shared agent network: epsilon-greedy among available
-//! actions while training, greedy for evaluation.
+//! actions while training (or, for PPO's actor, a draw from the softmax of its outputs over
+//! the available actions), greedy for evaluation.
 
 use iie_framework::lockstep::BatchPolicy;
 use iie_framework::runner::{sample_available, Policy};
@@ -9,6 +10,16 @@ use rand_chacha::ChaCha8Rng;
 use crate::agent::RnnAgent;
 use crate::config::EpsilonSchedule;
 use crate::host_agent::HostAgent;
+
+/// How a training step picks actions from the network's outputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Exploration {
+    /// Q values: a uniformly random available action with probability epsilon, else greedy.
+    #[default]
+    EpsilonGreedy,
+    /// Logits (PPO's actor): sample from their softmax over the available actions.
+    Softmax,
+}
 
 #[derive(Debug)]
 pub struct QPolicy {
@@ -20,6 +31,7 @@ pub struct QPolicy {
     last_actions: Vec<Option<usize>>,
     pub rng: ChaCha8Rng,
     pub schedule: EpsilonSchedule,
+    pub exploration: Exploration,
     /// Env steps so far; sets epsilon.
     pub t_env: u64,
     input: Vec<f32>,
@@ -37,6 +49,7 @@ impl QPolicy {
             last_actions: vec![None; n],
             rng: ChaCha8Rng::seed_from_u64(seed),
             schedule,
+            exploration: Exploration::EpsilonGreedy,
             t_env: 0,
             input: Vec::new(),
             qs: Vec::new(),
@@ -44,7 +57,15 @@ impl QPolicy {
     }
 
     pub fn epsilon(&self) -> f64 {
-        self.schedule.at(self.t_env)
+        self.epsilon_at(self.t_env)
+    }
+
+    /// Epsilon at `t_env`; NaN when the policy samples from a softmax (it has none).
+    pub fn epsilon_at(&self, t_env: u64) -> f64 {
+        match self.exploration {
+            Exploration::EpsilonGreedy => self.schedule.at(t_env),
+            Exploration::Softmax => f64::NAN,
+        }
     }
 
     /// Drops the host copy of the weights: the next step copies them again. The learner calls
@@ -141,11 +162,19 @@ impl BatchPolicy for QPolicy {
             for agent in 0..n {
                 let row = e * n + agent;
                 let mask = &avail[row * na..(row + 1) * na];
-                let random = explore && self.rng.random::<f64>() < eps;
-                actions[row] = if random {
-                    sample_available(mask, &mut self.rng)
-                } else {
-                    greedy(&self.qs[agent * na..(agent + 1) * na], mask)
+                let out = &self.qs[agent * na..(agent + 1) * na];
+                actions[row] = match self.exploration {
+                    Exploration::Softmax if explore => {
+                        crate::ppo::sample::sample_masked(out, mask, self.rng.random::<f64>())
+                    }
+                    Exploration::Softmax => greedy(out, mask),
+                    Exploration::EpsilonGreedy => {
+                        if explore && self.rng.random::<f64>() < eps {
+                            sample_available(mask, &mut self.rng)
+                        } else {
+                            greedy(out, mask)
+                        }
+                    }
                 };
                 last[agent] = Some(actions[row]);
             }

@@ -82,7 +82,10 @@ impl Central {
         let variant = match config.algorithm.kind {
             AlgorithmKind::CwQmix => Variant::Centrally,
             AlgorithmKind::OwQmix => Variant::Optimistically,
-            AlgorithmKind::Qmix | AlgorithmKind::Vdn => return None,
+            AlgorithmKind::Qmix
+            | AlgorithmKind::Vdn
+            | AlgorithmKind::Mappo
+            | AlgorithmKind::Ippo => return None,
         };
         let m = &config.model;
         let build = |vs: &nn::VarStore| {
