@@ -163,6 +163,39 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
                 rows.push(BenchRow::new(name, case.0, "update_cpu_ms", cpu, "ms"));
             }
         }
+        // PPO: one update (5 epochs) on a rollout of 8 episodes, the recipes' parallel_envs;
+        // acting samples from the softmax, so its act_us includes the draw.
+        let rollout = EpisodeBatch::from_episodes(&refs[..refs.len().min(8)]);
+        for (kind, name) in [
+            (AlgorithmKind::Mappo, "mappo"),
+            (AlgorithmKind::Ippo, "ippo"),
+        ] {
+            let mut learner = Learner::new(LearnerConfig::new(kind), shape, device, 0)?;
+            let (ms, cpu_ms) = time_updates(&mut learner, &rollout, iters)?;
+            rows.push(BenchRow::new(
+                name,
+                case.0,
+                "update_ms_8_episodes",
+                ms,
+                "ms",
+            ));
+            if let Some(cpu) = cpu_ms {
+                rows.push(BenchRow::new(
+                    name,
+                    case.0,
+                    "update_cpu_ms_8_episodes",
+                    cpu,
+                    "ms",
+                ));
+            }
+            if kind == AlgorithmKind::Mappo {
+                let (us, cpu_us) = act_us(&mut learner, &episodes[0], quick);
+                rows.push(BenchRow::new(name, case.0, "act_us", us, "us"));
+                if let Some(cpu) = cpu_us {
+                    rows.push(BenchRow::new(name, case.0, "act_cpu_us", cpu, "us"));
+                }
+            }
+        }
     }
     Ok(rows)
 }

@@ -23,3 +23,6 @@ pub mod value_norm;
 pub use config::{PpoSettings, ValueLoss};
 pub use learner::{Ppo, PpoStats};
 pub use value_norm::ValueNorm;
+
+#[cfg(test)]
+mod tests;
