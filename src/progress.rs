@@ -22,12 +22,16 @@ pub struct Snapshot {
 
 impl Snapshot {
     fn message(&self) -> String {
-        format!(
-            "win {:>5.1}%  return {:>7.3}  eps {:.3}",
+        let win = format!(
+            "win {:>5.1}%  return {:>7.3}",
             self.test_win_rate * 100.0,
-            self.return_mean,
-            self.epsilon
-        )
+            self.return_mean
+        );
+        // PPO samples from its policy and has no epsilon to show.
+        if self.epsilon.is_nan() {
+            return win;
+        }
+        format!("{win}  eps {:.3}", self.epsilon)
     }
 }
 
