@@ -206,7 +206,6 @@ impl Ppo {
     ) -> Result<TrainStats> {
         let non_finite = |what: String| ModelError::NonFinite { update, what };
         let r = self.rollout(actor, batch);
-        let count = r.mask.sum(Kind::Float).clamp_min(1.0);
         let start = TrainStats {
             loss: 0.0,
             grad_norm: 0.0,
@@ -225,7 +224,6 @@ impl Ppo {
                 start.target_mean, start.td_error_abs
             )));
         }
-        let _ = count;
         let b = batch.batch_size;
         let groups = (self.settings.mini_batches as usize).clamp(1, b);
         let mut order: Vec<i64> = (0..b as i64).collect();
