@@ -51,7 +51,19 @@ pub struct Window {
     /// Per declared env metric: sum of episode means, and episodes that reported it.
     #[serde(default)]
     env: MetricSums,
+    /// MAPPO / IPPO: sums of [`PPO_COLUMNS`] over the window's updates.
+    #[serde(default)]
+    ppo: [f64; 5],
 }
+
+/// The PPO diagnostics each row adds for `mappo` / `ippo` (means over the window's updates).
+pub const PPO_COLUMNS: [&str; 5] = [
+    "ppo_policy_loss",
+    "ppo_value_loss",
+    "ppo_entropy",
+    "ppo_approx_kl",
+    "ppo_clip_fraction",
+];
 
 /// Episode means of the env's metrics, summed (see `ResettableMultiAgentEnv::metric_names`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -225,6 +237,9 @@ impl Trainer {
             last_return: f64::NAN,
         };
         let mut extra = source.columns().to_vec();
+        if learner.is_on_policy() {
+            extra.extend(PPO_COLUMNS.map(String::from));
+        }
         extra.extend(crate::metrics::env_columns(env.metric_names()));
         let log = MetricsLog::open(&dir, keep_rows, resumed_at, &extra)?;
         Ok(Self {
@@ -404,6 +419,18 @@ impl Trainer {
             if let Some(batch) = batch {
                 let stats = self.learner.train(&batch).map_err(|e| self.stopped(e))?;
                 self.state.window.add_stats(&stats);
+                if let Some(p) = self.learner.ppo.as_ref().and_then(|p| p.last) {
+                    let w = &mut self.state.window.ppo;
+                    for (acc, v) in w.iter_mut().zip([
+                        p.policy_loss,
+                        p.value_loss,
+                        p.entropy,
+                        p.approx_kl,
+                        p.clip_fraction,
+                    ]) {
+                        *acc += v;
+                    }
+                }
             }
             self.learner.maybe_update_targets(self.state.episodes)?;
             let every = self.recipe.run.checkpoint_interval;
@@ -530,6 +557,9 @@ impl Trainer {
         set("env_steps_per_s", w.lengths / secs);
         set("updates_per_s", w.updates as f64 / secs);
         let mut extra = self.source.take_row(self.state.t_env);
+        if self.learner.is_on_policy() {
+            extra.extend(w.ppo.iter().map(|&v| per(v, w.updates)));
+        }
         extra.extend(w.env.means(self.envs[0].metric_names().len()));
         extra.extend(test_env);
         self.log.write(&row, &extra)?;

@@ -92,8 +92,8 @@ fn ppo_runs_repeat_and_resume_into_the_same_run() {
             "{kind}: another seed, another run"
         );
 
-        // One PPO update per round of 4 episodes; the learner columns are filled, epsilon
-        // (which PPO has none of) is empty.
+        // One PPO update per round of 4 episodes; the learner columns and the PPO ones are
+        // filled, epsilon (which PPO has none of) is empty.
         let episodes = column(&full, "episode");
         let updates = column(&full, "updates");
         let (e, u) = (episodes[episodes.len() - 1], updates[updates.len() - 1]);
@@ -103,12 +103,22 @@ fn ppo_runs_repeat_and_resume_into_the_same_run() {
             column(&full, "epsilon").iter().all(|v| v.is_nan()),
             "{kind}"
         );
+        // 6 actions: the entropy of the sampled policy is in (0, ln 6].
+        let entropy = column(&full, "ppo_entropy");
+        assert!(
+            entropy[1] > 0.0 && entropy[1] <= 6f64.ln() + 1e-9,
+            "{kind}: {entropy:?}"
+        );
         for name in [
             "loss",
             "grad_norm",
             "td_error_abs",
             "q_taken_mean",
             "target_mean",
+            "ppo_policy_loss",
+            "ppo_value_loss",
+            "ppo_approx_kl",
+            "ppo_clip_fraction",
         ] {
             let v = column(&full, name);
             assert!(v[1..].iter().all(|x| x.is_finite()), "{kind}: {name} {v:?}");
