@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use iie_framework::env::ResettableMultiAgentEnv;
-use iie_framework::episode::{Episode, EpisodeShape};
+use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::replay::ReplayBuffer;
 use iie_framework::runner::rollout;
 use iie_models::episode_source::{EpisodeSource, FromReset};
@@ -51,7 +51,19 @@ pub struct Window {
     /// Per declared env metric: sum of episode means, and episodes that reported it.
     #[serde(default)]
     env: MetricSums,
+    /// MAPPO / IPPO: sums of [`PPO_COLUMNS`] over the window's updates.
+    #[serde(default)]
+    ppo: [f64; 5],
 }
+
+/// The PPO diagnostics each row adds for `mappo` / `ippo` (means over the window's updates).
+pub const PPO_COLUMNS: [&str; 5] = [
+    "ppo_policy_loss",
+    "ppo_value_loss",
+    "ppo_entropy",
+    "ppo_approx_kl",
+    "ppo_clip_fraction",
+];
 
 /// Episode means of the env's metrics, summed (see `ResettableMultiAgentEnv::metric_names`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -225,6 +237,9 @@ impl Trainer {
             last_return: f64::NAN,
         };
         let mut extra = source.columns().to_vec();
+        if learner.is_on_policy() {
+            extra.extend(PPO_COLUMNS.map(String::from));
+        }
         extra.extend(crate::metrics::env_columns(env.metric_names()));
         let log = MetricsLog::open(&dir, keep_rows, resumed_at, &extra)?;
         Ok(Self {
@@ -341,7 +356,7 @@ impl Trainer {
             t_max: self.recipe.run.t_max,
             test_win_rate: self.state.last_test_win_rate,
             return_mean: self.state.last_return,
-            epsilon: self.learner.policy.schedule.at(self.state.t_env),
+            epsilon: self.learner.policy.epsilon_at(self.state.t_env),
         }
     }
 
@@ -382,17 +397,40 @@ impl Trainer {
                 .map_err(|e| {
                     IieError::Run(format!("training env, at t_env {}: {e}", self.state.t_env))
                 })?;
+            // On-policy learners (MAPPO / IPPO) train on this round's episodes, then drop
+            // them; the others store them and sample replay.
+            let on_policy = self.learner.is_on_policy() && !episodes.is_empty();
+            let rollout = on_policy
+                .then(|| EpisodeBatch::from_episodes(&episodes.iter().collect::<Vec<&Episode>>()));
             for episode in episodes {
                 // An imagined prefix is not env interaction: t_env counts real steps only.
                 self.state.t_env += episode.real_steps() as u64;
                 self.state.episodes += 1;
                 self.state.window.add_episode(&episode);
-                self.buffer.insert(episode);
+                if !on_policy {
+                    self.buffer.insert(episode);
+                }
             }
             // One update per round of `parallel_envs` episodes (pymarl2's protocol).
-            if let Some(batch) = self.buffer.sample(&mut self.state.sample_rng) {
+            let batch = match rollout {
+                Some(b) => Some(b),
+                None => self.buffer.sample(&mut self.state.sample_rng),
+            };
+            if let Some(batch) = batch {
                 let stats = self.learner.train(&batch).map_err(|e| self.stopped(e))?;
                 self.state.window.add_stats(&stats);
+                if let Some(p) = self.learner.ppo.as_ref().and_then(|p| p.last) {
+                    let w = &mut self.state.window.ppo;
+                    for (acc, v) in w.iter_mut().zip([
+                        p.policy_loss,
+                        p.value_loss,
+                        p.entropy,
+                        p.approx_kl,
+                        p.clip_fraction,
+                    ]) {
+                        *acc += v;
+                    }
+                }
             }
             self.learner.maybe_update_targets(self.state.episodes)?;
             let every = self.recipe.run.checkpoint_interval;
@@ -499,7 +537,7 @@ impl Trainer {
         set("return_mean", per(w.returns, w.episodes));
         set("win_rate", per(w.wins, w.episodes));
         set("ep_length_mean", per(w.lengths, w.episodes));
-        set("epsilon", self.learner.policy.schedule.at(self.state.t_env));
+        set("epsilon", self.learner.policy.epsilon_at(self.state.t_env));
         for (name, v) in [
             "loss",
             "grad_norm",
@@ -519,6 +557,9 @@ impl Trainer {
         set("env_steps_per_s", w.lengths / secs);
         set("updates_per_s", w.updates as f64 / secs);
         let mut extra = self.source.take_row(self.state.t_env);
+        if self.learner.is_on_policy() {
+            extra.extend(w.ppo.iter().map(|&v| per(v, w.updates)));
+        }
         extra.extend(w.env.means(self.envs[0].metric_names().len()));
         extra.extend(test_env);
         self.log.write(&row, &extra)?;

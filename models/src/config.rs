@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ModelError, Result};
 use crate::validate::{invalid, Validate};
 
-/// `kind = "qmix" | "vdn" | "cw_qmix" | "ow_qmix" | "qplex"`.
+/// `kind = "qmix" | "vdn" | "cw_qmix" | "ow_qmix" | "qplex" | "mappo" | "ippo"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AlgorithmKind {
@@ -19,10 +19,21 @@ pub enum AlgorithmKind {
     OwQmix,
     /// QPLEX's duplex dueling mixer (Wang et al. 2021), as pymarl2's `dmaq_qatten`.
     Qplex,
+    /// PPO with a centralised critic on the global state (Yu et al. 2022), see [`crate::ppo`].
+    Mappo,
+    /// PPO with each agent's critic on its own observation, see [`crate::ppo`].
+    Ippo,
 }
 
 impl AlgorithmKind {
-    pub const ALL: [&'static str; 5] = ["qmix", "vdn", "cw_qmix", "ow_qmix", "qplex"];
+    pub const ALL: [&'static str; 7] = [
+        "qmix", "vdn", "cw_qmix", "ow_qmix", "qplex", "mappo", "ippo",
+    ];
+
+    /// On-policy actor-critic (MAPPO / IPPO): trains on each round's fresh episodes, no replay.
+    pub fn is_on_policy(self) -> bool {
+        matches!(self, Self::Mappo | Self::Ippo)
+    }
 
     /// Weighted QMIX: a QMIX learner plus an unrestricted central Q-hat* that builds its targets.
     pub fn is_weighted(self) -> bool {
@@ -127,6 +138,10 @@ pub struct AlgorithmConfig {
     /// discounts. 0.5 is the IIE paper's value; the WQMIX code's yaml ships 0.1.
     #[serde(default = "d::wqmix_alpha")]
     pub wqmix_alpha: f64,
+    /// `[algorithm.ppo]`: MAPPO / IPPO's settings; only for those kinds (filled with the
+    /// defaults by [`AlgorithmConfig::resolve`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ppo: Option<crate::ppo::PpoSettings>,
 }
 
 /// `[model]`: the networks' sizes and how the GRU runs.
@@ -270,6 +285,15 @@ impl AlgorithmConfig {
             double_q: true,
             epsilon: EpsilonSchedule::default(),
             wqmix_alpha: d::wqmix_alpha(),
+            ppo: kind.is_on_policy().then(crate::ppo::PpoSettings::default),
+        }
+    }
+
+    /// Fills what the kind implies but a recipe may leave out (PPO's defaults), so the
+    /// resolved recipe names every setting the run used.
+    pub fn resolve(&mut self) {
+        if self.kind.is_on_policy() && self.ppo.is_none() {
+            self.ppo = Some(crate::ppo::PpoSettings::default());
         }
     }
 }
@@ -326,7 +350,7 @@ impl Validate for AlgorithmConfig {
         if self.kind == AlgorithmKind::Qplex && !self.double_q {
             return bad("double_q", "must be true for qplex");
         }
-        Ok(())
+        crate::ppo::config::check_algorithm(self)
     }
 }
 
@@ -421,6 +445,9 @@ impl LearnerConfig {
             AlgorithmKind::Qmix => agent + qmix,
             AlgorithmKind::CwQmix | AlgorithmKind::OwQmix => agent + qmix + central(),
             AlgorithmKind::Qplex => agent + self.qplex_parameters(s, n, a),
+            AlgorithmKind::Mappo | AlgorithmKind::Ippo => {
+                agent + crate::ppo::critic::parameter_count(self, shape)
+            }
         }
     }
 

@@ -93,9 +93,11 @@ fn every_listed_kind_parses_and_weighted_settings_are_checked() {
         })
         .collect();
     use AlgorithmKind::*;
-    assert_eq!(parsed, [Qmix, Vdn, CwQmix, OwQmix, Qplex]);
+    assert_eq!(parsed, [Qmix, Vdn, CwQmix, OwQmix, Qplex, Mappo, Ippo]);
     let weighted: Vec<bool> = parsed.iter().map(|k| k.is_weighted()).collect();
-    assert_eq!(weighted, [false, false, true, true, false]);
+    assert_eq!(weighted, [false, false, true, true, false, false, false]);
+    let on_policy: Vec<bool> = parsed.iter().map(|k| k.is_on_policy()).collect();
+    assert_eq!(on_policy, [false, false, false, false, false, true, true]);
     let mut c = AlgorithmConfig::new(AlgorithmKind::CwQmix);
     assert_eq!(c.wqmix_alpha, 0.5);
     assert!(c.validate().is_ok());

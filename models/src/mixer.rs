@@ -94,10 +94,11 @@ impl Mixer {
             AlgorithmKind::Qmix | AlgorithmKind::CwQmix | AlgorithmKind::OwQmix => Self::Qmix(
                 QmixMixer::new(path, n, s, model.mixing_embed, model.hypernet_embed),
             ),
-            AlgorithmKind::Vdn => Self::Vdn,
             AlgorithmKind::Qplex => {
                 Self::Qplex(QplexMixer::new(path, n, shape.n_actions as i64, s, model))
             }
+            // PPO has no mixer: the VDN sum has no parameters and nothing trains through it.
+            AlgorithmKind::Vdn | AlgorithmKind::Mappo | AlgorithmKind::Ippo => Self::Vdn,
         }
     }
 

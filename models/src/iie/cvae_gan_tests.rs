@@ -182,4 +182,3 @@ fn bad_bounds_and_settings_are_refused_with_the_field() {
     let e = make(bounds(), config).unwrap_err();
     assert!(e.contains("iie.cvae_gan.discriminator_hidden"), "{e}");
 }
-

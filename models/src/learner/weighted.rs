@@ -82,7 +82,11 @@ impl Central {
         let variant = match config.algorithm.kind {
             AlgorithmKind::CwQmix => Variant::Centrally,
             AlgorithmKind::OwQmix => Variant::Optimistically,
-            AlgorithmKind::Qmix | AlgorithmKind::Vdn | AlgorithmKind::Qplex => return None,
+            AlgorithmKind::Qmix
+            | AlgorithmKind::Vdn
+            | AlgorithmKind::Qplex
+            | AlgorithmKind::Mappo
+            | AlgorithmKind::Ippo => return None,
         };
         let m = &config.model;
         let build = |vs: &nn::VarStore| {
