@@ -51,19 +51,13 @@ pub struct Window {
     /// Per declared env metric: sum of episode means, and episodes that reported it.
     #[serde(default)]
     env: MetricSums,
-    /// MAPPO / IPPO: sums of [`PPO_COLUMNS`] over the window's updates.
+    /// Sums of the learner's extra columns (`Learner::extra_columns`) over the window's
+    /// updates that reported them, and how many did.
     #[serde(default)]
-    ppo: [f64; 5],
+    learner: Vec<f64>,
+    #[serde(default)]
+    learner_updates: u64,
 }
-
-/// The PPO diagnostics each row adds for `mappo` / `ippo` (means over the window's updates).
-pub const PPO_COLUMNS: [&str; 5] = [
-    "ppo_policy_loss",
-    "ppo_value_loss",
-    "ppo_entropy",
-    "ppo_approx_kl",
-    "ppo_clip_fraction",
-];
 
 /// Episode means of the env's metrics, summed (see `ResettableMultiAgentEnv::metric_names`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -237,9 +231,7 @@ impl Trainer {
             last_return: f64::NAN,
         };
         let mut extra = source.columns().to_vec();
-        if learner.is_on_policy() {
-            extra.extend(PPO_COLUMNS.map(String::from));
-        }
+        extra.extend(learner.extra_columns().iter().map(|c| c.to_string()));
         extra.extend(crate::metrics::env_columns(env.metric_names()));
         let log = MetricsLog::open(&dir, keep_rows, resumed_at, &extra)?;
         Ok(Self {
@@ -419,17 +411,13 @@ impl Trainer {
             if let Some(batch) = batch {
                 let stats = self.learner.train(&batch).map_err(|e| self.stopped(e))?;
                 self.state.window.add_stats(&stats);
-                if let Some(p) = self.learner.ppo.as_ref().and_then(|p| p.last) {
-                    let w = &mut self.state.window.ppo;
-                    for (acc, v) in w.iter_mut().zip([
-                        p.policy_loss,
-                        p.value_loss,
-                        p.entropy,
-                        p.approx_kl,
-                        p.clip_fraction,
-                    ]) {
+                if let Some(values) = self.learner.extra_stats() {
+                    let w = &mut self.state.window;
+                    w.learner.resize(values.len(), 0.0);
+                    for (acc, v) in w.learner.iter_mut().zip(values) {
                         *acc += v;
                     }
+                    w.learner_updates += 1;
                 }
             }
             self.learner.maybe_update_targets(self.state.episodes)?;
@@ -557,9 +545,11 @@ impl Trainer {
         set("env_steps_per_s", w.lengths / secs);
         set("updates_per_s", w.updates as f64 / secs);
         let mut extra = self.source.take_row(self.state.t_env);
-        if self.learner.is_on_policy() {
-            extra.extend(w.ppo.iter().map(|&v| per(v, w.updates)));
-        }
+        let learner_columns = self.learner.extra_columns().len();
+        extra.extend((0..learner_columns).map(|i| match w.learner.get(i) {
+            Some(&v) => per(v, w.learner_updates),
+            None => f64::NAN,
+        }));
         extra.extend(w.env.means(self.envs[0].metric_names().len()));
         extra.extend(test_env);
         self.log.write(&row, &extra)?;

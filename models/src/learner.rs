@@ -159,6 +159,36 @@ impl Learner {
         self.vs.device()
     }
 
+    /// The columns this learner adds to every metrics row after the trainer's fixed ones:
+    /// PPO's diagnostics for `mappo` / `ippo`, the loss parts and mean weight for `cw_qmix` /
+    /// `ow_qmix`, none for the others.
+    pub fn extra_columns(&self) -> &'static [&'static str] {
+        if self.ppo.is_some() {
+            &crate::ppo::PPO_COLUMNS
+        } else if self.config.algorithm.kind.is_weighted() {
+            &weighted::WEIGHTED_COLUMNS
+        } else {
+            &[]
+        }
+    }
+
+    /// The values of [`extra_columns`](Self::extra_columns) at the last update (`None`
+    /// before one).
+    pub fn extra_stats(&self) -> Option<Vec<f64>> {
+        if let Some(ppo) = &self.ppo {
+            let p = ppo.last?;
+            return Some(vec![
+                p.policy_loss,
+                p.value_loss,
+                p.entropy,
+                p.approx_kl,
+                p.clip_fraction,
+            ]);
+        }
+        let w = self.last_weighted?;
+        Some(vec![w.qmix_loss, w.central_loss, w.weight_mean])
+    }
+
     /// MAPPO / IPPO: trains on each round's fresh episodes ([`train`](Self::train) takes the
     /// rollout) instead of replay samples.
     pub fn is_on_policy(&self) -> bool {

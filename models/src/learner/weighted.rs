@@ -33,6 +33,10 @@ pub(super) enum Variant {
     Optimistically,
 }
 
+/// The columns `cw_qmix` / `ow_qmix` runs add (means over the logging interval's updates).
+pub const WEIGHTED_COLUMNS: [&str; 3] =
+    ["wqmix_qmix_loss", "wqmix_central_loss", "wqmix_weight_mean"];
+
 /// What a weighted update measured beyond [`TrainStats`](super::TrainStats) (whose `loss` is
 /// the sum of the two losses here, as the reference logs it).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]

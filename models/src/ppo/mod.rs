@@ -21,6 +21,16 @@ pub mod sample;
 pub mod value_norm;
 
 pub use config::{PpoSettings, ValueLoss};
+
+/// The PPO diagnostics each row adds for `mappo` / `ippo` (means over the logging interval's
+/// updates).
+pub const PPO_COLUMNS: [&str; 5] = [
+    "ppo_policy_loss",
+    "ppo_value_loss",
+    "ppo_entropy",
+    "ppo_approx_kl",
+    "ppo_clip_fraction",
+];
 pub use learner::{Ppo, PpoStats};
 pub use value_norm::ValueNorm;
 
