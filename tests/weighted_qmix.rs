@@ -104,11 +104,17 @@ fn a_short_weighted_run_learns_to_catch_the_prey() {
         // The weighted learner's own diagnostics are logged once it updates: the central
         // Q-hat*'s loss, and a mean weight in [alpha, 1] (alpha = 0.5 by default).
         let last = rows.last().expect("rows");
-        assert!(last[col("wqmix_central_loss")].is_finite(), "{kind}: {last:?}");
+        assert!(
+            last[col("wqmix_central_loss")].is_finite(),
+            "{kind}: {last:?}"
+        );
         assert!(last[col("wqmix_qmix_loss")].is_finite(), "{kind}: {last:?}");
         let w = last[col("wqmix_weight_mean")];
         assert!((0.5..=1.0).contains(&w), "{kind}: mean weight {w}");
-        assert!(rows[0][col("wqmix_central_loss")].is_nan(), "no update before the first row");
+        assert!(
+            rows[0][col("wqmix_central_loss")].is_nan(),
+            "no update before the first row"
+        );
     }
 }
 

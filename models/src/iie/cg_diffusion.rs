@@ -21,7 +21,9 @@ use iie_framework::iie::{Prompt, PromptSpace, Segment};
 use crate::error::{ModelError, Result};
 use crate::iie::config::PromptGeneratorConfig;
 use crate::iie::prompt_generator::PromptGenerator;
-use crate::iie::state_generator::{checked_widths, load_json, normals, save_json, StateGenerator};
+use crate::iie::state_generator::{
+    checked_widths, end_states, load_json, normals, save_json, EndStates, StateGenerator,
+};
 use crate::optim::{load_network, save_network, Optimizer, Params, Rule};
 use crate::validate::{invalid, Validate};
 
@@ -228,21 +230,15 @@ impl CgDiffusion {
     /// same noised states); the losses before the step. Segments without transitions are
     /// skipped.
     pub fn step(&mut self, segments: &[&Segment], rng: &mut dyn RngCore) -> (f64, f64) {
-        let segs: Vec<&Segment> = segments
-            .iter()
-            .copied()
-            .filter(|s| !s.episode.is_empty())
-            .collect();
+        let EndStates {
+            segments: segs,
+            s0,
+            end,
+        } = end_states(segments, self.state_dim);
         if segs.is_empty() {
             return (0.0, 0.0);
         }
         let b = segs.len();
-        let mut s0 = Vec::with_capacity(b * self.state_dim);
-        let mut end = Vec::with_capacity(b * self.state_dim);
-        for g in &segs {
-            s0.extend_from_slice(g.episode.state_at(0));
-            end.extend_from_slice(g.episode.state_at(g.episode.len()));
-        }
         let n = self.config.steps;
         let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..n)).collect();
         let eps = self.rows(&normals(rng, b * self.state_dim), b);

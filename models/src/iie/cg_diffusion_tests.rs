@@ -1,17 +1,7 @@
 use super::*;
-use iie_framework::episode::{Episode, EpisodeShape};
+use crate::iie::state_generator::toy::{bounds, prompt, segments, S0, SPACE};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-
-const SPACE: PromptSpace = PromptSpace {
-    max_timestep: 10,
-    return_low: 0.0,
-    return_high: 20.0,
-};
-
-fn bounds() -> (Vec<f32>, Vec<f32>) {
-    (vec![0.0, -2.0], vec![1.0, 2.0])
-}
 
 /// Small enough for a unit test; the shape of the default.
 fn small(guidance_scale: f64) -> CgDiffusionConfig {
@@ -38,39 +28,6 @@ fn model(seed: i64, config: CgDiffusionConfig) -> CgDiffusion {
     .expect("cg-diffusion")
 }
 
-/// One s0; R = 0 segments end at (0.1, -1.5), R = 5 ones at (0.9, 1.5): only the prompt (so
-/// only the guidance, since the denoiser sees s0 alone) can tell the two modes apart.
-fn segments() -> Vec<Segment> {
-    let shape = EpisodeShape {
-        n_agents: 1,
-        obs_dim: 1,
-        state_dim: 2,
-        n_actions: 2,
-        max_len: 10,
-    };
-    (0..32)
-        .map(|i| {
-            let high = i % 2 == 1;
-            let mut e = Episode::new(shape, &[0.0], &[0.5, 0.0], &[true, true]);
-            let end = if high { [0.9, 1.5] } else { [0.1, -1.5] };
-            e.push(&[0], 0.0, false, false, &[0.0], &end, &[true, true]);
-            Segment {
-                episode: e,
-                prompt: prompt(if high { 5 } else { 0 }),
-                end_influence: 1.0,
-            }
-        })
-        .collect()
-}
-
-fn prompt(r: usize) -> Prompt {
-    Prompt {
-        timestep_to_go: 1,
-        return_to_go: r,
-        influence: 5,
-    }
-}
-
 fn train(m: &mut CgDiffusion, steps: usize, rng: &mut ChaCha8Rng) -> ((f64, f64), (f64, f64)) {
     let segs = segments();
     let refs: Vec<&Segment> = segs.iter().collect();
@@ -89,7 +46,7 @@ fn train(m: &mut CgDiffusion, steps: usize, rng: &mut ChaCha8Rng) -> ((f64, f64)
 fn mean_first_feature(m: &CgDiffusion, r: usize, rng: &mut ChaCha8Rng) -> f32 {
     let n = 48;
     (0..n)
-        .map(|_| m.propose(&[0.5, 0.0], &prompt(r), rng)[0])
+        .map(|_| m.propose(&S0, &prompt(r), rng)[0])
         .sum::<f32>()
         / n as f32
 }
@@ -110,7 +67,7 @@ fn proposals_have_the_state_shape_and_stay_in_the_layout_bounds() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let (low, high) = bounds();
     for r in [0, 5] {
-        let s = m.propose(&[0.5, 0.0], &prompt(r), &mut rng);
+        let s = m.propose(&S0, &prompt(r), &mut rng);
         assert_eq!(s.len(), 2);
         for i in 0..2 {
             assert!(
@@ -149,7 +106,7 @@ fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them()
         let mut m = model(7, small(1.0));
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let (_, last) = train(&mut m, 10, &mut rng);
-        let s = m.propose(&[0.5, 0.0], &prompt(5), &mut rng);
+        let s = m.propose(&S0, &prompt(5), &mut rng);
         (m, last, s)
     };
     let (m, losses, proposal) = run();
@@ -164,8 +121,8 @@ fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them()
     let mut a = ChaCha8Rng::seed_from_u64(4);
     let mut b = ChaCha8Rng::seed_from_u64(4);
     assert_eq!(
-        m.propose(&[0.5, 0.0], &prompt(0), &mut a),
-        restored.propose(&[0.5, 0.0], &prompt(0), &mut b)
+        m.propose(&S0, &prompt(0), &mut a),
+        restored.propose(&S0, &prompt(0), &mut b)
     );
 }
 

@@ -23,7 +23,9 @@ use iie_framework::iie::{Prompt, PromptSpace, Segment, INFLUENCE_LEVELS, RETURN_
 use crate::error::{ModelError, Result};
 use crate::iie::config::PromptGeneratorConfig;
 use crate::iie::prompt_generator::PromptGenerator;
-use crate::iie::state_generator::{checked_widths, load_json, normals, save_json, StateGenerator};
+use crate::iie::state_generator::{
+    checked_widths, end_states, load_json, normals, save_json, EndStates, StateGenerator,
+};
 use crate::optim::{load_network, save_network, Optimizer, Params, Rule};
 use crate::validate::{invalid, Validate};
 
@@ -271,23 +273,17 @@ impl CvaeGan {
     /// One step of C, D and (E, G) on `segments` (their initial states, prompts and end
     /// states); the losses before the step. Segments without transitions are skipped.
     pub fn step(&mut self, segments: &[&Segment], rng: &mut dyn RngCore) -> CvaeGanLosses {
-        let segs: Vec<&Segment> = segments
-            .iter()
-            .copied()
-            .filter(|s| !s.episode.is_empty())
-            .collect();
+        let EndStates {
+            segments: segs,
+            s0,
+            end,
+        } = end_states(segments, self.state_dim);
         // Batch norm needs two rows to have a variance.
         if segs.len() < 2 {
             return CvaeGanLosses::default();
         }
         let dev = self.device();
         let b = segs.len();
-        let mut s0 = Vec::with_capacity(b * self.state_dim);
-        let mut end = Vec::with_capacity(b * self.state_dim);
-        for g in &segs {
-            s0.extend_from_slice(g.episode.state_at(0));
-            end.extend_from_slice(g.episode.state_at(g.episode.len()));
-        }
         let prompts: Vec<Prompt> = segs.iter().map(|g| g.prompt).collect();
         let c = self.condition(&s0, &prompts);
         let x = Tensor::from_slice(&end)

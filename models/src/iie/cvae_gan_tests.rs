@@ -1,19 +1,8 @@
 use super::*;
+use crate::iie::state_generator::toy::{bounds, prompt, segments, S0, SPACE};
 use crate::iie::state_generator::StateGenerator;
-use iie_framework::episode::{Episode, EpisodeShape};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-
-const SPACE: PromptSpace = PromptSpace {
-    max_timestep: 10,
-    return_low: 0.0,
-    return_high: 20.0,
-};
-
-/// Feature 0 in [0, 1], feature 1 in [-2, 2].
-fn bounds() -> (Vec<f32>, Vec<f32>) {
-    (vec![0.0, -2.0], vec![1.0, 2.0])
-}
 
 fn gan(seed: i64) -> CvaeGan {
     crate::seeding::with_torch_seed(seed, || {
@@ -27,43 +16,6 @@ fn gan(seed: i64) -> CvaeGan {
         )
     })
     .expect("cvae-gan")
-}
-
-/// Segments whose end state is set by the return level: R = 0 ends at (0.1, -1.5), R = 5 at
-/// (0.9, 1.5), both from the same s0.
-fn segments() -> Vec<Segment> {
-    let shape = EpisodeShape {
-        n_agents: 1,
-        obs_dim: 1,
-        state_dim: 2,
-        n_actions: 2,
-        max_len: 10,
-    };
-    (0..32)
-        .map(|i| {
-            let high = i % 2 == 1;
-            let mut e = Episode::new(shape, &[0.0], &[0.5, 0.0], &[true, true]);
-            let end = if high { [0.9, 1.5] } else { [0.1, -1.5] };
-            e.push(&[0], 0.0, false, false, &[0.0], &end, &[true, true]);
-            Segment {
-                episode: e,
-                prompt: Prompt {
-                    timestep_to_go: 1,
-                    return_to_go: if high { 5 } else { 0 },
-                    influence: 5,
-                },
-                end_influence: 1.0,
-            }
-        })
-        .collect()
-}
-
-fn prompt(r: usize) -> Prompt {
-    Prompt {
-        timestep_to_go: 1,
-        return_to_go: r,
-        influence: 5,
-    }
 }
 
 fn train(g: &mut CvaeGan, steps: usize, rng: &mut ChaCha8Rng) -> (CvaeGanLosses, CvaeGanLosses) {
@@ -80,7 +32,7 @@ fn train(g: &mut CvaeGan, steps: usize, rng: &mut ChaCha8Rng) -> (CvaeGanLosses,
 fn mean_first_feature(g: &CvaeGan, r: usize, rng: &mut ChaCha8Rng) -> f32 {
     let n = 64;
     (0..n)
-        .map(|_| g.propose(&[0.5, 0.0], &prompt(r), rng)[0])
+        .map(|_| g.propose(&S0, &prompt(r), rng)[0])
         .sum::<f32>()
         / n as f32
 }
@@ -91,7 +43,7 @@ fn proposals_have_the_state_shape_and_stay_in_the_layout_bounds() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let (low, high) = bounds();
     for r in [0, 5, 20] {
-        let s = g.propose(&[0.5, 0.0], &prompt(r), &mut rng);
+        let s = g.propose(&S0, &prompt(r), &mut rng);
         assert_eq!(s.len(), 2);
         for i in 0..2 {
             assert!(
@@ -135,7 +87,7 @@ fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them()
         let mut g = gan(7);
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let (_, last) = train(&mut g, 20, &mut rng);
-        let s = g.propose(&[0.5, 0.0], &prompt(5), &mut rng);
+        let s = g.propose(&S0, &prompt(5), &mut rng);
         (g, last, s, rng)
     };
     let (g, losses, proposal, _) = run();
@@ -150,8 +102,8 @@ fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them()
     let mut a = ChaCha8Rng::seed_from_u64(4);
     let mut b = ChaCha8Rng::seed_from_u64(4);
     assert_eq!(
-        g.propose(&[0.5, 0.0], &prompt(0), &mut a),
-        restored.propose(&[0.5, 0.0], &prompt(0), &mut b)
+        g.propose(&S0, &prompt(0), &mut a),
+        restored.propose(&S0, &prompt(0), &mut b)
     );
 }
 

@@ -10,6 +10,9 @@ use rand::RngCore;
 
 use iie_framework::iie::{Prompt, Segment};
 
+#[cfg(test)]
+pub(crate) mod toy;
+
 use crate::error::Result;
 
 pub trait StateGenerator: std::fmt::Debug + Send {
@@ -59,6 +62,29 @@ pub(crate) fn load_json<T: serde::de::DeserializeOwned>(dir: &Path, name: &str) 
         path: path.display().to_string(),
         reason: e.to_string(),
     })
+}
+
+/// The segments with transitions, and their initial and end states as flat rows: what the
+/// generators train on.
+pub(crate) struct EndStates<'a> {
+    pub segments: Vec<&'a Segment>,
+    pub s0: Vec<f32>,
+    pub end: Vec<f32>,
+}
+
+pub(crate) fn end_states<'a>(segments: &[&'a Segment], state_dim: usize) -> EndStates<'a> {
+    let segments: Vec<&Segment> = segments
+        .iter()
+        .copied()
+        .filter(|s| !s.episode.is_empty())
+        .collect();
+    let mut s0 = Vec::with_capacity(segments.len() * state_dim);
+    let mut end = Vec::with_capacity(segments.len() * state_dim);
+    for g in &segments {
+        s0.extend_from_slice(g.episode.state_at(0));
+        end.extend_from_slice(g.episode.state_at(g.episode.len()));
+    }
+    EndStates { segments, s0, end }
 }
 
 /// `n` standard normal draws from `rng` (Box-Muller): generators draw all their noise from
