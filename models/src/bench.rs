@@ -190,11 +190,7 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
                 ));
             }
             if kind == AlgorithmKind::Mappo {
-                let (us, cpu_us) = act_us(&mut learner, &episodes[0], quick);
-                rows.push(BenchRow::new(name, case.0, "act_us", us, "us"));
-                if let Some(cpu) = cpu_us {
-                    rows.push(BenchRow::new(name, case.0, "act_cpu_us", cpu, "us"));
-                }
+                act_rows(&mut rows, &mut learner, name, case.0, &episodes[0], quick);
             }
         }
     }
@@ -224,15 +220,27 @@ pub fn qplex_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
                 rows.push(BenchRow::new(name, case.0, "update_cpu_ms", cpu, "ms"));
             }
             if kind == AlgorithmKind::Qplex {
-                let (us, cpu_us) = act_us(&mut learner, &episodes[0], quick);
-                rows.push(BenchRow::new(name, case.0, "act_us", us, "us"));
-                if let Some(cpu) = cpu_us {
-                    rows.push(BenchRow::new(name, case.0, "act_cpu_us", cpu, "us"));
-                }
+                act_rows(&mut rows, &mut learner, name, case.0, &episodes[0], quick);
             }
         }
     }
     Ok(rows)
+}
+
+/// The `act_us` row (and `act_cpu_us` where CPU time is measurable) of `learner`.
+fn act_rows(
+    rows: &mut Vec<BenchRow>,
+    learner: &mut Learner,
+    name: &str,
+    case: &str,
+    episode: &Episode,
+    quick: bool,
+) {
+    let (us, cpu_us) = act_us(learner, episode, quick);
+    rows.push(BenchRow::new(name, case, "act_us", us, "us"));
+    if let Some(cpu) = cpu_us {
+        rows.push(BenchRow::new(name, case, "act_cpu_us", cpu, "us"));
+    }
 }
 
 /// Median wall microseconds per `act` call (all agents of one step), greedy and exploring

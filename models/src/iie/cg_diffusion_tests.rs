@@ -1,5 +1,5 @@
 use super::*;
-use crate::iie::state_generator::toy::{bounds, prompt, segments, S0, SPACE};
+use crate::iie::state_generator::toy::{assert_in_bounds, bounds, prompt, segments, S0, SPACE};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -65,16 +65,8 @@ fn the_cosine_schedule_decays_from_one_towards_zero() {
 fn proposals_have_the_state_shape_and_stay_in_the_layout_bounds() {
     let m = model(0, small(1.0));
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let (low, high) = bounds();
     for r in [0, 5] {
-        let s = m.propose(&S0, &prompt(r), &mut rng);
-        assert_eq!(s.len(), 2);
-        for i in 0..2 {
-            assert!(
-                s[i] >= low[i] && s[i] <= high[i],
-                "{s:?} outside the bounds"
-            );
-        }
+        assert_in_bounds(&m.propose(&S0, &prompt(r), &mut rng));
     }
 }
 

@@ -1,5 +1,5 @@
 use super::*;
-use crate::iie::state_generator::toy::{bounds, prompt, segments, S0, SPACE};
+use crate::iie::state_generator::toy::{assert_in_bounds, bounds, prompt, segments, S0, SPACE};
 use crate::iie::state_generator::StateGenerator;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -41,16 +41,8 @@ fn mean_first_feature(g: &CvaeGan, r: usize, rng: &mut ChaCha8Rng) -> f32 {
 fn proposals_have_the_state_shape_and_stay_in_the_layout_bounds() {
     let g = gan(0);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let (low, high) = bounds();
     for r in [0, 5, 20] {
-        let s = g.propose(&S0, &prompt(r), &mut rng);
-        assert_eq!(s.len(), 2);
-        for i in 0..2 {
-            assert!(
-                s[i] >= low[i] && s[i] <= high[i],
-                "{s:?} outside the bounds"
-            );
-        }
+        assert_in_bounds(&g.propose(&S0, &prompt(r), &mut rng));
     }
 }
 

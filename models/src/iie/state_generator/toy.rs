@@ -49,3 +49,15 @@ pub fn segments() -> Vec<Segment> {
         })
         .collect()
 }
+
+/// Asserts a proposal has the toy state's two features, each within [`bounds`].
+pub fn assert_in_bounds(s: &[f32]) {
+    let (low, high) = bounds();
+    assert_eq!(s.len(), 2);
+    for i in 0..2 {
+        assert!(
+            s[i] >= low[i] && s[i] <= high[i],
+            "{s:?} outside the bounds"
+        );
+    }
+}
