@@ -113,8 +113,9 @@ enum Command {
     },
     /// Run the adapter conformance suite on a recipe's env.
     Conformance { recipe: PathBuf },
-    /// Benchmarks: `qmix` (learner update and action selection), `qplex` (the same for QPLEX,
-    /// next to QMIX's update), `train` (whole QMIX trainings:
+    /// Benchmarks: `qmix` (learner update, its FLOPs and GFLOP/s, and action selection), `vdn`,
+    /// `cw_qmix`, `ow_qmix`, `qplex`, `mappo`, `ippo` (the same for that algorithm, next to
+    /// QMIX's update), `algorithms` (all of them), `train` (whole QMIX trainings:
     /// env steps/s on 3m and 8m, minutes to 95% on 3m), `iie` (imagination model
     /// training and rollouts, 3m-sized), `combat`, `particles`, `pettingzoo`, `mujoco`.
     Bench {

@@ -210,7 +210,20 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
         #[cfg(feature = "bench")]
         "qmix" => Ok(iie_models::bench::qmix_rows(quick, tch::Device::Cpu)?),
         #[cfg(feature = "bench")]
-        "qplex" => Ok(iie_models::bench::qplex_rows(quick, tch::Device::Cpu)?),
+        "algorithms" => {
+            let mut rows = iie_models::bench::qmix_rows(quick, tch::Device::Cpu)?;
+            for name in &AlgorithmKind::ALL[1..] {
+                let kind = AlgorithmKind::from_name(name).ok_or_else(|| {
+                    IieError::Run(format!("bench: `{name}` is listed but not parsed"))
+                })?;
+                rows.extend(iie_models::bench::algorithm_rows(
+                    kind,
+                    quick,
+                    tch::Device::Cpu,
+                )?);
+            }
+            Ok(rows)
+        }
         #[cfg(all(feature = "bench", feature = "combat"))]
         "train" => crate::bench_train::rows(quick),
         #[cfg(not(all(feature = "bench", feature = "combat")))]
@@ -230,8 +243,21 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             Ok(rows)
         }
         #[cfg(not(feature = "bench"))]
-        "qmix" | "qplex" | "iie" => Err(not_built("bench")),
+        "qmix" | "iie" | "algorithms" => Err(not_built("bench")),
         other => {
+            if let Some(kind) = AlgorithmKind::from_name(other) {
+                #[cfg(feature = "bench")]
+                return Ok(iie_models::bench::algorithm_rows(
+                    kind,
+                    quick,
+                    tch::Device::Cpu,
+                )?);
+                #[cfg(not(feature = "bench"))]
+                {
+                    let _ = kind;
+                    return Err(not_built("bench"));
+                }
+            }
             if let Some(feature) = crate::registry::missing_feature(other) {
                 return Err(not_built(feature));
             }
@@ -246,7 +272,8 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             match crate::registry::find(other).and_then(|a| a.bench) {
                 Some(run) => run(quick).map_err(|e| IieError::Run(format!("bench {other}: {e}"))),
                 None => Err(IieError::Run(format!(
-                    "unknown bench `{other}`; valid: qmix, qplex, train, iie, {}",
+                    "unknown bench `{other}`; valid: {}, algorithms, train, iie, {}",
+                    AlgorithmKind::ALL.join(", "),
                     benches.join(", ")
                 ))),
             }

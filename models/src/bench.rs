@@ -1,7 +1,8 @@
 //! `iie bench qmix`: update time for batch 32 on SMAC 3m and 8m shapes (fused whole-sequence GRU
-//! and pymarl's per-step formulation), per-step action-selection latency, and the update time
-//! of CW- and OW-QMIX (fused; they act as QMIX does). `iie bench qplex`: QPLEX's update and act
-//! times on the same batches, next to QMIX's update measured in the same call.
+//! and pymarl's per-step formulation), its matmul FLOP count and achieved GFLOP/s, and
+//! per-step action-selection latency. `iie bench <algorithm>` (vdn, cw_qmix, ow_qmix, qplex,
+//! mappo, ippo): that learner's update and act times on the same batches, next to QMIX's
+//! update measured in the same call.
 
 use std::time::Instant;
 
@@ -13,7 +14,7 @@ use iie_framework::bench::BenchRow;
 use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::runner::Policy;
 
-use crate::config::{AlgorithmKind, LearnerConfig};
+use crate::config::{AlgorithmKind, LearnerConfig, ModelConfig};
 use crate::error::Result;
 use crate::learner::Learner;
 
@@ -114,7 +115,59 @@ fn time_updates(
     Ok((median(ms), cpu))
 }
 
-/// The rows; `quick` uses fewer repetitions.
+/// Matmul FLOPs of one QMIX update on `batch` episodes of `shape` (2·m·k·n per product): the
+/// online agent network over every step and the mixer over every transition, forward and
+/// backward (counted as twice the forward), plus the target agent and mixer forward. The
+/// elementwise work (GRU gates, ReLU/ELU, the TD error) is left out: it is what the measured
+/// time adds on top of the matmuls, so `update_gflop_per_s` says how close an update runs to
+/// the core's matmul rate.
+pub fn qmix_update_flops(shape: EpisodeShape, model: &ModelConfig, batch: usize) -> f64 {
+    let (n, obs, s, a) = (
+        shape.n_agents as f64,
+        shape.obs_dim as f64,
+        shape.state_dim as f64,
+        shape.n_actions as f64,
+    );
+    let (h, e, he) = (
+        model.rnn_hidden as f64,
+        model.mixing_embed as f64,
+        model.hypernet_embed as f64,
+    );
+    let steps = shape.max_len as f64;
+    let agent_rows = batch as f64 * steps * n;
+    let d_in = obs + a + n;
+    // fc1, the GRU's input and hidden projections (3 gates each), fc2.
+    let agent = 2.0 * agent_rows * (d_in * h + 2.0 * h * 3.0 * h + h * a);
+    let mixer_rows = batch as f64 * (steps - 1.0);
+    // hyper_w1 (2 layers), hyper_w_final (2 layers), hyper_b1, V (2 layers), then mixing the
+    // agents' Qs with w1 and the hidden layer with w_final.
+    let mixer =
+        2.0 * mixer_rows * (s * he + he * e * n + s * he + he * e + s * e + s * e + e + n * e + e);
+    let forward = agent + mixer;
+    3.0 * forward + forward
+}
+
+/// The model's update rows on `batch` (`update_ms`, `update_cpu_ms`).
+fn update_rows(
+    rows: &mut Vec<BenchRow>,
+    learner: &mut Learner,
+    batch: &EpisodeBatch,
+    name: &str,
+    case: &str,
+    metric: &str,
+    iters: usize,
+) -> Result<f64> {
+    let (ms, cpu_ms) = time_updates(learner, batch, iters)?;
+    rows.push(BenchRow::new(name, case, metric, ms, "ms"));
+    if let Some(cpu) = cpu_ms {
+        let cpu_metric = metric.replacen("update_", "update_cpu_", 1);
+        rows.push(BenchRow::new(name, case, &cpu_metric, cpu, "ms"));
+    }
+    Ok(ms)
+}
+
+/// `iie bench qmix`: QMIX's update (fused GRU and pymarl's per-step GRUCell), its matmul FLOP
+/// count and achieved rate, and the act time.
 pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
     crate::init_torch_threads();
     let iters = if quick { 3 } else { 15 };
@@ -126,102 +179,92 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
         for fused in [true, false] {
             let mut config = LearnerConfig::new(AlgorithmKind::Qmix);
             config.model.fused_gru = fused;
+            let flops = qmix_update_flops(shape, &config.model, refs.len());
             let mut learner = Learner::new(config, shape, device, 0)?;
-            let (ms, cpu_ms) = time_updates(&mut learner, &batch, iters)?;
             let suffix = if fused { "" } else { "_per_step_gru" };
-            rows.push(BenchRow::new(
+            let metric = format!("update_ms{suffix}");
+            let ms = update_rows(
+                &mut rows,
+                &mut learner,
+                &batch,
                 "qmix",
                 case.0,
-                &format!("update_ms{suffix}"),
-                ms,
-                "ms",
-            ));
-            if let Some(cpu) = cpu_ms {
+                &metric,
+                iters,
+            )?;
+            if fused {
                 rows.push(BenchRow::new(
                     "qmix",
                     case.0,
-                    &format!("update_cpu_ms{suffix}"),
-                    cpu,
-                    "ms",
+                    "update_gflop",
+                    flops * 1e-9,
+                    "GFLOP",
                 ));
-            }
-            if fused {
-                let (us, cpu_us) = act_us(&mut learner, &episodes[0], quick);
-                rows.push(BenchRow::new("qmix", case.0, "act_us", us, "us"));
-                if let Some(cpu) = cpu_us {
-                    rows.push(BenchRow::new("qmix", case.0, "act_cpu_us", cpu, "us"));
-                }
-            }
-        }
-        for (kind, name) in [
-            (AlgorithmKind::CwQmix, "cw_qmix"),
-            (AlgorithmKind::OwQmix, "ow_qmix"),
-        ] {
-            let mut learner = Learner::new(LearnerConfig::new(kind), shape, device, 0)?;
-            let (ms, cpu_ms) = time_updates(&mut learner, &batch, iters)?;
-            rows.push(BenchRow::new(name, case.0, "update_ms", ms, "ms"));
-            if let Some(cpu) = cpu_ms {
-                rows.push(BenchRow::new(name, case.0, "update_cpu_ms", cpu, "ms"));
-            }
-        }
-        // PPO: one update (5 epochs) on a rollout of 8 episodes, the recipes' parallel_envs;
-        // acting samples from the softmax, so its act_us includes the draw.
-        let rollout = EpisodeBatch::from_episodes(&refs[..refs.len().min(8)]);
-        for (kind, name) in [
-            (AlgorithmKind::Mappo, "mappo"),
-            (AlgorithmKind::Ippo, "ippo"),
-        ] {
-            let mut learner = Learner::new(LearnerConfig::new(kind), shape, device, 0)?;
-            let (ms, cpu_ms) = time_updates(&mut learner, &rollout, iters)?;
-            rows.push(BenchRow::new(
-                name,
-                case.0,
-                "update_ms_8_episodes",
-                ms,
-                "ms",
-            ));
-            if let Some(cpu) = cpu_ms {
                 rows.push(BenchRow::new(
-                    name,
+                    "qmix",
                     case.0,
-                    "update_cpu_ms_8_episodes",
-                    cpu,
-                    "ms",
+                    "update_gflop_per_s",
+                    flops * 1e-9 / (ms * 1e-3),
+                    "GFLOP/s",
                 ));
-            }
-            if kind == AlgorithmKind::Mappo {
-                act_rows(&mut rows, &mut learner, name, case.0, &episodes[0], quick);
+                act_rows(&mut rows, &mut learner, "qmix", case.0, &episodes[0], quick);
             }
         }
     }
     Ok(rows)
 }
 
-/// `iie bench qplex`: QPLEX (the recipe defaults, pymarl2's qplex.yaml mixer) on the 3m and
-/// 8m batches: update time (fused GRU) and per-step act time, plus QMIX's update time measured
-/// alongside, so the ratio holds on a loaded machine. QPLEX acts with the same RNN agents as
-/// QMIX (the mixer only trains), so its act rows are a check, not a difference.
-pub fn qplex_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
+/// `iie bench <algorithm>` for every algorithm but QMIX: its update and act time on the 3m and
+/// 8m batches, with QMIX's update measured in the same call, so the ratio holds on a loaded
+/// machine. PPO (MAPPO / IPPO) updates once (its epochs) on a rollout of 8 episodes, the
+/// recipes' `parallel_envs`, and its act time includes the draw from the softmax. The
+/// value-based learners act with QMIX's RNN agents (the mixer only trains), so their act rows
+/// are a check, not a difference.
+pub fn algorithm_rows(kind: AlgorithmKind, quick: bool, device: Device) -> Result<Vec<BenchRow>> {
     crate::init_torch_threads();
     let iters = if quick { 3 } else { 15 };
+    let name = kind.name();
     let mut rows = Vec::new();
     for case in CASES {
         let (shape, episodes) = case_episodes(case.0).expect("CASES names its own maps");
         let refs: Vec<&Episode> = episodes.iter().collect();
         let batch = EpisodeBatch::from_episodes(&refs);
-        for (kind, name) in [
-            (AlgorithmKind::Qplex, "qplex"),
-            (AlgorithmKind::Qmix, "qmix"),
-        ] {
-            let mut learner = Learner::new(LearnerConfig::new(kind), shape, device, 0)?;
-            let (ms, cpu_ms) = time_updates(&mut learner, &batch, iters)?;
-            rows.push(BenchRow::new(name, case.0, "update_ms", ms, "ms"));
-            if let Some(cpu) = cpu_ms {
-                rows.push(BenchRow::new(name, case.0, "update_cpu_ms", cpu, "ms"));
-            }
-            if kind == AlgorithmKind::Qplex {
-                act_rows(&mut rows, &mut learner, name, case.0, &episodes[0], quick);
-            }
+        let mut learner = Learner::new(LearnerConfig::new(kind), shape, device, 0)?;
+        if kind.is_on_policy() {
+            let rollout = EpisodeBatch::from_episodes(&refs[..refs.len().min(8)]);
+            let metric = "update_ms_8_episodes";
+            update_rows(
+                &mut rows,
+                &mut learner,
+                &rollout,
+                name,
+                case.0,
+                metric,
+                iters,
+            )?;
+        } else {
+            update_rows(
+                &mut rows,
+                &mut learner,
+                &batch,
+                name,
+                case.0,
+                "update_ms",
+                iters,
+            )?;
+        }
+        act_rows(&mut rows, &mut learner, name, case.0, &episodes[0], quick);
+        if kind != AlgorithmKind::Qmix {
+            let mut qmix = Learner::new(LearnerConfig::new(AlgorithmKind::Qmix), shape, device, 0)?;
+            update_rows(
+                &mut rows,
+                &mut qmix,
+                &batch,
+                "qmix",
+                case.0,
+                "update_ms",
+                iters,
+            )?;
         }
     }
     Ok(rows)
@@ -271,4 +314,36 @@ fn act_us(learner: &mut Learner, episode: &Episode, quick: bool) -> (f64, Option
         .zip(thread_cpu_s())
         .map(|(a, b)| (b - a) * 1e6 / steps);
     (median(per_round), cpu)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn qmix_flops_count_every_matmul_by_hand() {
+        // 1 episode of 2 steps (1 transition), 2 agents, obs 3, state 4, 2 actions; hidden 5,
+        // mixing embed 6, hypernet embed 7.
+        let shape = EpisodeShape {
+            n_agents: 2,
+            obs_dim: 3,
+            state_dim: 4,
+            n_actions: 2,
+            max_len: 2,
+        };
+        let model = ModelConfig {
+            rnn_hidden: 5,
+            mixing_embed: 6,
+            hypernet_embed: 7,
+            ..ModelConfig::default()
+        };
+        // Agent rows 1*2*2 = 4, input 3+2+2 = 7: fc1 7*5, GRU 2 * 5*15, fc2 5*2 -> 195 MACs.
+        let agent = 2.0 * 4.0 * 195.0;
+        // Mixer rows 1: w1 4*7 + 7*12, w_final 4*7 + 7*6, b1 4*6, V 4*6 + 6, mix 2*6 + 6 -> 254.
+        let mixer = 2.0 * 254.0;
+        let expected = 4.0 * (agent + mixer);
+        assert_eq!(qmix_update_flops(shape, &model, 1), expected);
+        // Linear in the batch.
+        assert_eq!(qmix_update_flops(shape, &model, 3), 3.0 * expected);
+    }
 }

@@ -30,6 +30,34 @@ impl AlgorithmKind {
         "qmix", "vdn", "cw_qmix", "ow_qmix", "qplex", "mappo", "ippo",
     ];
 
+    /// The recipe's name for it (`[algorithm] kind`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Qmix => "qmix",
+            Self::Vdn => "vdn",
+            Self::CwQmix => "cw_qmix",
+            Self::OwQmix => "ow_qmix",
+            Self::Qplex => "qplex",
+            Self::Mappo => "mappo",
+            Self::Ippo => "ippo",
+        }
+    }
+
+    /// The kind a recipe names, if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [
+            Self::Qmix,
+            Self::Vdn,
+            Self::CwQmix,
+            Self::OwQmix,
+            Self::Qplex,
+            Self::Mappo,
+            Self::Ippo,
+        ]
+        .into_iter()
+        .find(|k| k.name() == name)
+    }
+
     /// On-policy actor-critic (MAPPO / IPPO): trains on each round's fresh episodes, no replay.
     pub fn is_on_policy(self) -> bool {
         matches!(self, Self::Mappo | Self::Ippo)

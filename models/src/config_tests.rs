@@ -98,6 +98,12 @@ fn every_listed_kind_parses_and_weighted_settings_are_checked() {
     assert_eq!(weighted, [false, false, true, true, false, false, false]);
     let on_policy: Vec<bool> = parsed.iter().map(|k| k.is_on_policy()).collect();
     assert_eq!(on_policy, [false, false, false, false, false, true, true]);
+    // `name` is serde's name, and `from_name` its inverse.
+    for (kind, name) in parsed.iter().zip(AlgorithmKind::ALL) {
+        assert_eq!(kind.name(), name);
+        assert_eq!(AlgorithmKind::from_name(name), Some(*kind));
+    }
+    assert_eq!(AlgorithmKind::from_name("qmix2"), None);
     let mut c = AlgorithmConfig::new(AlgorithmKind::CwQmix);
     assert_eq!(c.wqmix_alpha, 0.5);
     assert!(c.validate().is_ok());
