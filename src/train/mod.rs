@@ -11,17 +11,21 @@ use serde::{Deserialize, Serialize};
 use iie_framework::env::ResettableMultiAgentEnv;
 use iie_framework::episode::{Episode, EpisodeBatch, EpisodeShape};
 use iie_framework::replay::ReplayBuffer;
-use iie_framework::runner::rollout;
 use iie_models::episode_source::{EpisodeSource, FromReset};
 use iie_models::iie::IieRunner;
-use iie_models::learner::{Learner, LearnerCounters, TrainStats};
+use iie_models::learner::{Learner, LearnerCounters};
 
 use crate::checkpoint;
 use crate::error::{IieError, Result};
-use crate::metrics::{column, MetricsLog, Row, COLUMNS};
+use crate::metrics::MetricsLog;
 use crate::progress::{Progress, Snapshot};
 use crate::recipe::Recipe;
-use crate::run_dir::{self, RunLock};
+use crate::run_dir::{self, timestamp, RunLock};
+
+mod evaluate;
+mod window;
+
+pub use window::{MetricSums, Window};
 
 /// Knobs that are not part of the experiment.
 #[derive(Debug, Clone, Default)]
@@ -33,85 +37,6 @@ pub struct TrainOptions {
     /// Raised by SIGTERM / SIGINT (see [`crate::signals`]): the run checkpoints at the end of
     /// the current episode and its update, then stops with [`IieError::Interrupted`].
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
-}
-
-/// Sums since the last metrics row.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct Window {
-    episodes: u64,
-    returns: f64,
-    wins: f64,
-    lengths: f64,
-    updates: u64,
-    stats: [f64; 5],
-    /// Wall seconds of this window spent before the last checkpoint (so the first row after
-    /// a resume divides the restored sums by the time they took, not by the time since).
-    #[serde(default)]
-    elapsed_s: f64,
-    /// Per declared env metric: sum of episode means, and episodes that reported it.
-    #[serde(default)]
-    env: MetricSums,
-    /// Sums of the learner's extra columns (`Learner::extra_columns`) over the window's
-    /// updates that reported them, and how many did.
-    #[serde(default)]
-    learner: Vec<f64>,
-    #[serde(default)]
-    learner_updates: u64,
-}
-
-/// Episode means of the env's metrics, summed (see `ResettableMultiAgentEnv::metric_names`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct MetricSums {
-    sums: Vec<f64>,
-    episodes: Vec<u64>,
-}
-
-impl MetricSums {
-    fn add(&mut self, means: &[f64]) {
-        if self.sums.len() < means.len() {
-            self.sums.resize(means.len(), 0.0);
-            self.episodes.resize(means.len(), 0);
-        }
-        for (i, &v) in means.iter().enumerate() {
-            if v.is_finite() {
-                self.sums[i] += v;
-                self.episodes[i] += 1;
-            }
-        }
-    }
-
-    /// The mean over episodes of each metric, `n` of them (NaN where none reported it).
-    fn means(&self, n: usize) -> Vec<f64> {
-        (0..n)
-            .map(|i| match (self.sums.get(i), self.episodes.get(i)) {
-                (Some(&s), Some(&k)) if k > 0 => s / k as f64,
-                _ => f64::NAN,
-            })
-            .collect()
-    }
-}
-
-impl Window {
-    fn add_episode(&mut self, e: &Episode) {
-        self.episodes += 1;
-        self.returns += e.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
-        self.wins += f64::from(u8::from(e.won));
-        self.lengths += e.len() as f64;
-        self.env.add(&e.env_metrics);
-    }
-
-    fn add_stats(&mut self, s: &TrainStats) {
-        self.updates += 1;
-        for (acc, v) in self.stats.iter_mut().zip([
-            s.loss,
-            s.grad_norm,
-            s.td_error_abs,
-            s.q_taken_mean,
-            s.target_mean,
-        ]) {
-            *acc += v;
-        }
-    }
 }
 
 /// Everything besides networks and replay that a checkpoint restores.
@@ -474,91 +399,6 @@ impl Trainer {
         ))
     }
 
-    /// Plays `n` greedy episodes on the test env; (mean return, win rate, mean length) and the
-    /// env metrics' means.
-    pub fn test(&mut self, n: usize) -> Result<((f64, f64, f64), Vec<f64>)> {
-        let (mut ret, mut wins, mut len) = (0.0, 0.0, 0.0);
-        let mut env_metrics = MetricSums::default();
-        for i in 0..n {
-            let seed = mix_seed(
-                self.recipe.run.seed ^ TEST_STREAM,
-                self.state.test_rounds * 100_000 + i as u64,
-            );
-            let e = rollout(
-                self.test_env.as_mut(),
-                &mut self.learner.policy,
-                seed,
-                false,
-            )
-            .map_err(|e| IieError::Run(format!("test env, at t_env {}: {e}", self.state.t_env)))?;
-            ret += e.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
-            wins += f64::from(u8::from(e.won));
-            len += e.len() as f64;
-            env_metrics.add(&e.env_metrics);
-        }
-        let env_means = env_metrics.means(self.test_env.metric_names().len());
-        if n == 0 {
-            // No test episodes: nothing measured, so nothing is logged (not a 0% win rate).
-            return Ok(((f64::NAN, f64::NAN, f64::NAN), env_means));
-        }
-        let n = n as f64;
-        Ok(((ret / n, wins / n, len / n), env_means))
-    }
-
-    fn test_and_log(&mut self) -> Result<()> {
-        let ((test_ret, test_win, test_len), test_env) =
-            self.test(self.recipe.run.test_episodes)?;
-        self.state.test_rounds += 1;
-        self.state.last_test_t = Some(self.state.t_env);
-        let w = std::mem::take(&mut self.state.window);
-        let per = |v: f64, n: u64| if n == 0 { f64::NAN } else { v / n as f64 };
-        let secs = (w.elapsed_s + self.window_start.elapsed().as_secs_f64()).max(1e-9);
-        self.window_start = Instant::now();
-        let mut row: Row = [f64::NAN; COLUMNS.len()];
-        let mut set = |name: &str, v: f64| {
-            if let Some(i) = column(name) {
-                row[i] = v;
-            }
-        };
-        set("t_env", self.state.t_env as f64);
-        set("episode", self.state.episodes as f64);
-        set("return_mean", per(w.returns, w.episodes));
-        set("win_rate", per(w.wins, w.episodes));
-        set("ep_length_mean", per(w.lengths, w.episodes));
-        set("epsilon", self.learner.policy.epsilon_at(self.state.t_env));
-        for (name, v) in [
-            "loss",
-            "grad_norm",
-            "td_error_abs",
-            "q_taken_mean",
-            "target_mean",
-        ]
-        .iter()
-        .zip(w.stats)
-        {
-            set(name, per(v, w.updates));
-        }
-        set("test_return_mean", test_ret);
-        set("test_win_rate", test_win);
-        set("test_ep_length_mean", test_len);
-        set("updates", self.learner.counters.updates as f64);
-        set("env_steps_per_s", w.lengths / secs);
-        set("updates_per_s", w.updates as f64 / secs);
-        let mut extra = self.source.take_row(self.state.t_env);
-        let learner_columns = self.learner.extra_columns().len();
-        extra.extend((0..learner_columns).map(|i| match w.learner.get(i) {
-            Some(&v) => per(v, w.learner_updates),
-            None => f64::NAN,
-        }));
-        extra.extend(w.env.means(self.envs[0].metric_names().len()));
-        extra.extend(test_env);
-        self.log.write(&row, &extra)?;
-        self.state.metric_rows = self.log.rows;
-        self.state.last_test_win_rate = test_win;
-        self.state.last_return = test_ret;
-        Ok(())
-    }
-
     /// Writes a checkpoint atomically and records it as the latest.
     pub fn checkpoint(&mut self) -> Result<()> {
         self.state.learner = self.learner.counters;
@@ -576,28 +416,4 @@ impl Trainer {
             self.source.as_mut(),
         )
     }
-}
-
-/// `YYYYmmdd-HHMMSS` in UTC.
-pub fn timestamp() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let (days, rem) = (secs / 86_400, secs % 86_400);
-    // Civil-from-days (Howard Hinnant's algorithm).
-    let z = days as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
 }
