@@ -4,7 +4,8 @@
 //! Each env keeps its own seed schedule and RNG, so results do not depend on which thread ran
 //! it: env `i` of a `VecEnv` plays exactly what `Env(kind, config, seeds[i])` plays.
 
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError};
 
 use iie_framework::env::{check_actions, ResettableMultiAgentEnv, StepResult};
 use iie_framework::error::Error;
@@ -14,7 +15,6 @@ use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rayon::prelude::*;
 
 use crate::core::{parse_config, Slot};
 use crate::{poisoned, report_dict, to_py};
@@ -137,8 +137,14 @@ impl Lane {
 
 struct Inner {
     lanes: Vec<Lane>,
+    /// The helpers that step lanes next to the calling thread (`num_threads - 1` of them);
+    /// `None` steps every lane on the caller.
     pool: Option<rayon::ThreadPool>,
 }
+
+/// Lanes per claim in [`VecEnv::run`]: a few tens of microseconds of stepping, so claiming is
+/// noise, and small enough that the threads finish together.
+const CLAIM: usize = 8;
 
 /// A `(n, rows, cols)` array that takes over `data` without copying it.
 fn array3<T: numpy::Element>(
@@ -153,8 +159,8 @@ fn array3<T: numpy::Element>(
     Ok(array.into_pyarray(py))
 }
 
-/// `VecEnv(kind, config_json, seeds, num_threads=0)`: one env per seed; `num_threads=0` uses
-/// rayon's global pool (every core).
+/// `VecEnv(kind, config_json, seeds, num_threads=0)`: one env per seed, stepped on
+/// `num_threads` threads (the caller and `num_threads - 1` helpers; 0: one per core).
 #[pyclass(module = "iie_envs._native", subclass)]
 pub struct VecEnv {
     inner: Mutex<Inner>,
@@ -178,37 +184,59 @@ type Views<'py> = (
 );
 
 impl VecEnv {
-    /// Runs `f` on every lane with its rows, on the pool when there is more than one thread.
+    /// Runs `f` on every lane with its rows on the calling thread alone: for passes so cheap
+    /// per lane (checking actions, sampling them) that a pool round trip costs more.
+    fn run_inline<R>(inner: &mut Inner, rows: &mut [R], f: impl Fn(&mut Lane, &mut R)) {
+        inner
+            .lanes
+            .iter_mut()
+            .zip(rows.iter_mut())
+            .for_each(|(l, r)| f(l, r));
+    }
+
+    /// Runs `f` on every lane with its rows, on the calling thread and the pool's helpers.
+    ///
+    /// Why not `par_iter` inside `pool.install`, as before: there the caller sleeps while the
+    /// pool works, so each call pays a wake-up of the pool and one of the caller, and a step
+    /// made three such calls (check, step, sample). Here there is one per step, and the caller
+    /// works too, claiming chunks of lanes from a shared counter with the helpers, so a helper
+    /// that wakes late (or is descheduled) only leaves more chunks to the others. Measured on
+    /// the 2-core build machine, 3m, 256 envs, two threads, 8 interleaved rounds of each build:
+    /// median 547k steps/s against 471k before (the machine's speed swings +-40% between
+    /// rounds, so that is a tendency, not a constant).
     fn run<R: Send>(
         inner: &mut Inner,
         rows: &mut [R],
         f: impl Fn(&mut Lane, &mut R) + Sync + Send,
     ) {
-        let threads = inner
-            .pool
-            .as_ref()
-            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads());
-        if threads <= 1 || inner.lanes.len() == 1 {
-            // Waking a pool thread costs more than it brings with nothing to share.
-            inner
-                .lanes
-                .iter_mut()
-                .zip(rows.iter_mut())
-                .for_each(|(l, r)| f(l, r));
-            return;
-        }
-        // Small jobs: on a busy machine a descheduled thread then holds back little work.
-        let par = |lanes: &mut [Lane], rows: &mut [R]| {
-            lanes
-                .par_iter_mut()
-                .zip(rows.par_iter_mut())
-                .with_max_len(4)
-                .for_each(|(l, r)| f(l, r))
+        let Some(pool) = inner.pool.as_ref().filter(|_| inner.lanes.len() > CLAIM) else {
+            return Self::run_inline(inner, rows, f);
         };
-        match &inner.pool {
-            Some(pool) => pool.install(|| par(&mut inner.lanes, rows)),
-            None => par(&mut inner.lanes, rows),
-        }
+        let chunks: Vec<Mutex<(&mut [Lane], &mut [R])>> = inner
+            .lanes
+            .chunks_mut(CLAIM)
+            .zip(rows.chunks_mut(CLAIM))
+            .map(Mutex::new)
+            .collect();
+        let next = AtomicUsize::new(0);
+        let work = || {
+            while let Some(chunk) = chunks.get(next.fetch_add(1, Ordering::Relaxed)) {
+                // Each chunk is claimed once, so the lock is never contended; a panic in `f`
+                // reaches the caller through the scope, whatever the poison flag says.
+                let mut guard = chunk.lock().unwrap_or_else(PoisonError::into_inner);
+                let (lanes, rows) = &mut *guard;
+                lanes
+                    .iter_mut()
+                    .zip(rows.iter_mut())
+                    .for_each(|(l, r)| f(l, r));
+            }
+        };
+        pool.in_place_scope(|scope| {
+            for _ in 0..pool.current_num_threads() {
+                scope.spawn(|_| work());
+            }
+            work();
+        });
     }
 
     /// Stacks one view of every lane into a `(n_envs, rows, cols)` array.
@@ -260,11 +288,15 @@ impl VecEnv {
                 actions: vec![0; n],
             });
         }
-        let pool = match num_threads {
+        let threads = match num_threads {
+            0 => std::thread::available_parallelism().map_or(1, usize::from),
+            n => n,
+        };
+        let pool = match threads - 1 {
             0 => None,
-            n => Some(
+            helpers => Some(
                 rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
+                    .num_threads(helpers)
                     .build()
                     .map_err(|e| PyValueError::new_err(e.to_string()))?,
             ),
@@ -367,7 +399,7 @@ impl VecEnv {
                 error: None,
             })
             .collect();
-        py.detach(|| Self::run(inner, &mut checks, Lane::take_actions));
+        Self::run_inline(inner, &mut checks, Lane::take_actions);
         if let Some((i, e)) = checks
             .iter_mut()
             .enumerate()
@@ -456,13 +488,11 @@ impl VecEnv {
         let na = self.n_agents;
         let mut out = vec![0i64; inner.lanes.len() * na];
         let mut rows: Vec<&mut [i64]> = out.chunks_mut(na.max(1)).collect();
-        py.detach(|| {
-            Self::run(inner, &mut rows, |lane, row| {
-                lane.slot.sample_actions(&mut lane.actions);
-                for (o, &a) in row.iter_mut().zip(&lane.actions) {
-                    *o = a as i64;
-                }
-            })
+        Self::run_inline(inner, &mut rows, |lane, row| {
+            lane.slot.sample_actions(&mut lane.actions);
+            for (o, &a) in row.iter_mut().zip(&lane.actions) {
+                *o = a as i64;
+            }
         });
         drop(rows);
         PyArray1::from_vec(py, out).reshape([inner.lanes.len(), self.n_agents])

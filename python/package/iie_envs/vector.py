@@ -25,7 +25,8 @@ class VecEnv(_native.VecEnv):
     - `sample_actions()`: random available actions from each env's own RNG.
     - `reset_to(i, state, timestep)`: env `i` into a state.
 
-    Steps release the GIL and run on rayon's pool (`num_threads=0`: every core).
+    Steps release the GIL and run on `num_threads` threads: the calling one and
+    `num_threads - 1` helpers (`num_threads=0`: one per core).
     """
 
     def __new__(
