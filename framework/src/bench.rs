@@ -1,7 +1,16 @@
 //! Benchmark rows shared by every `iie bench <what>`: printed as a table, or as one JSON object
 //! per line with `--json`.
 
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+use crate::env::ResettableMultiAgentEnv;
+use crate::error::{Error, Result};
+use crate::lane_pool::LanePool;
+use crate::runner::sample_available;
 
 /// `{"bench": "combat", "case": "3m", "metric": "steps_per_s", "value": 212000.0, "unit": "steps/s"}`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,6 +36,68 @@ impl BenchRow {
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).unwrap_or_default()
     }
+}
+
+/// One env of [`batched_steps_per_s`] with its own action RNG and seed schedule.
+struct BenchLane<E> {
+    env: E,
+    rng: ChaCha8Rng,
+    actions: Vec<usize>,
+    seed: u64,
+    error: Option<Error>,
+}
+
+/// Env steps per second of `envs` stepped together on `pool` for `rounds` calls: each env
+/// draws random available actions from its own RNG (inside the timed per-lane work, as
+/// `VecEnv.sample_actions` + `step` does) and resets with its next seed when an episode ends.
+/// Env `i` starts from seed `i * 1_000_000`, so the lanes play different episodes. Returns
+/// the rate and the episodes finished (the same for any thread count: lanes are independent).
+pub fn batched_steps_per_s<E: ResettableMultiAgentEnv + Send>(
+    envs: Vec<E>,
+    pool: &LanePool,
+    rounds: usize,
+) -> Result<(f64, u64)> {
+    let mut lanes = Vec::with_capacity(envs.len());
+    for (i, mut env) in envs.into_iter().enumerate() {
+        let seed = i as u64 * 1_000_000;
+        env.reset(seed)?;
+        let n = env.spec().n_agents;
+        lanes.push(BenchLane {
+            env,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            actions: vec![0; n],
+            seed,
+            error: None,
+        });
+    }
+    let step = |lane: &mut BenchLane<E>| {
+        for (a, slot) in lane.actions.iter_mut().enumerate() {
+            *slot = sample_available(lane.env.agent_avail(a), &mut lane.rng);
+        }
+        let done = match lane.env.step(&lane.actions) {
+            Ok(r) => r.done(),
+            Err(e) => {
+                lane.error.get_or_insert(e);
+                return;
+            }
+        };
+        if done {
+            lane.seed += 1;
+            if let Err(e) = lane.env.reset(lane.seed) {
+                lane.error.get_or_insert(e);
+            }
+        }
+    };
+    let start = Instant::now();
+    for _ in 0..rounds {
+        pool.for_each(&mut lanes, step);
+        if let Some(e) = lanes.iter_mut().find_map(|l| l.error.take()) {
+            return Err(e);
+        }
+    }
+    let secs = start.elapsed().as_secs_f64().max(1e-9);
+    let episodes = lanes.iter().map(|l| l.seed % 1_000_000).sum();
+    Ok(((rounds * lanes.len()) as f64 / secs, episodes))
 }
 
 /// A fixed-width table of rows.
@@ -59,6 +130,25 @@ pub fn table(rows: &[BenchRow]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn batched_lanes_play_the_same_episodes_on_any_thread_count() {
+        use crate::reference::{PredatorPrey, PredatorPreyConfig};
+        let envs = || -> Vec<PredatorPrey> {
+            (0..20)
+                .map(|_| PredatorPrey::new(PredatorPreyConfig::default()).expect("an env"))
+                .collect()
+        };
+        let mut episodes = Vec::new();
+        for threads in [1, 2, 3] {
+            let pool = LanePool::new(threads).expect("a pool");
+            let (rate, done) = batched_steps_per_s(envs(), &pool, 200).expect("steps");
+            assert!(rate.is_finite() && rate > 0.0, "{threads} threads: {rate}");
+            episodes.push(done);
+        }
+        assert!(episodes[0] > 0, "200 steps of 20 envs end some episodes");
+        assert_eq!(episodes, vec![episodes[0]; 3]);
+    }
 
     #[test]
     fn json_row_has_the_documented_keys_and_table_aligns() {

@@ -45,6 +45,12 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    #[error("starting {helpers} lane helper threads: {source}")]
+    Threads {
+        helpers: usize,
+        #[source]
+        source: rayon::ThreadPoolBuildError,
+    },
 }
 
 impl Error {

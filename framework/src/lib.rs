@@ -13,6 +13,7 @@ pub mod env_core;
 pub mod episode;
 pub mod error;
 pub mod iie;
+pub mod lane_pool;
 pub mod lockstep;
 pub mod reference;
 pub mod replay;

@@ -4,11 +4,11 @@
 //! Each env keeps its own seed schedule and RNG, so results do not depend on which thread ran
 //! it: env `i` of a `VecEnv` plays exactly what `Env(kind, config, seeds[i])` plays.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Mutex, PoisonError};
+use std::sync::Mutex;
 
 use iie_framework::env::{check_actions, ResettableMultiAgentEnv, StepResult};
 use iie_framework::error::Error;
+use iie_framework::lane_pool::LanePool;
 use numpy::ndarray::Array;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1};
 use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
@@ -137,14 +137,9 @@ impl Lane {
 
 struct Inner {
     lanes: Vec<Lane>,
-    /// The helpers that step lanes next to the calling thread (`num_threads - 1` of them);
-    /// `None` steps every lane on the caller.
-    pool: Option<rayon::ThreadPool>,
+    /// The calling thread and `num_threads - 1` helpers.
+    pool: LanePool,
 }
-
-/// Lanes per claim in [`VecEnv::run`]: a few tens of microseconds of stepping, so claiming is
-/// noise, and small enough that the threads finish together.
-const CLAIM: usize = 8;
 
 /// A `(n, rows, cols)` array that takes over `data` without copying it.
 fn array3<T: numpy::Element>(
@@ -194,49 +189,16 @@ impl VecEnv {
             .for_each(|(l, r)| f(l, r));
     }
 
-    /// Runs `f` on every lane with its rows, on the calling thread and the pool's helpers.
-    ///
-    /// Why not `par_iter` inside `pool.install`, as before: there the caller sleeps while the
-    /// pool works, so each call pays a wake-up of the pool and one of the caller, and a step
-    /// made three such calls (check, step, sample). Here there is one per step, and the caller
-    /// works too, claiming chunks of lanes from a shared counter with the helpers, so a helper
-    /// that wakes late (or is descheduled) only leaves more chunks to the others. Measured on
-    /// the 2-core build machine, 3m, 256 envs, two threads, 8 interleaved rounds of each build:
-    /// median 547k steps/s against 471k before (the machine's speed swings +-40% between
-    /// rounds, so that is a tendency, not a constant).
+    /// Runs `f` on every lane with its rows, on the calling thread and the pool's helpers
+    /// (see [`LanePool`] for why the caller works too).
     fn run<R: Send>(
         inner: &mut Inner,
         rows: &mut [R],
         f: impl Fn(&mut Lane, &mut R) + Sync + Send,
     ) {
-        let Some(pool) = inner.pool.as_ref().filter(|_| inner.lanes.len() > CLAIM) else {
-            return Self::run_inline(inner, rows, f);
-        };
-        let chunks: Vec<Mutex<(&mut [Lane], &mut [R])>> = inner
-            .lanes
-            .chunks_mut(CLAIM)
-            .zip(rows.chunks_mut(CLAIM))
-            .map(Mutex::new)
-            .collect();
-        let next = AtomicUsize::new(0);
-        let work = || {
-            while let Some(chunk) = chunks.get(next.fetch_add(1, Ordering::Relaxed)) {
-                // Each chunk is claimed once, so the lock is never contended; a panic in `f`
-                // reaches the caller through the scope, whatever the poison flag says.
-                let mut guard = chunk.lock().unwrap_or_else(PoisonError::into_inner);
-                let (lanes, rows) = &mut *guard;
-                lanes
-                    .iter_mut()
-                    .zip(rows.iter_mut())
-                    .for_each(|(l, r)| f(l, r));
-            }
-        };
-        pool.in_place_scope(|scope| {
-            for _ in 0..pool.current_num_threads() {
-                scope.spawn(|_| work());
-            }
-            work();
-        });
+        let mut pairs: Vec<(&mut Lane, &mut R)> =
+            inner.lanes.iter_mut().zip(rows.iter_mut()).collect();
+        inner.pool.for_each(&mut pairs, |(lane, row)| f(lane, row));
     }
 
     /// Stacks one view of every lane into a `(n_envs, rows, cols)` array.
@@ -288,19 +250,7 @@ impl VecEnv {
                 actions: vec![0; n],
             });
         }
-        let threads = match num_threads {
-            0 => std::thread::available_parallelism().map_or(1, usize::from),
-            n => n,
-        };
-        let pool = match threads - 1 {
-            0 => None,
-            helpers => Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(helpers)
-                    .build()
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?,
-            ),
-        };
+        let pool = LanePool::new(num_threads).map_err(|e| to_py(&e, None))?;
         let spec = lanes
             .first()
             .map(|l| l.slot.spec().clone())

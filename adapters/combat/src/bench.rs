@@ -1,9 +1,11 @@
-//! Env steps per second with random legal actions on one thread (`iie bench combat`).
+//! Env steps per second with random legal actions on one thread, and 3m batched on one and
+//! two threads (`iie bench combat`).
 
 use std::time::Instant;
 
-use iie_framework::bench::BenchRow;
+use iie_framework::bench::{batched_steps_per_s, BenchRow};
 use iie_framework::env::ResettableMultiAgentEnv;
+use iie_framework::lane_pool::LanePool;
 use iie_framework::runner::sample_available;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -37,9 +39,45 @@ pub fn steps_per_second(map: &str, steps: usize) -> Result<f64, CombatError> {
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
 
+/// Envs per call of the batched rows (as `python/bench.py`'s `VecEnv` cases).
+pub const BATCH: usize = 256;
+
+/// `batched_n256_t{1,2}` rows for 3m: [`BATCH`] envs stepped per call on one and on two
+/// threads ([`LanePool`], what `iie_envs.VecEnv` steps with), next to the one-env row; the
+/// best of three runs, interleaved so both thread counts see the same machine.
+fn batched_rows(quick: bool) -> Result<Vec<BenchRow>, CombatError> {
+    let rounds = if quick { 40 } else { 400 };
+    let envs = || -> Result<Vec<_>, CombatError> {
+        (0..BATCH)
+            .map(|_| CombatConfig::new("3m").build_env())
+            .collect()
+    };
+    let pools = [LanePool::new(1)?, LanePool::new(2)?];
+    let mut best = [0.0f64; 2];
+    for _ in 0..3 {
+        for (pool, best) in pools.iter().zip(&mut best) {
+            *best = best.max(batched_steps_per_s(envs()?, pool, rounds)?.0);
+        }
+    }
+    Ok(pools
+        .iter()
+        .zip(best)
+        .map(|(pool, value)| {
+            let metric = format!("batched_n{BATCH}_t{}_steps_per_s", pool.threads());
+            BenchRow::new("combat", "3m", &metric, value, "steps/s")
+        })
+        .collect())
+}
+
 /// One row per map in [`BENCH_MAPS`], the best of three runs (the least disturbed by other
-/// processes); `quick` runs a tenth as many steps.
+/// processes), then 3m's batched rows; `quick` runs a tenth as many steps.
 pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, CombatError> {
+    let mut rows = single_rows(quick)?;
+    rows.extend(batched_rows(quick)?);
+    Ok(rows)
+}
+
+fn single_rows(quick: bool) -> Result<Vec<BenchRow>, CombatError> {
     BENCH_MAPS
         .iter()
         .map(|map| {

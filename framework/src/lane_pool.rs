@@ -1,0 +1,123 @@
+//! Per-lane work (stepping N envs, writing their rows) on the calling thread and a few helpers:
+//! what `iie_envs.VecEnv` steps its envs with, and what `iie bench combat` / `particles` time
+//! as `batched_*` rows.
+//!
+//! Why not `par_iter` inside `ThreadPool::install`: there the caller sleeps while the pool
+//! works, so every call pays a wake-up of the pool and then one of the caller. Here the caller
+//! works too, claiming chunks of lanes from a shared counter with the helpers, so a helper that
+//! wakes late (or is descheduled on a busy machine) only leaves more chunks to the others.
+//! Each lane is touched by exactly one thread per call and carries its own RNG, so results do
+//! not depend on the thread count or on which thread ran a lane.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError};
+
+use crate::error::{Error, Result};
+
+/// Lanes per claim: a few tens of microseconds of env stepping, so claiming is noise, and
+/// small enough that the threads finish together.
+pub const CLAIM: usize = 8;
+
+/// The calling thread plus `threads - 1` helpers.
+#[derive(Debug)]
+pub struct LanePool {
+    helpers: Option<rayon::ThreadPool>,
+    threads: usize,
+}
+
+impl LanePool {
+    /// `threads` in all, the caller included; 0 means one per core.
+    pub fn new(threads: usize) -> Result<Self> {
+        let threads = match threads {
+            0 => std::thread::available_parallelism().map_or(1, usize::from),
+            n => n,
+        };
+        let helpers = match threads - 1 {
+            0 => None,
+            n => Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .thread_name(|i| format!("iie-lane-{i}"))
+                    .build()
+                    .map_err(|source| Error::Threads { helpers: n, source })?,
+            ),
+        };
+        Ok(Self { helpers, threads })
+    }
+
+    /// Threads that run lanes, the caller included.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// Runs `f` once on every item, each item on one thread; returns when all are done. A
+    /// panic in `f` reaches the caller.
+    pub fn for_each<T: Send>(&self, items: &mut [T], f: impl Fn(&mut T) + Sync + Send) {
+        let Some(pool) = self.helpers.as_ref().filter(|_| items.len() > CLAIM) else {
+            items.iter_mut().for_each(f);
+            return;
+        };
+        let chunks: Vec<Mutex<&mut [T]>> = items.chunks_mut(CLAIM).map(Mutex::new).collect();
+        let next = AtomicUsize::new(0);
+        let work = || {
+            while let Some(chunk) = chunks.get(next.fetch_add(1, Ordering::Relaxed)) {
+                // Each chunk is claimed once, so the lock is never contended; after a panic
+                // elsewhere the scope re-raises it, whatever the poison flag says.
+                let mut guard = chunk.lock().unwrap_or_else(PoisonError::into_inner);
+                guard.iter_mut().for_each(&f);
+            }
+        };
+        pool.in_place_scope(|scope| {
+            for _ in 0..pool.current_num_threads() {
+                scope.spawn(|_| work());
+            }
+            work();
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_item_runs_once_whatever_the_thread_count() {
+        for threads in [1, 2, 3] {
+            let pool = LanePool::new(threads).expect("a pool");
+            assert_eq!(pool.threads(), threads);
+            for n in [0, 1, CLAIM, CLAIM + 1, 100] {
+                let mut items: Vec<(usize, u32)> = (0..n).map(|i| (i, 0)).collect();
+                pool.for_each(&mut items, |(i, hits)| {
+                    *hits += 1;
+                    *i *= 3;
+                });
+                assert!(
+                    items.iter().all(|&(_, h)| h == 1),
+                    "{threads} threads, {n} items"
+                );
+                let expect: Vec<usize> = (0..n).map(|i| i * 3).collect();
+                let got: Vec<usize> = items.iter().map(|&(i, _)| i).collect();
+                assert_eq!(got, expect);
+            }
+        }
+    }
+
+    #[test]
+    fn zero_threads_means_one_per_core_and_a_panic_reaches_the_caller() {
+        let pool = LanePool::new(0).expect("a pool");
+        assert!(pool.threads() >= 1);
+        let two = LanePool::new(2).expect("a pool");
+        let mut items = vec![0u32; 64];
+        let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            two.for_each(&mut items, |x| {
+                if *x == 0 {
+                    panic!("lane failed");
+                }
+            })
+        }));
+        assert!(caught.is_err());
+        // The pool still works after a panic.
+        two.for_each(&mut items, |x| *x += 1);
+        assert!(items.iter().all(|&x| x >= 1));
+    }
+}
