@@ -206,6 +206,11 @@ impl EpisodeRecorder {
         Ok(false)
     }
 
+    /// The transitions recorded so far.
+    pub fn episode(&self) -> &Episode {
+        &self.episode
+    }
+
     pub fn finish(self) -> Episode {
         self.episode
     }
@@ -218,7 +223,17 @@ pub fn play(
     policy: &mut dyn Policy,
     explore: bool,
 ) -> Result<Episode> {
-    let mut recorder = EpisodeRecorder::start(env)?;
+    let recorder = EpisodeRecorder::start(env)?;
+    play_on(recorder, env, policy, explore)
+}
+
+/// [`play`] continuing an episode `recorder` has begun (a walk's steps already in it).
+pub fn play_on(
+    mut recorder: EpisodeRecorder,
+    env: &mut dyn ResettableMultiAgentEnv,
+    policy: &mut dyn Policy,
+    explore: bool,
+) -> Result<Episode> {
     let mut actions = vec![0usize; env.spec().n_agents];
     loop {
         policy.act(env.obs(), env.avail_actions(), explore, &mut actions);

@@ -1,8 +1,10 @@
 //! Initialize and explore (Algorithm 2, lines 2-13) on any env with `reset_to`: imagine a
 //! prefix from s0, decode its last state through the env's encoder, `reset_to` it (with the
 //! episode clock restarted, or continuing at the prefix's length), warm the policy's recurrent
-//! state over the imagined steps, explore until the env ends the episode, and stitch. Falls back to s0, counting why, when imagination or decoding fails,
-//! the projection moves the state too far, or the imagined state is already terminal.
+//! state over the imagined steps, explore until the env ends the episode, and stitch. Falls
+//! back to s0, counting why, when imagination or decoding fails, the projection moves the
+//! state too far, or the imagined state is already terminal. A walk ([`Start::Walk`], the
+//! GC-policy baseline) uses no `reset_to`: see [`crate::iie::walk`].
 
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -12,6 +14,8 @@ use crate::env::ResettableMultiAgentEnv;
 use crate::episode::Episode;
 use crate::error::{Error, Result};
 use crate::iie::diagnostics::{rms_diff, IieDiagnostics};
+use crate::iie::prompt::Prompt;
+use crate::iie::rollout::PromptCursor;
 use crate::iie::segments::truncate_episode;
 use crate::runner::{play, Policy, RandomPolicy};
 
@@ -39,6 +43,12 @@ pub enum Start {
     /// env is reset there with the clock at 0, the policy starts fresh, and the episode is
     /// the explored part only.
     State(Vec<f32>),
+    /// A goal to walk to in the real env (GC-policy): from the env's s0, the returning
+    /// method's goal-conditioned policy picks the agents' actions
+    /// ([`Imagine::walk_actions`]) for at most `min(goal.timestep_to_go, max_steps)` steps,
+    /// the exploring policy's recurrent state warmed over them, then the exploring policy
+    /// takes over. No `reset_to`: the episode clock runs on, and the whole episode is real.
+    Walk { goal: Prompt, max_steps: usize },
 }
 
 /// Produces an imagined prefix from the env's initial state. The returned episode starts at
@@ -63,6 +73,26 @@ pub trait Imagine {
     ) -> Result<Start> {
         self.imagine(s0, obs0, avail0, rng).map(Start::Prefix)
     }
+
+    /// With [`Start::Walk`]: writes one action per agent, among those `avail` allows, for the
+    /// real `state` on the way to the goal whose prompt `cursor` tracks (T and R move with
+    /// the real steps and rewards). An error ends the walk and the episode starts at s0.
+    fn walk_actions(
+        &mut self,
+        _cursor: &PromptCursor,
+        _state: &[f32],
+        _avail: &[bool],
+        _rng: &mut dyn RngCore,
+        _actions: &mut [usize],
+    ) -> Result<()> {
+        Err(Error::Config {
+            field: "iie.returning".into(),
+            reason: "this returning method proposed a walk but cannot walk".into(),
+        })
+    }
+
+    /// After a walk of `steps` real steps: the state it reached (for diagnostics).
+    fn walk_ended(&mut self, _state: &[f32], _steps: usize) {}
 }
 
 /// What the episode clock does at `reset_to`.
@@ -93,6 +123,8 @@ pub enum InitializeSource {
     Restore,
     /// A generative model's proposed state, without a prefix ([`Start::State`]).
     Generated,
+    /// A goal-conditioned policy walks there in the real env ([`Start::Walk`]).
+    Walked,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -137,6 +169,8 @@ pub struct IieEpisode {
     pub episode: Episode,
     pub from_imagination: bool,
     pub fallback: Option<FallbackReason>,
+    /// Leading real steps a [`Start::Walk`] took before the exploring policy did (0 otherwise).
+    pub walked: usize,
 }
 
 /// Runs episodes with or without imagination and keeps the diagnostics.
@@ -240,15 +274,17 @@ impl IieExplorer {
                 episode,
                 from_imagination: false,
                 fallback: None,
+                walked: 0,
             });
         };
         self.diagnostics.imagination_requested += 1;
         let reason = match self.imagine_and_explore(env, policy, imaginer, explore, rng)? {
-            Ok(episode) => {
+            Ok((episode, walked)) => {
                 return Ok(IieEpisode {
                     episode,
                     from_imagination: true,
                     fallback: None,
+                    walked,
                 })
             }
             Err(reason) => reason,
@@ -261,10 +297,12 @@ impl IieExplorer {
             episode,
             from_imagination: false,
             fallback: Some(reason),
+            walked: 0,
         })
     }
 
     /// Outer `Err`: the env failed while playing (propagate). Inner `Err`: fall back to s0.
+    /// `Ok`: the episode and how many leading steps a walk took.
     fn imagine_and_explore(
         &mut self,
         env: &mut dyn ResettableMultiAgentEnv,
@@ -272,11 +310,20 @@ impl IieExplorer {
         imaginer: &mut dyn Imagine,
         explore: bool,
         rng: &mut dyn RngCore,
-    ) -> Result<std::result::Result<Episode, FallbackReason>> {
+    ) -> Result<std::result::Result<(Episode, usize), FallbackReason>> {
         let prefix = match imaginer.propose(env.state(), env.obs(), env.avail_actions(), rng) {
             Ok(Start::Prefix(p)) => p,
             Ok(Start::State(state)) => {
-                return self.explore_from_state(env, policy, &state, explore)
+                let played = self.explore_from_state(env, policy, &state, explore)?;
+                return Ok(played.map(|e| (e, 0)));
+            }
+            Ok(Start::Walk { goal, max_steps }) => {
+                let walk = crate::iie::walk::Walk {
+                    goal,
+                    max_steps,
+                    explore,
+                };
+                return self.walk_and_explore(env, policy, imaginer, walk, rng);
             }
             Err(e) => return Ok(Err(FallbackReason::ImagineFailed(e.to_string()))),
         };
@@ -324,7 +371,7 @@ impl IieExplorer {
         };
         self.diagnostics.started_from_imagination += 1;
         self.diagnostics.imagined_steps_sum += t as u64;
-        Ok(Ok(Episode::stitch(prefix, &rest)))
+        Ok(Ok((Episode::stitch(prefix, &rest), 0)))
     }
 
     /// [`Start::State`]: reset to the proposed state and explore from it; the episode is

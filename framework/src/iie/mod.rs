@@ -1,9 +1,11 @@
 //! The tch-free half of Imagine, Initialize, and Explore (IIE, AAAI 2024): prompts and their
 //! discretisation, influence levels, segment selection, the one-shot demonstration store,
-//! Algorithm 1's tilted prompt sampling, the alpha schedule, imagined-rollout bookkeeping, and
-//! initialize-and-explore on any env with `reset_to`. The networks (prompt generator, GPT
-//! imagination model, influence through the mixer) live in `iie_models::iie`.
+//! Algorithm 1's tilted prompt sampling, the alpha schedule, imagined-rollout bookkeeping,
+//! initialize-and-explore on any env with `reset_to`, and the GC-policy's goal archive and
+//! walk. The networks (prompt generator, GPT imagination model, influence through the mixer,
+//! the GC-policy) live in `iie_models::iie`.
 
+pub mod archive;
 pub mod diagnostics;
 pub mod explorer;
 pub mod influence;
@@ -13,7 +15,9 @@ pub mod sampling;
 pub mod schedule;
 pub mod segments;
 pub mod store;
+pub mod walk;
 
+pub use archive::{ArchivedGoal, GoalArchive};
 pub use diagnostics::IieDiagnostics;
 pub use explorer::{
     ExploreClock, FallbackReason, IieEpisode, IieExplorer, Imagine, InitializeConfig,
