@@ -11,6 +11,7 @@ use iie_framework::iie::{
 use crate::error::Result;
 use crate::iie::cg_diffusion::CgDiffusionConfig;
 use crate::iie::cvae_gan::CvaeGanConfig;
+use crate::iie::gc_policy::GcPolicyConfig;
 use crate::iie::imaginer::TrainSchedule;
 use crate::validate::{invalid, Validate};
 
@@ -50,6 +51,10 @@ pub enum Returning {
     /// given s0, guided towards the sampled prompt by a noise-aware prompt classifier,
     /// proposes the state alone (the GPT is not trained).
     CgDiffusion,
+    /// GC-policy ([`crate::iie::gc_policy`]): a goal-conditioned policy, cloned from the
+    /// stored segments with hindsight goals, walks the agents from s0 to an archived
+    /// top-influence state in the real env, without `reset_to` (the GPT is not trained).
+    GcPolicy,
 }
 
 impl Returning {
@@ -59,6 +64,7 @@ impl Returning {
             Self::Imagination | Self::Bc => InitializeSource::Imagined,
             Self::Restore => InitializeSource::Restore,
             Self::CvaeGan | Self::CgDiffusion => InitializeSource::Generated,
+            Self::GcPolicy => InitializeSource::Walked,
         }
     }
 }
@@ -116,8 +122,11 @@ pub struct IieConfig {
     pub cvae_gan: CvaeGanConfig,
     /// The denoiser, schedule and guidance of `returning = "cg_diffusion"`.
     pub cg_diffusion: CgDiffusionConfig,
+    /// The policy, archive and walk of `returning = "gc_policy"`.
+    pub gc_policy: GcPolicyConfig,
     /// What proposes the initialized states: `imagination` (IIE), `restore` (the control:
-    /// a real stored segment's end), `bc` (the GPT without prompts), `cvae_gan` or `cg_diffusion`.
+    /// a real stored segment's end), `bc` (the GPT without prompts), `cvae_gan`,
+    /// `cg_diffusion` or `gc_policy` (a walk to an archived state, no `reset_to`).
     pub returning: Returning,
     /// `restart` (the paper: the real part gets the whole episode limit) or `continue`.
     pub explore_clock: ExploreClock,
@@ -156,6 +165,7 @@ impl Default for IieConfig {
             prompt: PromptGeneratorConfig::default(),
             cvae_gan: CvaeGanConfig::default(),
             cg_diffusion: CgDiffusionConfig::default(),
+            gc_policy: GcPolicyConfig::default(),
             returning: Returning::Imagination,
             explore_clock: ExploreClock::Restart,
             max_projection_rms: InitializeConfig::default().max_projection_rms,
@@ -185,7 +195,8 @@ impl IieConfig {
             Returning::Imagination
             | Returning::Restore
             | Returning::CvaeGan
-            | Returning::CgDiffusion => self.prompt_variant.ablation(),
+            | Returning::CgDiffusion
+            | Returning::GcPolicy => self.prompt_variant.ablation(),
         }
     }
 
@@ -366,6 +377,7 @@ impl Validate for IieConfig {
         self.prompt.validate()?;
         self.cvae_gan.validate()?;
         self.cg_diffusion.validate()?;
+        self.gc_policy.validate()?;
         let a = &self.alpha;
         for (name, p) in [("alpha.start", a.start), ("alpha.end", a.end)] {
             if !(0.0..=1.0).contains(&p) {
@@ -464,6 +476,9 @@ mod tests {
         let mut c = IieConfig::default();
         c.prompt.hidden.clear();
         assert_eq!(field(&c), "iie.prompt.hidden");
+        let mut c = IieConfig::default();
+        c.gc_policy.max_walk_fraction = 0.0;
+        assert_eq!(field(&c), "iie.gc_policy.max_walk_fraction");
         let c = IieConfig {
             min_explore_fraction: 1.0,
             ..Default::default()
@@ -494,6 +509,8 @@ mod tests {
         assert_eq!(IieConfig::default().ablation(), PromptAblation::default());
         let parsed: IieConfig = toml::from_str("returning = \"bc\"").unwrap();
         assert_eq!(parsed.returning, Returning::Bc);
+        let parsed: IieConfig = toml::from_str("returning = \"gc_policy\"").unwrap();
+        assert_eq!(parsed.returning.source(), InitializeSource::Walked);
         let err = toml::from_str::<IieConfig>("returning = \"gan\"").unwrap_err();
         assert!(err.to_string().contains("imagination"), "{err}");
     }

@@ -1,5 +1,6 @@
 //! The `Imagine` implementation IieExplorer calls: Algorithm 1 prompt, nearest demonstration,
-//! GPT rollout (or, for the `restore` control, the demonstration itself). Also where segments
+//! GPT rollout (or, for the `restore` control, the demonstration itself; for the baselines, a
+//! generated state or a GC-policy walk). Also where segments
 //! are ingested into the demonstration store and both networks trained after every s0 episode
 //! (Algorithm 2, lines 14-16).
 
@@ -7,11 +8,12 @@ use std::path::Path;
 
 use iie_framework::episode::Episode;
 use iie_framework::iie::{
-    DemoStore, Imagine, InfluenceScale, InitializeSource, Prompt, Segment, Start,
+    DemoStore, Imagine, InfluenceScale, InitializeSource, Prompt, PromptCursor, Segment, Start,
 };
 use iie_framework::Result;
 use rand::{Rng, RngCore, SeedableRng};
 
+use crate::iie::gc_policy::GcPolicy;
 use crate::iie::imagination::ImaginationModel;
 use crate::iie::prompt_generator::PromptGenerator;
 use crate::iie::state_generator::StateGenerator;
@@ -52,6 +54,8 @@ pub struct Imaginer {
     pub source: InitializeSource,
     /// With `source = Generated`: what proposes the state (CVAE-GAN, CG-diffusion).
     pub state_generator: Option<Box<dyn StateGenerator>>,
+    /// With `source = Walked`: the goal-conditioned policy and its archive.
+    pub gc_policy: Option<GcPolicy>,
     /// The prompt of the latest imagination (for logging).
     pub last_prompt: Option<Prompt>,
     /// Wall-clock seconds spent in [`Imagine::imagine`] (for profiling).
@@ -87,6 +91,7 @@ impl Imaginer {
             scale: InfluenceScale::default(),
             source: InitializeSource::Imagined,
             state_generator: None,
+            gc_policy: None,
             last_prompt: None,
             imagine_secs: 0.0,
             timestep_cap: usize::MAX,
@@ -165,6 +170,9 @@ impl Imaginer {
         rng: &mut R,
     ) -> crate::error::Result<(f64, Option<TrainReport>)> {
         self.ingest(new);
+        if let Some(gc) = self.gc_policy.as_mut() {
+            gc.offer(new);
+        }
         let mut set: Vec<Segment> = new
             .iter()
             .filter(|s| !s.episode.is_empty())
@@ -217,6 +225,20 @@ impl Imaginer {
         st.influence_sum += prompt.influence as f64;
     }
 
+    /// The GC-policy's gradient steps for `env_steps` new env steps, on the store as it is
+    /// (a stream of their own, drawn from `rng`); nothing without a GC-policy.
+    pub fn train_gc_policy<R: Rng + ?Sized>(
+        &mut self,
+        env_steps: usize,
+        rng: &mut R,
+    ) -> crate::error::Result<()> {
+        let Some(gc) = self.gc_policy.as_mut() else {
+            return Ok(());
+        };
+        let mut draw = rand_chacha::ChaCha8Rng::seed_from_u64(rng.next_u64());
+        gc.train_env_steps(env_steps, &self.store, &self.scale, &mut draw)
+    }
+
     /// Reads and clears the rollout statistics.
     pub fn take_stats(&mut self) -> ImagineStats {
         std::mem::take(&mut self.stats)
@@ -230,6 +252,9 @@ impl Imaginer {
             .save(dir, &format!("{name}_prompt_generator"))?;
         if let Some(g) = &self.state_generator {
             g.save(dir, &format!("{name}_state_generator"))?;
+        }
+        if let Some(gc) = &self.gc_policy {
+            gc.save(dir, &format!("{name}_gc_policy"))?;
         }
         let path = dir.join(format!("{name}_rollout.ot"));
         self.model.var_store().save(&path)?;
@@ -247,6 +272,9 @@ impl Imaginer {
             .load(dir, &format!("{name}_prompt_generator"))?;
         if let Some(g) = self.state_generator.as_mut() {
             g.load(dir, &format!("{name}_state_generator"))?;
+        }
+        if let Some(gc) = self.gc_policy.as_mut() {
+            gc.load(dir, &format!("{name}_gc_policy"))?;
         }
         let path = dir.join(format!("{name}_rollout.ot"));
         self.model.var_store_mut().load(&path).map_err(|e| {
@@ -281,7 +309,8 @@ fn train_state_generator<R: Rng + ?Sized>(
 
 impl Imagine for Imaginer {
     /// With a state generator, a proposed state ([`Start::State`]) from s0 and an Algorithm 1
-    /// prompt; otherwise the imagined (or restored) prefix.
+    /// prompt; with a GC-policy, a walk to an archived goal (none reachable: an empty walk,
+    /// so the episode starts at s0); otherwise the imagined (or restored) prefix.
     fn propose(
         &mut self,
         s0: &[f32],
@@ -290,6 +319,25 @@ impl Imagine for Imaginer {
         rng: &mut dyn RngCore,
     ) -> Result<Start> {
         let started = std::time::Instant::now();
+        if let Some(gc) = self.gc_policy.as_mut() {
+            let max_steps = gc.walk_cap();
+            let goal = gc.choose_goal(&self.store, &self.scale, rng);
+            if let Some(goal) = goal {
+                self.count_prompt(goal);
+            }
+            self.imagine_secs += started.elapsed().as_secs_f64();
+            return Ok(match goal {
+                Some(goal) => Start::Walk { goal, max_steps },
+                None => Start::Walk {
+                    goal: Prompt {
+                        timestep_to_go: 0,
+                        return_to_go: 0,
+                        influence: 0,
+                    },
+                    max_steps: 0,
+                },
+            });
+        }
         let high = self.timestep_high();
         let Some(g) = &self.state_generator else {
             return self.imagine(s0, obs0, avail0, rng).map(Start::Prefix);
@@ -299,6 +347,36 @@ impl Imagine for Imaginer {
         self.count_prompt(prompt);
         self.imagine_secs += started.elapsed().as_secs_f64();
         Ok(Start::State(state))
+    }
+
+    fn walk_actions(
+        &mut self,
+        cursor: &PromptCursor,
+        state: &[f32],
+        avail: &[bool],
+        rng: &mut dyn RngCore,
+        actions: &mut [usize],
+    ) -> Result<()> {
+        let started = std::time::Instant::now();
+        let gc = self
+            .gc_policy
+            .as_ref()
+            .ok_or_else(|| iie_framework::Error::Config {
+                field: "iie.returning".into(),
+                reason: "a walk needs returning = \"gc_policy\"".into(),
+            })?;
+        let acted = gc.act(cursor, state, avail, rng, actions);
+        self.imagine_secs += started.elapsed().as_secs_f64();
+        acted.map_err(|reason| iie_framework::Error::Config {
+            field: "iie.gc_policy".into(),
+            reason,
+        })
+    }
+
+    fn walk_ended(&mut self, state: &[f32], steps: usize) {
+        if let Some(gc) = self.gc_policy.as_mut() {
+            gc.walk_ended(state, steps);
+        }
     }
 
     fn imagine(

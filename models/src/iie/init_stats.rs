@@ -79,10 +79,16 @@ impl InitStats {
 
     /// Records the real state a stitched episode continued from (after its prefix).
     pub fn observe(&mut self, env: &dyn ResettableMultiAgentEnv, episode: &Episode) {
+        let t = episode.imagined.iter().take_while(|&&i| i).count();
+        self.observe_at(env, episode, t);
+    }
+
+    /// Records the state at step `t` as the started state (a GC-policy walk's end).
+    pub fn observe_at(&mut self, env: &dyn ResettableMultiAgentEnv, episode: &Episode, t: usize) {
         if self.names.is_empty() {
             return;
         }
-        let t = episode.imagined.iter().take_while(|&&i| i).count();
+        let t = t.min(episode.len());
         if self.started_at_t.len() <= t {
             self.started_at_t.resize(t + 1, 0);
         }

@@ -1,5 +1,5 @@
 //! The tch half of IIE: influence through the mixer, the prompt generator, the GPT imagination
-//! model (training and autoregressive imagination), the `Imaginer` that plugs them into
+//! model (training and autoregressive imagination), the returning baselines, the `Imaginer` that plugs them into
 //! `iie_framework::iie::IieExplorer`, and the `IieRunner`, the trainer's episode source.
 
 #[cfg(feature = "bench")]
@@ -7,6 +7,7 @@ pub mod bench;
 pub mod cg_diffusion;
 pub mod config;
 pub mod cvae_gan;
+pub mod gc_policy;
 pub mod gpt;
 pub mod host;
 mod host_math;

@@ -4,8 +4,9 @@
 //! segments (top-K influence ends, through the learner's mixer) feed the demonstration store,
 //! and both networks train on them plus a sample of the store (the GPT on a second thread,
 //! handed over deterministically: [`crate::iie::trainer`]). `[iie] returning` picks what
-//! proposes the initialized states (imagination, the restore control, or BC); the states' env
-//! summaries are logged for every method (the paper's Fig. 4e-g).
+//! proposes the initialized states (imagination, the restore control, BC, or the generative
+//! and goal-conditioned baselines); the states' env summaries are logged for every method (the
+//! paper's Fig. 4e-g).
 
 use std::time::Instant;
 
@@ -24,6 +25,7 @@ use crate::error::{ModelError, Result};
 use crate::iie::cg_diffusion::CgDiffusion;
 use crate::iie::config::Returning;
 use crate::iie::cvae_gan::CvaeGan;
+use crate::iie::gc_policy::{GcPolicy, GC_POLICY_COLUMNS};
 use crate::iie::init_stats::InitStats;
 use crate::iie::state_generator::StateGenerator;
 use crate::iie::{
@@ -118,6 +120,8 @@ pub struct IieTimers {
     /// Influence through the mixer, segment selection, store insertion.
     pub segments: f64,
     pub prompt_train: f64,
+    /// The GC-policy's gradient steps (`returning = "gc_policy"` only).
+    pub gc_policy_train: f64,
     /// Time the main loop waited for (or, inline, spent in) the GPT's training.
     pub gpt_wait: f64,
     pub gpt_steps: u64,
@@ -128,14 +132,15 @@ impl std::fmt::Display for IieTimers {
         write!(
             f,
             "imagined episodes {:.1} s ({} episodes, {} imagined steps; rollouts {:.1} s), \
-             segments {:.1} s, prompt generator training {:.1} s, waiting for GPT training \
-             {:.1} s ({} steps)",
+             segments {:.1} s, prompt generator training {:.1} s, GC-policy training {:.1} s, \
+             waiting for GPT training {:.1} s ({} steps)",
             self.imagined_episodes,
             self.imagined_count,
             self.imagined_steps,
             self.imagine,
             self.segments,
             self.prompt_train,
+            self.gc_policy_train,
             self.gpt_wait,
             self.gpt_steps
         )
@@ -194,6 +199,21 @@ impl IieRunner {
             )),
             _ => None,
         };
+        let gc_policy = match config.returning {
+            Returning::GcPolicy => Some(
+                crate::seeding::with_torch_seed(seed as i64 ^ 0x6C9, || {
+                    GcPolicy::new(
+                        shape,
+                        space,
+                        ablation,
+                        config.gc_policy.clone(),
+                        device,
+                    )
+                })
+                .map_err(ModelError::Unsupported)?,
+            ),
+            _ => None,
+        };
         let mut imaginer = Imaginer::new(
             generator,
             model,
@@ -203,6 +223,7 @@ impl IieRunner {
         .map_err(ModelError::Unsupported)?;
         imaginer.source = config.returning.source();
         imaginer.state_generator = state_generator;
+        imaginer.gc_policy = gc_policy;
         imaginer.scale = InfluenceScale::new(config.influence_norm);
         imaginer.half_life = config.store_half_life;
         imaginer.clamp_rewards = config.clamp_imagined_rewards;
@@ -220,9 +241,10 @@ impl IieRunner {
             clock: config.explore_clock,
         });
         let init_stats = InitStats::for_env(env);
-        let method_columns: &[&str] = match &imaginer.state_generator {
-            Some(g) => g.columns(),
-            None => &[],
+        let method_columns: &[&str] = match (&imaginer.state_generator, &imaginer.gc_policy) {
+            (Some(g), _) => g.columns(),
+            (None, Some(_)) => &GC_POLICY_COLUMNS,
+            (None, None) => &[],
         };
         let columns = IIE_COLUMNS
             .iter()
@@ -281,13 +303,25 @@ impl IieRunner {
             self.timers.imagined_count += 1;
             self.timers.imagined_steps +=
                 played.episode.imagined.iter().filter(|&&i| i).count() as u64;
-            self.init_stats.observe(&*env, &played.episode);
-            self.losses.explore_steps += played.episode.real_steps() as u64;
+            if played.walked > 0 {
+                self.init_stats
+                    .observe_at(&*env, &played.episode, played.walked);
+            } else {
+                self.init_stats.observe(&*env, &played.episode);
+            }
+            let explored = played.episode.real_steps() - played.walked;
+            self.losses.explore_steps += explored as u64;
             self.losses.explore_starts += 1;
         } else {
             self.init_stats.observe_real(&*env, &played.episode);
             self.feed(&played.episode, learner)?;
         }
+        // The GC-policy's one gradient step per env step: every real step of the episode,
+        // walked, explored or from s0, after its segments (if any) joined the store.
+        let started = Instant::now();
+        self.imaginer
+            .train_gc_policy(played.episode.real_steps(), &mut self.rng)?;
+        self.timers.gc_policy_train += started.elapsed().as_secs_f64();
         Ok(played.episode)
     }
 
@@ -415,9 +449,13 @@ impl EpisodeSource for IieRunner {
     fn take_row(&mut self, t_env: u64) -> Vec<f64> {
         let named = self.named_row(t_env);
         debug_assert!(named.iter().map(|(n, _)| *n).eq(IIE_COLUMNS));
-        let method = match self.imaginer.state_generator.as_mut() {
-            Some(g) => g.take_row(),
-            None => Vec::new(),
+        let method = match (
+            self.imaginer.state_generator.as_mut(),
+            self.imaginer.gc_policy.as_mut(),
+        ) {
+            (Some(g), _) => g.take_row(),
+            (None, Some(gc)) => gc.take_row(),
+            (None, None) => Vec::new(),
         };
         let summary = self.init_stats.take_row();
         named

@@ -36,7 +36,8 @@ pub trait StateGenerator: std::fmt::Debug + Send {
     fn load(&mut self, dir: &Path, name: &str) -> Result<()>;
 }
 
-/// Writes a serde value as `<name>_window.json` (a generator's logging window).
+/// Writes a serde value as `<name>_window.json` (a generator's logging window; the GC-policy's
+/// archive and counters with it).
 pub(crate) fn save_json<T: serde::Serialize>(value: &T, dir: &Path, name: &str) -> Result<()> {
     use crate::error::ModelError;
     let path = dir.join(format!("{name}_window.json"));
