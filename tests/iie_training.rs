@@ -314,3 +314,34 @@ fn every_returning_method_starts_episodes_through_reset_to() {
         }
     }
 }
+
+/// GC-policy never calls `reset_to`: its policy walks from s0 to an archived goal, the
+/// episode is wholly real, and it takes exactly one gradient step per training env step.
+#[test]
+fn gc_policy_walks_to_archived_goals_and_trains_one_step_per_env_step() {
+    let (started, rows, header) = returned_starts(&[
+        "iie.returning=\"gc_policy\"",
+        "iie.gc_policy={ hidden = [32, 16], batch_size = 16, archive = 16 }",
+    ]);
+    let col = |n: &str| header.iter().position(|h| h == n).expect(n);
+    assert!(started >= 1.0, "some episodes started with a walk");
+    for r in &rows {
+        // One gradient step per env step, except those before the first segments were stored
+        // (segment_batch = 2: the first s0 episode waits for the second).
+        let steps = r[col("iie_gc_grad_steps")] + r[col("iie_gc_skipped_steps")];
+        assert_eq!(steps, r[col("t_env")], "{r:?}");
+        assert!(r[col("iie_gc_skipped_steps")] <= 20.0);
+        assert!(r[col("iie_gc_archive_size")] <= 16.0);
+        let imagined = r[col("iie_imagined_len")];
+        assert!(imagined.is_nan() || imagined == 0.0, "walked steps are real");
+    }
+    let last = rows.last().expect("rows");
+    assert_eq!(last[col("iie_gpt_steps")], 0.0, "the GPT is not trained");
+    assert!(last[col("iie_gc_archive_size")] > 0.0);
+    assert!(rows.iter().any(|r| r[col("iie_gc_loss")].is_finite()));
+    assert!(rows.iter().any(|r| r[col("iie_gc_walk_len")] >= 1.0
+        && r[col("iie_gc_goal_error")].is_finite()
+        && r[col("iie_init_prey_left")].is_finite()));
+    assert!(rows.iter().all(|r| r[col("iie_fallback_decode_failed")] == 0.0
+        || r[col("iie_fallback_decode_failed")].is_nan()));
+}

@@ -199,6 +199,18 @@ fn resumed_cg_diffusion_run_matches_an_uninterrupted_one() {
     );
 }
 
+/// The GC-policy's network, Adam state, archive, step counter and window are checkpointed too.
+#[test]
+fn resumed_gc_policy_run_matches_an_uninterrupted_one() {
+    resumed_iie_run_matches(
+        &[
+            "iie.returning=\"gc_policy\"",
+            "iie.gc_policy={ hidden = [32, 32], batch_size = 32 }",
+        ],
+        "iie_gc_loss",
+    );
+}
+
 /// Crash at 1000 steps, resume from the checkpoint before, and compare every seeded metric
 /// (`column` must be among them) with an uninterrupted run.
 fn resumed_iie_run_matches(extra: &[&str], column: &str) {

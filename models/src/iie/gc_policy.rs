@@ -98,10 +98,14 @@ impl Validate for GcPolicyConfig {
     }
 }
 
-/// The metric columns a `gc_policy` run adds.
-pub const GC_POLICY_COLUMNS: [&str; 5] = [
+/// The metric columns a `gc_policy` run adds: the interval's mean cross-entropy, the run's
+/// gradient steps and the env steps that came before any stored transition (together: every
+/// training env step), the archive's size, and the interval's mean walk length and RMS
+/// distance from the reached state to the archived goal state.
+pub const GC_POLICY_COLUMNS: [&str; 6] = [
     "iie_gc_loss",
     "iie_gc_grad_steps",
+    "iie_gc_skipped_steps",
     "iie_gc_archive_size",
     "iie_gc_walk_len",
     "iie_gc_goal_error",
@@ -456,6 +460,7 @@ impl GcPolicy {
         vec![
             per(w.loss, w.steps),
             self.grad_steps as f64,
+            self.skipped_steps as f64,
             self.archive.len() as f64,
             per(w.walk_steps as f64, w.walks),
             per(w.goal_error, w.walks),
