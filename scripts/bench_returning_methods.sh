@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Issue 16: every returning method (imagination, restore, bc, cvae_gan, cg_diffusion) against
-# QMIX on the reference predator-prey env, 3 seeds (results/returning_methods/*.toml), then
-# `iie report` and `iie plot` over the groups. Started again, it resumes unfinished runs.
+# Issue 16: every returning method (imagination, restore, bc, cvae_gan, cg_diffusion,
+# gc_policy) against QMIX on the reference predator-prey env, 3 seeds
+# (results/returning_methods/*.toml), then `iie report` and `iie plot` over the groups. Started
+# again, it resumes unfinished runs.
 # Usage: scripts/bench_returning_methods.sh [--jobs N]   (default 1)
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -227,6 +227,7 @@ pub fn bench(what: &str, quick: bool) -> Result<Vec<BenchRow>> {
             }
             let mut rows = iie_models::iie::bench::bench_iie(case);
             rows.extend(iie_models::iie::bench::bench_state_generators(case));
+            rows.extend(iie_models::iie::bench::bench_gc_policy(case));
             Ok(rows)
         }
         #[cfg(not(feature = "bench"))]

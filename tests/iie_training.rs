@@ -333,7 +333,10 @@ fn gc_policy_walks_to_archived_goals_and_trains_one_step_per_env_step() {
         assert!(r[col("iie_gc_skipped_steps")] <= 20.0);
         assert!(r[col("iie_gc_archive_size")] <= 16.0);
         let imagined = r[col("iie_imagined_len")];
-        assert!(imagined.is_nan() || imagined == 0.0, "walked steps are real");
+        assert!(
+            imagined.is_nan() || imagined == 0.0,
+            "walked steps are real"
+        );
     }
     let last = rows.last().expect("rows");
     assert_eq!(last[col("iie_gpt_steps")], 0.0, "the GPT is not trained");
@@ -342,6 +345,8 @@ fn gc_policy_walks_to_archived_goals_and_trains_one_step_per_env_step() {
     assert!(rows.iter().any(|r| r[col("iie_gc_walk_len")] >= 1.0
         && r[col("iie_gc_goal_error")].is_finite()
         && r[col("iie_init_prey_left")].is_finite()));
-    assert!(rows.iter().all(|r| r[col("iie_fallback_decode_failed")] == 0.0
-        || r[col("iie_fallback_decode_failed")].is_nan()));
+    assert!(rows
+        .iter()
+        .all(|r| r[col("iie_fallback_decode_failed")] == 0.0
+            || r[col("iie_fallback_decode_failed")].is_nan()));
 }

@@ -157,7 +157,10 @@ fn a_walk_plays_the_walkers_actions_for_real_then_the_policy_explores_on() {
     assert!(out.from_imagination && out.fallback.is_none());
     assert_eq!(out.walked, 3, "min(T = 5, max_steps = 3)");
     let e = &out.episode;
-    assert!(e.len() > 3 && e.real_steps() == e.len(), "all steps are real");
+    assert!(
+        e.len() > 3 && e.real_steps() == e.len(),
+        "all steps are real"
+    );
     for t in 0..3 {
         let played: Vec<usize> = e.actions_at(t).iter().map(|&u| u as usize).collect();
         assert_eq!(played, w.chosen[t], "step {t} is the walker's");
@@ -167,7 +170,10 @@ fn a_walk_plays_the_walkers_actions_for_real_then_the_policy_explores_on() {
     let t: Vec<usize> = w.cursors.iter().map(|c| c.0).collect();
     assert_eq!(t, [5, 4, 3]);
     let space = PromptSpace::of(env.spec());
-    let spent: f32 = e.rewards[..2].iter().map(|&r| space.to_level_units(r)).sum();
+    let spent: f32 = e.rewards[..2]
+        .iter()
+        .map(|&r| space.to_level_units(r))
+        .sum();
     assert!((w.cursors[2].1 - (3.0 - spent)).abs() < 1e-5);
     let (reached, steps) = w.ended.clone().expect("walk_ended");
     assert_eq!((reached.as_slice(), steps), (e.state_at(3), 3));

@@ -242,6 +242,81 @@ pub fn bench_state_generators(case: IieBenchCase) -> Vec<BenchRow> {
     rows
 }
 
+/// GC-policy at its default sizes on the case's shape: median wall-clock of one gradient step
+/// (256 transitions drawn from `batch` stored segments; a run takes one per env step) and of
+/// one joint action of the walk.
+pub fn bench_gc_policy(case: IieBenchCase) -> Vec<BenchRow> {
+    use crate::iie::gc_policy::{sample_transitions, GcPolicy, GcPolicyConfig};
+    use iie_framework::iie::{DemoStore, InfluenceScale, PromptCursor};
+
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let space = PromptSpace {
+        max_timestep: case.shape.max_len - 1,
+        return_low: 0.0,
+        return_high: 20.0,
+    };
+    let mut store = DemoStore::new(case.batch.max(1));
+    for _ in 0..case.batch.max(1) {
+        store.insert(synthetic_segment(case.shape, case.steps, &mut rng));
+    }
+    let ablation = PromptAblation::default();
+    let Ok(mut gc) = GcPolicy::new(
+        case.shape,
+        space,
+        ablation,
+        GcPolicyConfig::default(),
+        tch::Device::Cpu,
+    ) else {
+        return Vec::new();
+    };
+    let scale = InfluenceScale::default();
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2] * 1e3
+    };
+    let repeats = case.repeats.max(1);
+    let mut train = Vec::new();
+    for i in 0..=repeats {
+        let t = Instant::now();
+        let batch = gc.config.batch_size;
+        if let Some(b) = sample_transitions(&store, &scale, &space, &ablation, batch, &mut rng) {
+            gc.step(&b);
+        }
+        if i > 0 {
+            train.push(t.elapsed().as_secs_f64());
+        }
+    }
+    let seg = &store.segments()[0];
+    let cursor = PromptCursor::new(&seg.prompt);
+    let avail = vec![true; case.shape.n_agents * case.shape.n_actions];
+    let mut actions = vec![0; case.shape.n_agents];
+    let mut act = Vec::new();
+    for i in 0..=repeats {
+        let t = Instant::now();
+        let _ = gc.act(
+            &cursor,
+            seg.episode.state_at(0),
+            &avail,
+            &mut rng,
+            &mut actions,
+        );
+        if i > 0 {
+            act.push(t.elapsed().as_secs_f64());
+        }
+    }
+    let case_name = format!("{} B=256", case.name);
+    vec![
+        BenchRow::new(
+            "iie",
+            &case_name,
+            "gc_policy_train_step",
+            median(train),
+            "ms",
+        ),
+        BenchRow::new("iie", &case_name, "gc_policy_act", median(act), "ms"),
+    ]
+}
+
 /// Median wall seconds and mean CPU seconds of `repeats` rollouts (after one warm-up), each
 /// with the same random draws.
 fn time_rollouts(

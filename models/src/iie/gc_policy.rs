@@ -405,7 +405,8 @@ impl GcPolicy {
             ));
         }
         let goal = cursor.features(&self.space, &self.ablation);
-        let logits = tch::no_grad(|| crate::tensors::to_vec(&self.logits(&self.inputs(state, &[goal]))));
+        let logits =
+            tch::no_grad(|| crate::tensors::to_vec(&self.logits(&self.inputs(state, &[goal]))));
         for (i, u) in actions.iter_mut().enumerate() {
             let row = &logits[i * a..(i + 1) * a];
             let mask = &avail[i * a..(i + 1) * a];
@@ -488,7 +489,10 @@ impl GcPolicy {
             .archive
             .check(self.shape.state_dim)
             .map_err(|m| ModelError::Checkpoint {
-                path: dir.join(format!("{name}_window.json")).display().to_string(),
+                path: dir
+                    .join(format!("{name}_window.json"))
+                    .display()
+                    .to_string(),
                 reason: format!("GC-policy archive: {m}; resume from an earlier checkpoint"),
             })?;
         self.window = saved.window;

@@ -43,8 +43,14 @@ fn greedy() -> GcPolicyConfig {
 fn act(p: &GcPolicy, r: usize, avail: &[bool], rng: &mut ChaCha8Rng) -> usize {
     let mut actions = [0];
     let s0 = segments()[0].episode.state_at(0).to_vec();
-    p.act(&PromptCursor::new(&prompt(r)), &s0, avail, rng, &mut actions)
-        .expect("act");
+    p.act(
+        &PromptCursor::new(&prompt(r)),
+        &s0,
+        avail,
+        rng,
+        &mut actions,
+    )
+    .expect("act");
     actions[0]
 }
 
@@ -68,7 +74,11 @@ fn inputs_and_logits_have_one_row_per_transition_and_agent() {
     let x = p.inputs(&[0.5; 10], &[[0.1, 0.2, 0.3]; 2]);
     assert_eq!(x.size(), [6, 5 + 3 + 3]);
     let row = crate::tensors::to_vec(&x.get(4));
-    assert_eq!(&row[5..], &[0.1, 0.2, 0.3, 0.0, 1.0, 0.0], "goal, then agent 1");
+    assert_eq!(
+        &row[5..],
+        &[0.1, 0.2, 0.3, 0.0, 1.0, 0.0],
+        "goal, then agent 1"
+    );
     assert_eq!(p.logits(&x).size(), [6, 4]);
     assert_eq!(p.walk_cap(), 9, "E_max - 1 at the default fraction");
 }
@@ -130,10 +140,13 @@ fn cross_entropy_falls_and_the_goal_steers_the_action() {
 #[test]
 fn masked_actions_are_never_chosen_greedy_or_sampled() {
     for choice in [ActionChoice::Greedy, ActionChoice::Sample] {
-        let mut p = policy(0, GcPolicyConfig {
-            action_choice: choice,
-            ..greedy()
-        });
+        let mut p = policy(
+            0,
+            GcPolicyConfig {
+                action_choice: choice,
+                ..greedy()
+            },
+        );
         let store = toy_store();
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         p.train_env_steps(100, &store, &InfluenceScale::default(), &mut rng)
@@ -168,15 +181,22 @@ fn masked_actions_are_never_chosen_greedy_or_sampled() {
 
 #[test]
 fn goals_come_from_the_archive_within_the_walk_cap() {
-    let mut p = policy(0, GcPolicyConfig {
-        archive: 2,
-        max_walk_fraction: 0.3,
-        ..GcPolicyConfig::default()
-    });
+    let mut p = policy(
+        0,
+        GcPolicyConfig {
+            archive: 2,
+            max_walk_fraction: 0.3,
+            ..GcPolicyConfig::default()
+        },
+    );
     let store = toy_store();
     let scale = InfluenceScale::default();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    assert_eq!(p.choose_goal(&store, &scale, &mut rng), None, "empty archive");
+    assert_eq!(
+        p.choose_goal(&store, &scale, &mut rng),
+        None,
+        "empty archive"
+    );
     let segs = segments();
     p.offer(&segs[..3]);
     assert_eq!(p.archive.len(), 2, "capacity");
@@ -203,10 +223,13 @@ fn a_seed_gives_the_same_run_and_a_checkpoint_continues_it_exactly() {
     let store = toy_store();
     let scale = InfluenceScale::default();
     let run = |steps: usize| {
-        let mut p = policy(7, GcPolicyConfig {
-            batch_size: 16,
-            ..GcPolicyConfig::default()
-        });
+        let mut p = policy(
+            7,
+            GcPolicyConfig {
+                batch_size: 16,
+                ..GcPolicyConfig::default()
+            },
+        );
         p.offer(&segments());
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         p.train_env_steps(steps, &store, &scale, &mut rng)
@@ -221,10 +244,13 @@ fn a_seed_gives_the_same_run_and_a_checkpoint_continues_it_exactly() {
     a.train_env_steps(3, &store, &scale, &mut rng_a)
         .expect("train");
     a.save(dir.path(), "gc").expect("save");
-    let mut restored = policy(123, GcPolicyConfig {
-        batch_size: 16,
-        ..GcPolicyConfig::default()
-    });
+    let mut restored = policy(
+        123,
+        GcPolicyConfig {
+            batch_size: 16,
+            ..GcPolicyConfig::default()
+        },
+    );
     restored.load(dir.path(), "gc").expect("load");
     assert_eq!(restored.archive, a.archive);
     let mut rng_b = rng_a.clone();
@@ -239,7 +265,10 @@ fn a_seed_gives_the_same_run_and_a_checkpoint_continues_it_exactly() {
         "window, counters, weights and Adam"
     );
     let all = [true, true];
-    assert_eq!(act(&a, 5, &all, &mut rng_a), act(&restored, 5, &all, &mut rng_b));
+    assert_eq!(
+        act(&a, 5, &all, &mut rng_a),
+        act(&restored, 5, &all, &mut rng_b)
+    );
 }
 
 #[test]
@@ -255,7 +284,10 @@ fn a_corrupt_archive_is_refused_on_load() {
     assert_ne!(broken, text, "{text}");
     std::fs::write(&path, broken).expect("write");
     let e = p.load(dir.path(), "gc").unwrap_err().to_string();
-    assert!(e.contains("GC-policy archive") && e.contains("state features"), "{e}");
+    assert!(
+        e.contains("GC-policy archive") && e.contains("state features"),
+        "{e}"
+    );
     std::fs::write(&path, "{").expect("write");
     assert!(p.load(dir.path(), "gc").is_err());
 }
@@ -264,17 +296,51 @@ fn a_corrupt_archive_is_refused_on_load() {
 fn bad_settings_are_refused_with_the_key_and_the_allowed_range() {
     let check = |config: GcPolicyConfig, key: &str, allowed: &str| {
         let e = config.validate().unwrap_err().to_string();
-        assert!(e.contains(&format!("iie.gc_policy.{key}")) && e.contains(allowed), "{e}");
+        assert!(
+            e.contains(&format!("iie.gc_policy.{key}")) && e.contains(allowed),
+            "{e}"
+        );
     };
     let d = GcPolicyConfig::default;
     assert!(d().validate().is_ok());
-    check(GcPolicyConfig { hidden: vec![], ..d() }, "hidden", "at least one");
-    check(GcPolicyConfig { hidden: vec![256, 0], ..d() }, "hidden", "1..=65536");
-    check(GcPolicyConfig { lr: f64::NAN, ..d() }, "lr", "> 0");
-    check(GcPolicyConfig { batch_size: 0, ..d() }, "batch_size", "1..=");
+    check(
+        GcPolicyConfig {
+            hidden: vec![],
+            ..d()
+        },
+        "hidden",
+        "at least one",
+    );
+    check(
+        GcPolicyConfig {
+            hidden: vec![256, 0],
+            ..d()
+        },
+        "hidden",
+        "1..=65536",
+    );
+    check(
+        GcPolicyConfig {
+            lr: f64::NAN,
+            ..d()
+        },
+        "lr",
+        "> 0",
+    );
+    check(
+        GcPolicyConfig {
+            batch_size: 0,
+            ..d()
+        },
+        "batch_size",
+        "1..=",
+    );
     check(GcPolicyConfig { archive: 0, ..d() }, "archive", "1..=");
     check(
-        GcPolicyConfig { max_walk_fraction: 1.5, ..d() },
+        GcPolicyConfig {
+            max_walk_fraction: 1.5,
+            ..d()
+        },
         "max_walk_fraction",
         "(0, 1]",
     );
@@ -282,6 +348,13 @@ fn bad_settings_are_refused_with_the_key_and_the_allowed_range() {
     assert!(e.to_string().contains("hidden"), "{e}");
     let e = toml::from_str::<GcPolicyConfig>("action_choice = \"best\"").unwrap_err();
     assert!(e.to_string().contains("greedy"), "{e}");
-    let e = GcPolicy::new(toy_shape(), SPACE, PromptAblation::default(), GcPolicyConfig { lr: -1.0, ..d() }, Device::Cpu).unwrap_err();
+    let e = GcPolicy::new(
+        toy_shape(),
+        SPACE,
+        PromptAblation::default(),
+        GcPolicyConfig { lr: -1.0, ..d() },
+        Device::Cpu,
+    )
+    .unwrap_err();
     assert!(e.contains("iie.gc_policy.lr"), "{e}");
 }

@@ -202,13 +202,7 @@ impl IieRunner {
         let gc_policy = match config.returning {
             Returning::GcPolicy => Some(
                 crate::seeding::with_torch_seed(seed as i64 ^ 0x6C9, || {
-                    GcPolicy::new(
-                        shape,
-                        space,
-                        ablation,
-                        config.gc_policy.clone(),
-                        device,
-                    )
+                    GcPolicy::new(shape, space, ablation, config.gc_policy.clone(), device)
                 })
                 .map_err(ModelError::Unsupported)?,
             ),
