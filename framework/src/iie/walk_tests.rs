@@ -221,5 +221,5 @@ fn empty_failed_or_illegal_walks_fall_back_to_s0() {
     };
     assert!(m.contains("agent 0's unavailable action"), "{m}");
     // The fallback episode is a whole one from s0, without the walk's steps.
-    assert!(out.episode.len() >= 1 && out.walked == 0);
+    assert!(!out.episode.is_empty() && out.walked == 0);
 }
