@@ -9,7 +9,8 @@
 //! of its steps is labelled with the prompt of that end state, and the policy maximises
 //! `log pi(a_i | s, P, i)`. The prompt at step t is the segment's prompt moved along the real
 //! rewards (T - t, R - return so far, I), computed by the framework's
-//! [`segment_prompt_features`], which is also what the walk's [`PromptCursor`] produces, so
+//! [`segment_prompt_features`](iie_framework::iie::segment_prompt_features) (see
+//! [`crate::iie::hindsight`]), which is also what the walk's [`PromptCursor`] produces, so
 //! training and walking see the same goal features. One network is shared by the agents: its
 //! input is the global state, the three prompt features and the agent's one-hot id; hidden
 //! layers {256, 128} with ReLU; one logit per env action, masked by the available actions
@@ -26,12 +27,13 @@ use tch::{Device, Kind, Tensor};
 use iie_framework::episode::EpisodeShape;
 use iie_framework::iie::diagnostics::rms_diff;
 use iie_framework::iie::{
-    segment_prompt_features, DemoStore, GoalArchive, InfluenceScale, Prompt, PromptAblation,
-    PromptCursor, PromptSpace, Segment,
+    DemoStore, GoalArchive, InfluenceScale, Prompt, PromptAblation, PromptCursor, PromptSpace,
+    Segment,
 };
 
 use crate::error::{ModelError, Result};
 use crate::iie::config::ActionChoice;
+pub use crate::iie::hindsight::{sample_transitions, Transitions};
 use crate::iie::state_generator::{load_json, save_json};
 use crate::optim::{load_network, save_network, Optimizer, Params, Rule};
 use crate::validate::{invalid, Validate};
@@ -110,73 +112,6 @@ pub const GC_POLICY_COLUMNS: [&str; 6] = [
     "iie_gc_walk_len",
     "iie_gc_goal_error",
 ];
-
-/// A training batch: `len` transitions of `shape`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Transitions {
-    pub len: usize,
-    /// `[len, state_dim]`
-    pub states: Vec<f32>,
-    /// The goal prompt's features at each transition.
-    pub goals: Vec<[f32; 3]>,
-    /// `[len, n_agents]`
-    pub actions: Vec<i64>,
-    /// `[len, n_agents, n_actions]`, 1 where available.
-    pub avail: Vec<f32>,
-}
-
-/// `batch` transitions drawn uniformly over the store's segments' steps, each labelled with
-/// its segment's end-state prompt at that step (influence levelled against the store now).
-/// `None`: the store has no transitions.
-pub fn sample_transitions(
-    store: &DemoStore,
-    scale: &InfluenceScale,
-    space: &PromptSpace,
-    ablation: &PromptAblation,
-    batch: usize,
-    rng: &mut dyn RngCore,
-) -> Option<Transitions> {
-    let segments = store.segments();
-    let ends: Vec<usize> = segments
-        .iter()
-        .scan(0, |total, s| {
-            *total += s.episode.len();
-            Some(*total)
-        })
-        .collect();
-    let total = *ends.last()?;
-    if total == 0 {
-        return None;
-    }
-    let shape = segments[0].episode.shape;
-    let (n, a) = (shape.n_agents, shape.n_actions);
-    let mut out = Transitions {
-        len: batch,
-        states: Vec::with_capacity(batch * shape.state_dim),
-        goals: Vec::with_capacity(batch),
-        actions: Vec::with_capacity(batch * n),
-        avail: Vec::with_capacity(batch * n * a),
-    };
-    for _ in 0..batch {
-        let u = rng.random_range(0..total);
-        let i = ends.partition_point(|&end| end <= u);
-        let seg: &Segment = &segments[i];
-        let t = u - (ends[i] - seg.episode.len());
-        let e = &seg.episode;
-        let prompt = Prompt {
-            influence: store.influence_level(seg.end_influence, scale),
-            ..seg.prompt
-        };
-        let features = segment_prompt_features(&prompt, &e.rewards[..=t], space, ablation);
-        out.goals.push(features[t]);
-        out.states.extend_from_slice(e.state_at(t));
-        out.actions
-            .extend(e.actions_at(t).iter().map(|&u| i64::from(u)));
-        out.avail
-            .extend_from_slice(&e.avail[t * n * a..(t + 1) * n * a]);
-    }
-    Some(out)
-}
 
 /// Sums since the last logged row, and the walk diagnostics (checkpointed).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]

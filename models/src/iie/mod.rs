@@ -9,6 +9,7 @@ pub mod config;
 pub mod cvae_gan;
 pub mod gc_policy;
 pub mod gpt;
+pub mod hindsight;
 pub mod host;
 mod host_math;
 mod host_rollout;
