@@ -208,6 +208,18 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
                     "GFLOP/s",
                 ));
                 act_rows(&mut rows, &mut learner, "qmix", case.0, &episodes[0], quick);
+                // The same update on two libtorch threads (both cores of the build machine):
+                // what a 2-thread update would buy over the one-thread default.
+                tch::set_num_threads(2);
+                let timed = time_updates(&mut learner, &batch, iters);
+                crate::init_torch_threads();
+                rows.push(BenchRow::new(
+                    "qmix",
+                    case.0,
+                    "update_ms_2_threads",
+                    timed?.0,
+                    "ms",
+                ));
             }
         }
     }

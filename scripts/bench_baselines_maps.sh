@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Issue 17's second table: baselines on dense 8m and 2s3z, 3 seeds, written to
+# results/baselines_maps/. The 3m recipes with `env.map` changed; the value-based ones under
+# pymarl2's protocol as in scripts/bench_baselines_3m.sh (8 envs in lockstep, batch 128,
+# TD(lambda) 0.6, Adam 1e-3; QPLEX's recipe already holds it).
+#
+# Usage: scripts/bench_baselines_maps.sh [t_max] [algorithms...]
+#   default: 300000 mappo. `... 300000 mappo qplex cw_qmix` runs all three; a value-based run
+#   costs ~1 h per seed on 8m on the 2-core build machine (its update is ~5x 3m's), MAPPO
+#   ~10 min. Started again, it resumes unfinished runs and skips finished ones.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+T=${1:-300000}
+shift || true
+ALGOS=("${@:-mappo}")
+JOBS=${JOBS:-2}
+OUT=results/baselines_maps
+RUNS=$OUT/runs
+mkdir -p "$RUNS"
+cargo build --release --bin iie
+IIE=$PWD/target/release/iie
+PYMARL2=(--set run.parallel_envs=8 --set replay.batch_size=128 --set 'algorithm.optimizer="adam"'
+  --set algorithm.lr=0.001 --set 'algorithm.targets="td_lambda"' --set algorithm.td_lambda=0.6
+  --set 'algorithm.epsilon={ start = 1.0, finish = 0.05, anneal_steps = 100000 }')
+
+for algo in "${ALGOS[@]}"; do
+  case $algo in
+    mappo | ippo | qplex) extra=() ;;
+    cw_qmix | ow_qmix | qmix) extra=("${PYMARL2[@]}") ;;
+    *) echo "unknown algorithm $algo (mappo, ippo, qplex, cw_qmix, ow_qmix, qmix)" >&2; exit 2 ;;
+  esac
+  recipe=recipes/combat_3m_$algo.toml
+  [ "$algo" = qmix ] && recipe=recipes/combat_3m_qmix_pymarl2.toml && extra=()
+  for map in 8m 2s3z; do
+    for seed in 0 1 2; do
+      dir=$RUNS/${map}_$algo/seed$seed
+      if ls -d "$dir"/run/*/checkpoints >/dev/null 2>&1; then
+        printf '%q ' "$IIE" resume "$(ls -d "$dir"/run/* | tail -1)" --t-max "$T" --quiet
+      else
+        printf '%q ' "$IIE" train "$recipe" --quiet --set "env.map=\"$map\"" \
+          --set "run.runs_dir=\"$dir\"" --set 'run.name="run"' --set run.seed=$seed \
+          --set run.t_max="$T" "${extra[@]}"
+      fi
+      echo
+    done
+  done
+done >"$OUT/jobs.txt"
+
+start=$(date +%s)
+xargs -P "$JOBS" -I{} -d '\n' nice -n 10 bash -c '{} >>'"$OUT"'/train.log 2>&1' <"$OUT/jobs.txt"
+echo "wall-clock $(($(date +%s) - start)) s, $JOBS at a time, ${ALGOS[*]} ($(date -u +%F))" >>"$OUT/wallclock.txt"
+"$IIE" report "$RUNS"/*/seed*/run/* --out "$OUT/report"
