@@ -206,9 +206,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         let expected = if cfg!(feature = "full") {
-            "valid: qmix, qplex, train, iie, combat, particles, mujoco, pettingzoo"
+            "valid: qmix, vdn, cw_qmix, ow_qmix, qplex, mappo, ippo, algorithms, train, iie, \
+             combat, particles, mujoco, pettingzoo"
         } else {
-            "valid: qmix, qplex, train, iie, combat, particles"
+            "valid: qmix, vdn, cw_qmix, ow_qmix, qplex, mappo, ippo, algorithms, train, iie, \
+             combat, particles"
         };
         assert!(err.contains(expected), "{err}");
     }
