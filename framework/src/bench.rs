@@ -100,6 +100,38 @@ pub fn batched_steps_per_s<E: ResettableMultiAgentEnv + Send>(
     Ok(((rounds * lanes.len()) as f64 / secs, episodes))
 }
 
+/// `batched_n{N}_t1_steps_per_s` and `..._t2_...` rows of `bench` / `case`: the envs of
+/// `make_envs` stepped with [`batched_steps_per_s`] on one and on two threads, the best of
+/// three runs each, interleaved so both thread counts see the same machine.
+pub fn batched_rows<E, Err>(
+    bench: &str,
+    case: &str,
+    make_envs: impl Fn() -> std::result::Result<Vec<E>, Err>,
+    rounds: usize,
+) -> std::result::Result<Vec<BenchRow>, Err>
+where
+    E: ResettableMultiAgentEnv + Send,
+    Err: From<Error>,
+{
+    let pools = [LanePool::new(1)?, LanePool::new(2)?];
+    let (mut best, mut n) = ([0.0f64; 2], 0);
+    for _ in 0..3 {
+        for (pool, best) in pools.iter().zip(&mut best) {
+            let envs = make_envs()?;
+            n = envs.len();
+            *best = best.max(batched_steps_per_s(envs, pool, rounds)?.0);
+        }
+    }
+    Ok(pools
+        .iter()
+        .zip(best)
+        .map(|(pool, value)| {
+            let metric = format!("batched_n{n}_t{}_steps_per_s", pool.threads());
+            BenchRow::new(bench, case, &metric, value, "steps/s")
+        })
+        .collect())
+}
+
 /// A fixed-width table of rows.
 pub fn table(rows: &[BenchRow]) -> String {
     let w = |f: fn(&BenchRow) -> &str, title: &str| {

@@ -3,9 +3,8 @@
 
 use std::time::Instant;
 
-use iie_framework::bench::{batched_steps_per_s, BenchRow};
+use iie_framework::bench::{batched_rows as batched_rows_of, BenchRow};
 use iie_framework::env::ResettableMultiAgentEnv;
-use iie_framework::lane_pool::LanePool;
 use iie_framework::runner::sample_available;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -43,30 +42,15 @@ pub fn steps_per_second(map: &str, steps: usize) -> Result<f64, CombatError> {
 pub const BATCH: usize = 256;
 
 /// `batched_n256_t{1,2}` rows for 3m: [`BATCH`] envs stepped per call on one and on two
-/// threads ([`LanePool`], what `iie_envs.VecEnv` steps with), next to the one-env row; the
-/// best of three runs, interleaved so both thread counts see the same machine.
+/// threads, as `iie_envs.VecEnv` steps them (see `iie_framework::bench::batched_rows`).
 fn batched_rows(quick: bool) -> Result<Vec<BenchRow>, CombatError> {
     let rounds = if quick { 40 } else { 400 };
-    let envs = || -> Result<Vec<_>, CombatError> {
+    let envs = || {
         (0..BATCH)
             .map(|_| CombatConfig::new("3m").build_env())
             .collect()
     };
-    let pools = [LanePool::new(1)?, LanePool::new(2)?];
-    let mut best = [0.0f64; 2];
-    for _ in 0..3 {
-        for (pool, best) in pools.iter().zip(&mut best) {
-            *best = best.max(batched_steps_per_s(envs()?, pool, rounds)?.0);
-        }
-    }
-    Ok(pools
-        .iter()
-        .zip(best)
-        .map(|(pool, value)| {
-            let metric = format!("batched_n{BATCH}_t{}_steps_per_s", pool.threads());
-            BenchRow::new("combat", "3m", &metric, value, "steps/s")
-        })
-        .collect())
+    batched_rows_of("combat", "3m", envs, rounds)
 }
 
 /// One row per map in [`BENCH_MAPS`], the best of three runs (the least disturbed by other

@@ -3,9 +3,8 @@
 
 use std::time::Instant;
 
-use iie_framework::bench::{batched_steps_per_s, BenchRow};
+use iie_framework::bench::{batched_rows as batched_rows_of, BenchRow};
 use iie_framework::env::ResettableMultiAgentEnv;
-use iie_framework::lane_pool::LanePool;
 use iie_framework::runner::sample_available;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -79,29 +78,12 @@ pub fn steps_per_second(
 pub const BATCH: usize = 256;
 
 /// `batched_n256_t{1,2}` rows for spread n=3: [`BATCH`] worlds stepped per call on one and
-/// on two threads ([`LanePool`], what `iie_envs.VecEnv` steps with); the best of three runs,
-/// interleaved so both thread counts see the same machine.
+/// on two threads, as `iie_envs.VecEnv` steps them (see `iie_framework::bench::batched_rows`).
 fn batched_rows(quick: bool) -> Result<Vec<BenchRow>, ParticlesError> {
     let rounds = if quick { 80 } else { 800 };
     let (case, config) = cases().swap_remove(0);
-    let envs = || -> Result<Vec<_>, ParticlesError> {
-        (0..BATCH).map(|_| Particles::new(config.clone())).collect()
-    };
-    let pools = [LanePool::new(1)?, LanePool::new(2)?];
-    let mut best = [0.0f64; 2];
-    for _ in 0..3 {
-        for (pool, best) in pools.iter().zip(&mut best) {
-            *best = best.max(batched_steps_per_s(envs()?, pool, rounds)?.0);
-        }
-    }
-    Ok(pools
-        .iter()
-        .zip(best)
-        .map(|(pool, value)| {
-            let metric = format!("batched_n{BATCH}_t{}_steps_per_s", pool.threads());
-            BenchRow::new("particles", case.clone(), &metric, value, "steps/s")
-        })
-        .collect())
+    let envs = || (0..BATCH).map(|_| Particles::new(config.clone())).collect();
+    batched_rows_of("particles", &case, envs, rounds)
 }
 
 /// Per case a `steps_per_s` row and a `rapier_step_share` row (the share of steps in which a
