@@ -6,7 +6,7 @@
 # (results/{qplex_3m,cw_qmix_3m,qmix_protocols}; their scripts run first where those are absent)
 # with `iie resume --t-max 300000` on a copy. That is the same run as a fresh 300k one: no
 # schedule reads t_max (epsilon anneals over 100k steps) and resume is exact (tests/reliability.rs).
-# OW-QMIX, MAPPO and IPPO run fresh. All value-based runs use pymarl2's protocol (8 envs in
+# OW-QMIX, VDN, MAPPO and IPPO run fresh. All value-based runs use pymarl2's protocol (8 envs in
 # lockstep, batch 128, TD(lambda) 0.6, Adam 1e-3); MAPPO / IPPO use their recipes (8 envs).
 #
 # Usage: scripts/bench_baselines_3m.sh [--jobs N]   (default 2; ~70 min wall on 2 cores)
@@ -56,6 +56,7 @@ fresh() {
 
 {
   fresh ow_qmix recipes/combat_3m_ow_qmix.toml "${PYMARL2[@]}"
+  fresh vdn recipes/combat_3m_vdn.toml "${PYMARL2[@]}"
   # The CW-QMIX entry is named after its whole grid (see results/cw_qmix_3m/sweep.toml).
   extend results/cw_qmix_3m 'combat_3m_cw_qmix__*' scripts/bench_cw_qmix_3m.sh cw_qmix
   extend results/qmix_protocols 'combat_3m_qmix_pymarl2__*' scripts/bench_qmix_protocols.sh qmix_pymarl2
