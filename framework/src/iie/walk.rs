@@ -1,9 +1,9 @@
-//! The GC-policy's return ([`Start::Walk`]): from the env's own s0, the returning method's
-//! goal-conditioned policy chooses the agents' actions towards an archived goal, in the real
-//! env, instead of `reset_to`. The exploring policy's recurrent state is warmed over the walked
-//! steps (as over an imagined prefix), and it explores from the reached state to the end of the
-//! episode. Every step is a real env step, so the episode, walk included, is an ordinary real
-//! trajectory: nothing is marked imagined, the clock is never reset, and an episode that ends
+//! The GC-policy's return ([`Start::Walk`](crate::iie::Start::Walk)): from the env's own s0, the
+//! returning method's goal-conditioned policy chooses the agents' actions towards an archived goal,
+//! in the real env, instead of `reset_to`. The exploring policy's recurrent state is warmed over
+//! the walked steps (as over an imagined prefix), and it explores from the reached state to the end
+//! of the episode. Every step is a real env step, so the episode, walk included, is an ordinary
+//! real trajectory: nothing is marked imagined, the clock is never reset, and an episode that ends
 //! during the walk is returned as it is.
 
 use rand::RngCore;
