@@ -19,9 +19,8 @@ RUNS=$OUT/runs
 mkdir -p "$RUNS"
 cargo build --release --bin iie
 IIE=$PWD/target/release/iie
-PYMARL2=(--set run.parallel_envs=8 --set replay.batch_size=128 --set 'algorithm.optimizer="adam"'
-  --set algorithm.lr=0.001 --set 'algorithm.targets="td_lambda"' --set algorithm.td_lambda=0.6
-  --set 'algorithm.epsilon={ start = 1.0, finish = 0.05, anneal_steps = 100000 }')
+# shellcheck source=scripts/pymarl2_protocol.sh
+source scripts/pymarl2_protocol.sh
 
 # The 150k sweeps this extends: source dir, its entry, the script that makes it, and our name.
 extend() {
