@@ -24,6 +24,9 @@ pub use error::{ModelError, Result};
 pub use validate::Validate;
 
 /// Pins libtorch to one intra-op thread: on two cores the default makes small ops 5-10x slower.
+///
+/// The setting is process-global. A test that compares two runs bit for bit calls this first:
+/// another test setting it while a run is under way changes the order of its reductions.
 pub fn init_torch_threads() {
     tch::set_num_threads(1);
 }

@@ -62,6 +62,7 @@ fn clipping_scales_the_global_norm_down_to_max() {
 
 #[test]
 fn saved_state_restores_the_same_trajectory_for_every_rule() {
+    crate::init_torch_threads(); // process-global: see `init_torch_threads`
     let dir = tempfile::tempdir().expect("temp dir");
     let path = dir.path().join("opt.ot");
     let run = |opt: &mut Optimizer, w: &Tensor, steps: usize| {

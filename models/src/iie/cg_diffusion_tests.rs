@@ -94,6 +94,9 @@ fn training_lowers_the_losses_and_guidance_steers_towards_the_prompt() {
 
 #[test]
 fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them() {
+    // libtorch's thread count is process-global and other tests set it to 1: a run that
+    // starts on the default and finishes on 1 thread reduces in another order.
+    crate::init_torch_threads();
     let run = || {
         let mut m = model(7, small(1.0));
         let mut rng = ChaCha8Rng::seed_from_u64(9);

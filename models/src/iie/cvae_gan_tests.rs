@@ -75,6 +75,9 @@ fn training_lowers_the_losses_and_the_prompt_steers_the_proposed_state() {
 
 #[test]
 fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them() {
+    // libtorch's thread count is process-global and other tests set it to 1: a run that
+    // starts on the default and finishes on 1 thread reduces in another order.
+    crate::init_torch_threads();
     let run = || {
         let mut g = gan(7);
         let mut rng = ChaCha8Rng::seed_from_u64(9);

@@ -220,6 +220,9 @@ fn goals_come_from_the_archive_within_the_walk_cap() {
 
 #[test]
 fn a_seed_gives_the_same_run_and_a_checkpoint_continues_it_exactly() {
+    // libtorch's thread count is process-global and other tests set it to 1: a run that
+    // starts on the default and finishes on 1 thread reduces in another order.
+    crate::init_torch_threads();
     let store = toy_store();
     let scale = InfluenceScale::default();
     let run = |steps: usize| {

@@ -184,6 +184,7 @@ fn parameter_count_covers_every_extractor_depth() {
 
 #[test]
 fn checkpoint_round_trip_restores_identical_updates() {
+    crate::init_torch_threads(); // process-global: see `init_torch_threads`
     let dir = tempfile::tempdir().unwrap();
     let eps: Vec<_> = (0..3).map(|i| episode(4, i as f32)).collect();
     let refs: Vec<_> = eps.iter().collect();

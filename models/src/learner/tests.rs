@@ -144,6 +144,7 @@ fn sizes_that_cannot_fit_in_memory_are_refused_before_allocating() {
 
 #[test]
 fn checkpoint_round_trip_restores_identical_updates() {
+    crate::init_torch_threads(); // process-global: see `init_torch_threads`
     let dir = std::env::temp_dir().join(format!("iie-models-ckpt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let eps: Vec<_> = (0..3).map(|i| episode(4, i as f32)).collect();

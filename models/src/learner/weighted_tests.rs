@@ -212,6 +212,9 @@ fn an_update_moves_qmix_and_central_networks_and_targets_copy_all_on_schedule() 
 
 #[test]
 fn the_same_seed_gives_the_same_updates_and_another_seed_does_not() {
+    // libtorch's thread count is process-global and other tests set it to 1: a run that
+    // starts on the default and finishes on 1 thread reduces in another order.
+    crate::init_torch_threads();
     for kind in WEIGHTED {
         let run = |seed: u64| {
             let mut l = learner(kind, seed);
@@ -229,6 +232,7 @@ fn the_same_seed_gives_the_same_updates_and_another_seed_does_not() {
 
 #[test]
 fn checkpoint_round_trip_restores_central_networks_targets_and_optimizer() {
+    crate::init_torch_threads(); // process-global: see `init_torch_threads`
     for kind in WEIGHTED {
         let dir = tempfile::tempdir().unwrap();
         let b = batch();
@@ -284,6 +288,7 @@ fn parameter_count_covers_the_central_networks_and_qmix_starts_as_qmix() {
 
 #[test]
 fn fused_and_per_step_central_gru_give_the_same_update() {
+    crate::init_torch_threads(); // process-global: see `init_torch_threads`
     for kind in WEIGHTED {
         let run = |fused: bool| {
             let mut c = config(kind);

@@ -20,6 +20,7 @@ fn learner(kind: AlgorithmKind, seed: u64) -> Learner {
 
 #[test]
 fn updates_are_finite_and_a_checkpoint_gives_the_same_next_update() {
+    crate::init_torch_threads(); // process-global: see `init_torch_threads`
     let batch = EpisodeBatch::from_episodes(&[&episode(4, 0.0), &episode(2, 1.0)]);
     for kind in [AlgorithmKind::Mappo, AlgorithmKind::Ippo] {
         let mut a = learner(kind, 3);
