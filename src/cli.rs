@@ -64,6 +64,24 @@ enum Command {
         #[arg(long, default_value = "test_win_rate")]
         metric: String,
     },
+    /// Where each IIE run's returning method starts episodes, read at its latest checkpoint:
+    /// writes the returned states, a 2-D t-SNE of them (coloured by method and by the return
+    /// explored from there; the paper's Fig. 4h) and a summary table. The runs are unchanged.
+    Returned {
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        #[arg(short, long, default_value = "returned")]
+        out: PathBuf,
+        /// Returned episodes per run.
+        #[arg(long, default_value_t = 200)]
+        episodes: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value_t = 30.0)]
+        perplexity: f32,
+        #[arg(long, default_value_t = 1000)]
+        epochs: usize,
+    },
     /// Summarize runs over seeds: final / best test win rate (mean +- 95% CI), steps to 80%,
     /// wall-clock; writes report.md, report.csv and test_win_rate.png.
     Report {
@@ -196,6 +214,28 @@ fn run(cli: Cli) -> crate::Result<ExitCode> {
             let series = crate::plot::load_series(&runs, &metric)?;
             crate::plot::draw(&series, &metric, &out)?;
             println!("{}", out.display());
+        }
+        Command::Returned {
+            runs,
+            out,
+            episodes,
+            seed,
+            perplexity,
+            epochs,
+        } => {
+            let options = crate::returned::ReturnedOptions {
+                episodes,
+                seed,
+                tsne: crate::tsne::TsneSettings {
+                    perplexity,
+                    epochs,
+                    seed,
+                    ..Default::default()
+                },
+                out: out.clone(),
+            };
+            print!("{}", crate::returned::write(&runs, &options)?);
+            println!("written to {}", out.display());
         }
         Command::Report { dirs, out } => {
             print!("{}", crate::report::write(&dirs, &out)?);

@@ -14,12 +14,14 @@ pub mod progress;
 pub mod recipe;
 pub mod registry;
 pub mod report;
+pub mod returned;
 pub mod run_dir;
 pub mod signals;
 pub mod stats;
 pub mod sweep;
 pub mod tfevents;
 pub mod train;
+pub mod tsne;
 
 #[cfg(feature = "combat")]
 pub use iie_combat as combat;

@@ -97,10 +97,9 @@ fn interp(run: &[(f64, f64)], t: f64) -> Option<f64> {
         })
 }
 
-/// Finds run directories (holding `metrics.csv`) at or one level below each argument and
-/// groups them by parent name.
-pub fn load_series(dirs: &[PathBuf], metric: &str) -> Result<Vec<Series>> {
-    let mut groups: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
+/// Run directories (holding `metrics.csv`) at or one level below each of `dirs`, in order.
+pub fn run_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut all = Vec::new();
     for d in dirs {
         let runs: Vec<PathBuf> = if d.join("metrics.csv").exists() {
             vec![d.clone()]
@@ -122,29 +121,41 @@ pub fn load_series(dirs: &[PathBuf], metric: &str) -> Result<Vec<Series>> {
                 d.display()
             )));
         }
-        for run in runs {
-            let (header, rows) = read_csv(&run.join("metrics.csv"))?;
-            let col = header.iter().position(|h| h == metric).ok_or_else(|| {
-                IieError::Run(format!(
-                    "{}: no column `{metric}` (have: {})",
-                    run.display(),
-                    header.join(", ")
-                ))
-            })?;
-            let points = rows
-                .iter()
-                .filter(|r| r[col].is_finite())
-                .map(|r| (r[0], r[col]))
-                .collect();
-            // Every sweep run sits in a dir named `run`; its entry names the recipe instead.
-            let label = crate::sweep::entry_of(&run).unwrap_or_else(|| {
-                run.parent().and_then(Path::file_name).map_or_else(
-                    || run.display().to_string(),
-                    |n| n.to_string_lossy().into_owned(),
-                )
-            });
-            groups.entry(label).or_default().push(points);
-        }
+        all.extend(runs);
+    }
+    Ok(all)
+}
+
+/// The series a run belongs to: its sweep entry, else its parent directory's name (the recipe
+/// name, one run per seed below it).
+pub fn run_label(run: &Path) -> String {
+    // Every sweep run sits in a dir named `run`; its entry names the recipe instead.
+    crate::sweep::entry_of(run).unwrap_or_else(|| {
+        run.parent().and_then(Path::file_name).map_or_else(
+            || run.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
+    })
+}
+
+/// Finds run directories ([`run_dirs`]) and groups them by [`run_label`].
+pub fn load_series(dirs: &[PathBuf], metric: &str) -> Result<Vec<Series>> {
+    let mut groups: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
+    for run in run_dirs(dirs)? {
+        let (header, rows) = read_csv(&run.join("metrics.csv"))?;
+        let col = header.iter().position(|h| h == metric).ok_or_else(|| {
+            IieError::Run(format!(
+                "{}: no column `{metric}` (have: {})",
+                run.display(),
+                header.join(", ")
+            ))
+        })?;
+        let points = rows
+            .iter()
+            .filter(|r| r[col].is_finite())
+            .map(|r| (r[0], r[col]))
+            .collect();
+        groups.entry(run_label(&run)).or_default().push(points);
     }
     Ok(groups
         .into_iter()
@@ -152,7 +163,8 @@ pub fn load_series(dirs: &[PathBuf], metric: &str) -> Result<Vec<Series>> {
         .collect())
 }
 
-fn register_font() -> bool {
+/// Registers a system font for labels; `false`: none found (plots are drawn without text).
+pub(crate) fn register_font() -> bool {
     let candidates = std::env::var("IIE_FONT")
         .into_iter()
         .map(PathBuf::from)
@@ -175,7 +187,7 @@ fn register_font() -> bool {
     false
 }
 
-const COLORS: [RGBColor; 6] = [
+pub(crate) const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),

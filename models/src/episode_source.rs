@@ -13,6 +13,31 @@ use iie_framework::runner::rollout;
 use crate::error::Result;
 use crate::learner::Learner;
 
+/// An episode that started where a returning method put it (`iie returned`): `start` is the
+/// step whose state the method returned to; the steps after it are real and explored.
+#[derive(Debug, Clone)]
+pub struct Returned {
+    pub episode: Episode,
+    pub start: usize,
+}
+
+impl Returned {
+    /// The state the method returned to (the env's, after `reset_to` or the walk).
+    pub fn state(&self) -> &[f32] {
+        self.episode.state_at(self.start.min(self.episode.len()))
+    }
+
+    /// The team reward summed over the explored part (from `start` on).
+    pub fn explored_return(&self) -> f64 {
+        self.episode
+            .rewards
+            .iter()
+            .skip(self.start)
+            .map(|&r| f64::from(r))
+            .sum()
+    }
+}
+
 pub trait EpisodeSource {
     /// Plays one training episode with the learner's exploring policy (`seed` resets the env).
     /// Imagined steps, if any, are marked in `Episode::imagined`.
@@ -62,6 +87,25 @@ pub trait EpisodeSource {
     fn load(&mut self, dir: &Path, shape: &EpisodeShape) -> Result<()> {
         let _ = (dir, shape);
         Ok(())
+    }
+
+    /// The returning method's name (`[iie] returning`), or `None` when every episode starts
+    /// from the env's own reset.
+    fn returning_method(&self) -> Option<&'static str> {
+        None
+    }
+
+    /// Plays one episode started by the returning method, for analysis: nothing trains and
+    /// nothing joins a store. Inner `Err`: why it started at s0 instead (the fallback, or no
+    /// returning method at all).
+    fn play_returned(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        learner: &mut Learner,
+        seed: u64,
+    ) -> Result<std::result::Result<Returned, String>> {
+        let _ = (env, learner, seed);
+        Ok(Err("every episode starts at the env's reset".into()))
     }
 
     /// Where its time went, one line (printed with `IIE_TIMERS=1`); `None`: nothing to say.

@@ -38,7 +38,7 @@ pub mod prelude {
         AlgorithmConfig, AlgorithmKind, DeviceSetting, EpsilonSchedule, LearnerConfig, ModelConfig,
         OptimizerKind, ReplaySettings, TargetKind,
     };
-    pub use crate::episode_source::{EpisodeSource, FromReset};
+    pub use crate::episode_source::{EpisodeSource, FromReset, Returned};
     pub use crate::error::{ModelError, Result};
     pub use crate::iie::{IieConfig, IieRunner, Returning};
     pub use crate::learner::{Learner, LearnerCounters, TrainStats};

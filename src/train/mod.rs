@@ -23,8 +23,10 @@ use crate::recipe::Recipe;
 use crate::run_dir::{self, timestamp, RunLock};
 
 mod evaluate;
+mod returned;
 mod window;
 
+pub use returned::ReturnedSample;
 pub use window::{MetricSums, Window};
 
 /// Knobs that are not part of the experiment.
@@ -204,6 +206,22 @@ impl Trainer {
     /// (it must exceed the checkpoint's step count), and the run's `recipe.toml` records it
     /// once the checkpoint has loaded, so a finished run can be extended in place.
     pub fn resume_with(dir: &Path, t_max: Option<u64>) -> Result<Self> {
+        Self::resume_into(dir, t_max, None)
+    }
+
+    /// The run in `dir` at its latest checkpoint, for reading only (`iie returned`): its logs
+    /// open in `scratch` and it never checkpoints, so nothing in `dir` changes. `dir` stays
+    /// locked meanwhile, so no training process rotates the checkpoint being read.
+    pub fn open_read_only(dir: &Path, scratch: &Path) -> Result<Self> {
+        std::fs::create_dir_all(scratch).map_err(|source| IieError::Io {
+            path: scratch.display().to_string(),
+            source,
+        })?;
+        Self::resume_into(dir, None, Some(scratch))
+    }
+
+    /// [`resume_with`](Self::resume_with), with the logs in `log_dir` instead of `dir`.
+    fn resume_into(dir: &Path, t_max: Option<u64>, log_dir: Option<&Path>) -> Result<Self> {
         let lock = run_dir::lock(dir)?;
         let path = dir.join("recipe.toml");
         let overrides: Vec<String> = t_max.iter().map(|n| format!("run.t_max={n}")).collect();
@@ -229,13 +247,18 @@ impl Trainer {
             }
         }
         let state: RunState = checkpoint::read_state(&ckpt)?;
-        let mut t = Self::build(
-            recipe,
-            &resolved,
-            dir.to_path_buf(),
-            (state.metric_rows, Some(state.t_env)),
-            lock,
-        )?;
+        let mut t = match log_dir {
+            None => Self::build(
+                recipe,
+                &resolved,
+                dir.to_path_buf(),
+                (state.metric_rows, Some(state.t_env)),
+                lock,
+            )?,
+            Some(scratch) => {
+                Self::build(recipe, &resolved, scratch.to_path_buf(), (0, None), lock)?
+            }
+        };
         t.resume_warnings = warnings;
         let expect_replay = t.recipe.replay.save_replay;
         checkpoint::restore(

@@ -58,6 +58,28 @@ pub enum Returning {
 }
 
 impl Returning {
+    /// Every method, in the recipe's order.
+    pub const ALL: [Returning; 6] = [
+        Self::Imagination,
+        Self::Restore,
+        Self::Bc,
+        Self::CvaeGan,
+        Self::CgDiffusion,
+        Self::GcPolicy,
+    ];
+
+    /// The recipe's name (`[iie] returning = "..."`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Imagination => "imagination",
+            Self::Restore => "restore",
+            Self::Bc => "bc",
+            Self::CvaeGan => "cvae_gan",
+            Self::CgDiffusion => "cg_diffusion",
+            Self::GcPolicy => "gc_policy",
+        }
+    }
+
     /// Where the prefix comes from.
     pub fn source(self) -> InitializeSource {
         match self {
@@ -506,6 +528,11 @@ mod tests {
         assert!(!a.timestep_to_go && !a.return_to_go && !a.influence && !a.demonstration);
         assert_eq!(bc.returning.source(), InitializeSource::Imagined);
         assert_eq!(Returning::Restore.source(), InitializeSource::Restore);
+        for r in Returning::ALL {
+            let toml = format!("returning = {:?}", r.name());
+            let parsed: IieConfig = toml::from_str(&toml).expect("parses");
+            assert_eq!(parsed.returning, r, "{toml}");
+        }
         assert_eq!(IieConfig::default().ablation(), PromptAblation::default());
         let parsed: IieConfig = toml::from_str("returning = \"bc\"").unwrap();
         assert_eq!(parsed.returning, Returning::Bc);

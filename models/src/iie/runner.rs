@@ -20,7 +20,7 @@ use iie_framework::iie::{
     ExploreClock, IieExplorer, InfluenceScale, InitializeConfig, PromptSpace,
 };
 
-use crate::episode_source::EpisodeSource;
+use crate::episode_source::{EpisodeSource, Returned};
 use crate::error::{ModelError, Result};
 use crate::iie::cg_diffusion::CgDiffusion;
 use crate::iie::config::Returning;
@@ -470,6 +470,42 @@ impl EpisodeSource for IieRunner {
 
     fn timers(&self) -> Option<String> {
         Some(self.timers.to_string())
+    }
+
+    fn returning_method(&self) -> Option<&'static str> {
+        Some(self.config.returning.name())
+    }
+
+    fn play_returned(
+        &mut self,
+        env: &mut dyn ResettableMultiAgentEnv,
+        learner: &mut Learner,
+        seed: u64,
+    ) -> Result<std::result::Result<Returned, String>> {
+        let played = self.explorer.run_episode(
+            env,
+            &mut learner.policy,
+            Some(&mut self.imaginer),
+            seed,
+            true,
+            &mut self.rng,
+        )?;
+        if !played.from_imagination {
+            let why = played
+                .fallback
+                .map_or_else(|| "no reason recorded".into(), |r| format!("{r:?}"));
+            return Ok(Err(why));
+        }
+        // A walk's episode is real from s0; a prefix's ends where the imagined steps do.
+        let start = if played.walked > 0 {
+            played.walked
+        } else {
+            played.episode.imagined.iter().take_while(|&&i| i).count()
+        };
+        Ok(Ok(Returned {
+            episode: played.episode,
+            start,
+        }))
     }
 }
 
