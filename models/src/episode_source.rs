@@ -141,3 +141,34 @@ impl EpisodeSource for FromReset {
         Ok(rollout_lockstep(envs, &mut learner.policy, seeds, true)?)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iie_framework::episode::EpisodeShape;
+
+    #[test]
+    fn a_returned_episode_gives_its_start_state_and_the_return_explored_after_it() {
+        let shape = EpisodeShape {
+            n_agents: 1,
+            obs_dim: 1,
+            state_dim: 1,
+            n_actions: 2,
+            max_len: 5,
+        };
+        let mut episode = Episode::new(shape, &[0.0], &[10.0], &[true, true]);
+        for (t, reward) in [1.0f32, 2.0, 4.0].into_iter().enumerate() {
+            let s = 11.0 + t as f32;
+            episode.push(&[0], reward, false, t < 2, &[0.0], &[s], &[true, true]);
+        }
+        let returned = Returned { episode, start: 2 };
+        assert_eq!(returned.state(), &[12.0]);
+        assert_eq!(returned.explored_return(), 4.0);
+        let walked_past_the_end = Returned {
+            start: 9,
+            ..returned
+        };
+        assert_eq!(walked_past_the_end.state(), &[13.0]);
+        assert_eq!(walked_past_the_end.explored_return(), 0.0);
+    }
+}
