@@ -157,8 +157,10 @@ pub fn write(dirs: &[PathBuf], options: &ReturnedOptions) -> Result<String> {
 fn summary(samples: &[RunSample], o: &ReturnedOptions) -> String {
     let mut s = format!(
         "# Returned states\n\n{} episodes per run (seed {}); t-SNE of the standardized states: \
-         perplexity {}, {} epochs, theta {}.\n\n| run | label | method | t_env | returned | \
-         fell back | mean start step | mean explored return |\n|---|---|---|---|---|---|---|---|\n",
+         perplexity {}, {} epochs, theta {}. Distinct: how many different states the returned \
+         episodes started at (equal points stack in the pictures).\n\n| run | label | method | \
+         t_env | returned | distinct | fell back | mean start step | mean explored return |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
         o.episodes, o.seed, o.tsne.perplexity, o.tsne.epochs, o.tsne.theta
     );
     for r in samples {
@@ -166,14 +168,19 @@ fn summary(samples: &[RunSample], o: &ReturnedOptions) -> String {
         let n = e.len().max(1) as f64;
         let start = e.iter().map(|e| e.start as f64).sum::<f64>() / n;
         let ret = e.iter().map(|e| e.explored_return()).sum::<f64>() / n;
+        let distinct: std::collections::BTreeSet<Vec<u32>> = e
+            .iter()
+            .map(|e| e.state().iter().map(|v| v.to_bits()).collect())
+            .collect();
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {start:.1} | {ret:.3} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {start:.1} | {ret:.3} |",
             r.run.display(),
             r.label,
             r.sample.method,
             r.sample.t_env,
             e.len(),
+            distinct.len(),
             reasons(&r.sample.fallbacks)
         );
     }

@@ -96,8 +96,8 @@ pub trait EpisodeSource {
     }
 
     /// Plays one episode started by the returning method, for analysis: nothing trains and
-    /// nothing joins a store. Inner `Err`: why it started at s0 instead (the fallback, or no
-    /// returning method at all).
+    /// nothing joins a store. Inner `Err`: why it started at s0 instead (the fallback's kind,
+    /// e.g. `decode_failed`, or that there is no returning method).
     fn play_returned(
         &mut self,
         env: &mut dyn ResettableMultiAgentEnv,

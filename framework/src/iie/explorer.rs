@@ -162,6 +162,21 @@ pub enum FallbackReason {
     Terminal,
 }
 
+impl FallbackReason {
+    /// The kind in a word: `decode_failed` (a missing encoder too), `too_far`, `terminal` and
+    /// `empty` are also the `iie_fallback_<kind>` metrics; `imagine_failed`, `reset_failed`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::Empty => "empty",
+            Self::ImagineFailed(_) => "imagine_failed",
+            Self::NoEncoder | Self::DecodeFailed(_) => "decode_failed",
+            Self::TooFar { .. } => "too_far",
+            Self::ResetFailed(_) => "reset_failed",
+            Self::Terminal => "terminal",
+        }
+    }
+}
+
 /// One explored episode and how it began.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IieEpisode {

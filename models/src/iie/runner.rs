@@ -491,10 +491,8 @@ impl EpisodeSource for IieRunner {
             &mut self.rng,
         )?;
         if !played.from_imagination {
-            let why = played
-                .fallback
-                .map_or_else(|| "no reason recorded".into(), |r| format!("{r:?}"));
-            return Ok(Err(why));
+            let why = played.fallback.map_or("unrecorded", |r| r.kind());
+            return Ok(Err(why.into()));
         }
         // A walk's episode is real from s0; a prefix's ends where the imagined steps do.
         let start = if played.walked > 0 {
