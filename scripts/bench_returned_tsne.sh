@@ -21,7 +21,8 @@ for method in imagination restore bc cvae_gan cg_diffusion gc_policy; do
       --set "iie.returning=\"$method\"" --set "run.runs_dir=\"$home\"" --set 'run.name="run"' \
       --set run.seed="$SEED" --set run.t_max="$PRETRAIN" --set run.test_interval=1000 >/dev/null
   fi
-  dirs+=("$(ls -d "$home"/run/* | tail -1)")
+  # the newest run with a checkpoint (an older, stopped attempt may sit beside it)
+  dirs+=("$(dirname "$(ls -d "$home"/run/*/checkpoints | tail -1)")")
 done
 "$iie" returned "${dirs[@]}" --out "$OUT" --episodes "$EPISODES" --seed "$SEED"
 echo "wall-clock $(($(date +%s) - start)) s, seed $SEED, $EPISODES episodes per method ($(date -u +%F))" >>"$OUT/wallclock.txt"

@@ -193,6 +193,23 @@ pub fn read_state(ckpt: &Path) -> Result<RunState> {
     serde_json::from_slice(&text).map_err(|e| IieError::Run(format!("{}: {e}", path.display())))
 }
 
+/// The learner and the episode source from `ckpt`, without the replay buffer: what a reader
+/// of the run (`iie returned`) needs.
+pub fn restore_networks(
+    ckpt: &Path,
+    learner: &mut Learner,
+    source: &mut dyn EpisodeSource,
+) -> Result<()> {
+    learner.load(ckpt)?;
+    finite_or(
+        learner,
+        &ckpt.display().to_string(),
+        "; resume from an earlier checkpoint",
+    )?;
+    source.load(ckpt, &learner.shape)?;
+    Ok(())
+}
+
 /// Loads networks and optimizer, the episode source's state (IIE's), and the replay buffer
 /// (`expect_replay`: the run saved one, so it must be there). Everything decoded is checked
 /// before use: a corrupt file is an error naming it, never a panic.
@@ -203,13 +220,7 @@ pub fn restore(
     source: &mut dyn EpisodeSource,
     expect_replay: bool,
 ) -> Result<()> {
-    learner.load(ckpt)?;
-    finite_or(
-        learner,
-        &ckpt.display().to_string(),
-        "; resume from an earlier checkpoint",
-    )?;
-    source.load(ckpt, &learner.shape)?;
+    restore_networks(ckpt, learner, source)?;
     let path = ckpt.join("replay.bin");
     if !path.exists() {
         if expect_replay {

@@ -43,33 +43,69 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> IieError + '_ {
     }
 }
 
-/// Plays, embeds and writes `returned_states.csv`, `tsne.csv`, `tsne_by_method.png`,
-/// `tsne_by_return.png` and `summary.md` into `options.out`; returns the summary.
+/// What `write` produces, removed first so a failed call leaves no mismatched older ones.
+const OUTPUTS: [&str; 5] = [
+    "returned_states.csv",
+    "tsne.csv",
+    "tsne_by_method.png",
+    "tsne_by_return.png",
+    "summary.md",
+];
+
+/// Plays, embeds and writes [`OUTPUTS`] into `options.out`; returns the summary. Shortfalls
+/// (a run that returned fewer than `episodes` in `4 x episodes` tries) and checkpoints skipped
+/// as damaged are reported on stderr.
 pub fn write(dirs: &[PathBuf], options: &ReturnedOptions) -> Result<String> {
     if options.episodes == 0 {
         return Err(IieError::Run(
             "--episodes must be at least 1 (returned episodes per run)".into(),
         ));
     }
+    let runs = run_dirs(dirs)?;
+    if runs.is_empty() {
+        return Err(IieError::Run("no run directories given".into()));
+    }
+    // Refuse settings the embedding would refuse before any episode is played.
+    crate::tsne::check(&options.tsne, runs.len().saturating_mul(options.episodes))?;
     let out = &options.out;
     std::fs::create_dir_all(out).map_err(io(out))?;
+    for name in OUTPUTS {
+        let path = out.join(name);
+        if path.exists() {
+            std::fs::remove_file(&path).map_err(io(&path))?;
+        }
+    }
     let mut samples = Vec::new();
-    for (i, run) in run_dirs(dirs)?.into_iter().enumerate() {
+    for (i, run) in runs.into_iter().enumerate() {
         let scratch = out.join(format!(".scratch-{i}"));
-        let played = Trainer::open_read_only(&run, &scratch)
-            .and_then(|mut t| t.play_returned(options.episodes, options.seed));
+        let played = Trainer::open_read_only(&run, &scratch).and_then(|mut t| {
+            for w in &t.resume_warnings {
+                eprintln!("warning: {}: {w}", run.display());
+            }
+            t.play_returned(options.episodes, options.seed)
+        });
         // The scratch logs are never wanted, whether or not the run could be read.
         let _ = std::fs::remove_dir_all(&scratch);
         let sample = played.map_err(|e| IieError::Run(format!("{}: {e}", run.display())))?;
+        let tries =
+            sample.episodes.len() + sample.fallbacks.values().map(|f| f.count).sum::<usize>();
         if sample.episodes.is_empty() {
             return Err(IieError::Run(format!(
-                "{}: `{}` fell back to s0 in all {} tries ({}); read a checkpoint after \
-                 pretraining",
+                "{}: `{}` fell back to s0 in all {tries} tries ({}); e.g. read a checkpoint \
+                 after pretraining",
                 run.display(),
                 sample.method,
-                sample.fallbacks.values().sum::<usize>(),
-                reasons(&sample.fallbacks)
+                reasons(&sample.fallbacks, true)
             )));
+        }
+        if sample.episodes.len() < options.episodes {
+            eprintln!(
+                "warning: {}: only {} of {} episodes returned in {tries} tries ({})",
+                run.display(),
+                sample.episodes.len(),
+                options.episodes,
+                reasons(&sample.fallbacks, true)
+            );
         }
         samples.push(RunSample {
             label: run_label(&run),
@@ -95,7 +131,7 @@ pub fn write(dirs: &[PathBuf], options: &ReturnedOptions) -> Result<String> {
     };
     let mut states = String::from("run,label,method,t_env,start,explored_return");
     for k in 0..dim {
-        let _ = write!(states, ",s{k}");
+        let _ = write!(states, ",state_{k}");
     }
     states.push('\n');
     for s in &samples {
@@ -103,8 +139,8 @@ pub fn write(dirs: &[PathBuf], options: &ReturnedOptions) -> Result<String> {
             let _ = write!(
                 states,
                 "{},{},{},{},{},{}",
-                s.run.display(),
-                s.label,
+                csv_field(&s.run.display().to_string()),
+                csv_field(&s.label),
                 s.sample.method,
                 s.sample.t_env,
                 e.start,
@@ -134,8 +170,8 @@ pub fn write(dirs: &[PathBuf], options: &ReturnedOptions) -> Result<String> {
         let _ = writeln!(
             tsne,
             "{},{},{},{ret},{},{}",
-            s.run.display(),
-            s.label,
+            csv_field(&s.run.display().to_string()),
+            csv_field(&s.label),
             s.sample.method,
             p[0],
             p[1]
@@ -181,22 +217,37 @@ fn summary(samples: &[RunSample], o: &ReturnedOptions) -> String {
             r.sample.t_env,
             e.len(),
             distinct.len(),
-            reasons(&r.sample.fallbacks)
+            reasons(&r.sample.fallbacks, false)
         );
     }
     s
 }
 
-/// `2 Empty, 1 Terminal` (or `0`).
-fn reasons(fallbacks: &std::collections::BTreeMap<String, usize>) -> String {
+/// `35 decode_failed, 1 terminal` (or `0`); `detail`: each kind's first particulars too.
+fn reasons(
+    fallbacks: &std::collections::BTreeMap<&'static str, crate::train::FallbackCount>,
+    detail: bool,
+) -> String {
     if fallbacks.is_empty() {
         return "0".into();
     }
     let parts: Vec<String> = fallbacks
         .iter()
-        .map(|(why, n)| format!("{n} {why}"))
+        .map(|(kind, f)| match detail {
+            true => format!("{} {kind}, first: {}", f.count, f.first),
+            false => format!("{} {kind}", f.count),
+        })
         .collect();
-    parts.join(", ")
+    parts.join("; ")
+}
+
+/// A CSV field, quoted when it holds a comma, quote or line break (RFC 4180).
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
 }
 
 /// One embedded state.
@@ -325,6 +376,13 @@ fn pos(d: &Dot) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn csv_fields_with_commas_or_quotes_are_quoted() {
+        assert_eq!(csv_field("runs/a"), "runs/a");
+        assert_eq!(csv_field("a,b"), "\"a,b\"");
+        assert_eq!(csv_field("say \"hi\""), "\"say \"\"hi\"\"\"");
+    }
 
     #[test]
     fn viridis_runs_from_purple_to_yellow() {

@@ -14,10 +14,10 @@ use crate::error::{IieError, Result};
 /// The lock file inside every run directory.
 pub const LOCK_FILE: &str = ".lock";
 
-/// An exclusive hold on a run directory, released when dropped (or when the process dies).
+/// A hold on a run directory, released when dropped (or when the process dies).
 #[derive(Debug)]
 pub struct RunLock {
-    _file: File,
+    _file: Option<File>,
 }
 
 /// Takes the exclusive lock on `dir`, or says who holds it.
@@ -33,10 +33,39 @@ pub fn lock(dir: &Path) -> Result<RunLock> {
             source,
         })?;
     match file.try_lock() {
-        Ok(()) => Ok(RunLock { _file: file }),
+        Ok(()) => Ok(RunLock { _file: Some(file) }),
         Err(TryLockError::WouldBlock) => Err(IieError::Run(format!(
-            "{}: another iie process (train or resume) is writing this run; wait for it to \
-             finish or stop it first",
+            "{}: another iie process holds this run (train or resume writing it, or returned \
+             reading it); wait for it to finish or stop it first",
+            dir.display()
+        ))),
+        Err(TryLockError::Error(source)) => Err(IieError::Io {
+            path: path.display().to_string(),
+            source,
+        }),
+    }
+}
+
+/// A shared hold for a reader (`iie returned`), refused while a trainer holds the run. It
+/// opens the lock file read-only and never creates it: a run copied without its `.lock` has no
+/// trainer to wait for, and a run the reader may not write can still be read.
+pub fn lock_shared(dir: &Path) -> Result<RunLock> {
+    let path = dir.join(LOCK_FILE);
+    let file = match File::open(&path) {
+        Ok(file) => file,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(RunLock { _file: None }),
+        Err(source) => {
+            return Err(IieError::Io {
+                path: path.display().to_string(),
+                source,
+            })
+        }
+    };
+    match file.try_lock_shared() {
+        Ok(()) => Ok(RunLock { _file: Some(file) }),
+        Err(TryLockError::WouldBlock) => Err(IieError::Run(format!(
+            "{}: an iie process (train or resume) is writing this run; read it when that \
+             finishes",
             dir.display()
         ))),
         Err(TryLockError::Error(source)) => Err(IieError::Io {

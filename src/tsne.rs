@@ -32,9 +32,31 @@ impl Default for TsneSettings {
     }
 }
 
-/// The fewest points a perplexity allows (the crate needs `n - 1 >= 3 * perplexity`).
-pub fn min_points(perplexity: f32) -> usize {
-    (3.0 * perplexity).ceil() as usize + 1
+/// Whether `settings` can embed `n` points: perplexity at least 1 (bhtsne needs
+/// `3 x perplexity` neighbours per point, and `n - 1` of them), theta above 0.
+pub fn check(settings: &TsneSettings, n: usize) -> Result<()> {
+    let bad = |why: String| Err(IieError::Run(format!("t-SNE: {why}")));
+    let TsneSettings {
+        perplexity, theta, ..
+    } = *settings;
+    if !(perplexity.is_finite() && perplexity >= 1.0) {
+        return bad(format!(
+            "perplexity {perplexity} must be a number of at least 1"
+        ));
+    }
+    if !(theta.is_finite() && theta > 0.0) {
+        return bad(format!("theta {theta} must be a number above 0"));
+    }
+    // In f64, so a huge perplexity cannot overflow.
+    let neighbours = (3.0 * f64::from(perplexity)).floor();
+    if (n as f64) - 1.0 < neighbours {
+        return bad(format!(
+            "perplexity {perplexity} needs at least {} points, got {n}: play more episodes or \
+             lower the perplexity",
+            neighbours + 1.0
+        ));
+    }
+    Ok(())
 }
 
 /// Each feature as z-scores over the points (a constant feature becomes 0).
@@ -47,9 +69,9 @@ fn standardized(points: &[Vec<f32>]) -> Vec<Vec<f32>> {
             *m += f64::from(v) / n;
         }
     }
-    let mut sd = vec![0.0f64; d];
+    let mut var = vec![0.0f64; d];
     for p in points {
-        for ((s, &m), &v) in sd.iter_mut().zip(&mean).zip(p) {
+        for ((s, &m), &v) in var.iter_mut().zip(&mean).zip(p) {
             *s += (f64::from(v) - m).powi(2) / n;
         }
     }
@@ -57,7 +79,7 @@ fn standardized(points: &[Vec<f32>]) -> Vec<Vec<f32>> {
         .iter()
         .map(|p| {
             p.iter()
-                .zip(mean.iter().zip(&sd))
+                .zip(mean.iter().zip(&var))
                 .map(|(&v, (&m, &s))| {
                     if s > 1e-12 {
                         ((f64::from(v) - m) / s.sqrt()) as f32
@@ -107,26 +129,13 @@ fn nearest(data: &[Vec<f32>], k: usize) -> Vec<Vec<bhtsne::Neighbor<f32>>> {
 /// The 2-D embedding of `points` (all of one length, finite), one `[x, y]` per point.
 pub fn embed(points: &[Vec<f32>], settings: &TsneSettings) -> Result<Vec<[f32; 2]>> {
     let bad = |why: String| Err(IieError::Run(format!("t-SNE: {why}")));
+    check(settings, points.len())?;
     let TsneSettings {
         perplexity,
         epochs,
         theta,
         seed,
     } = *settings;
-    if !(perplexity.is_finite() && perplexity > 0.0) {
-        return bad(format!("perplexity {perplexity} must be a number above 0"));
-    }
-    if !(theta.is_finite() && theta > 0.0) {
-        return bad(format!("theta {theta} must be a number above 0"));
-    }
-    if points.len() < min_points(perplexity) {
-        return bad(format!(
-            "perplexity {perplexity} needs at least {} points, got {}: play more episodes or \
-             lower the perplexity",
-            min_points(perplexity),
-            points.len()
-        ));
-    }
     let d = points[0].len();
     for (i, p) in points.iter().enumerate() {
         if p.len() != d {
@@ -141,8 +150,9 @@ pub fn embed(points: &[Vec<f32>], settings: &TsneSettings) -> Result<Vec<[f32; 2
     }
     let data = standardized(points);
     let rows: Vec<&[f32]> = data.iter().map(Vec::as_slice).collect();
-    let neighbors = nearest(&data, (3.0 * perplexity) as usize);
-    // The original implementation's start: N(0, 1e-4) per coordinate.
+    // `check` made this at least 3 and at most n - 1.
+    let neighbors = nearest(&data, (3.0 * f64::from(perplexity)).floor() as usize);
+    // The original implementation's start: normal, mean 0 and standard deviation 1e-4.
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let start: Vec<f32> = (0..rows.len() * 2)
         .map(|_| {
@@ -280,16 +290,32 @@ mod tests {
         nan[7][2] = f32::NAN;
         let err = embed(&nan, &fast()).unwrap_err().to_string();
         assert!(err.contains("point 7's feature 2 is NaN"), "{err}");
-        let err = embed(
-            &clusters(&[0.0], 40, 3).0,
-            &TsneSettings {
-                perplexity: 0.0,
+        for (perplexity, expected) in [
+            (0.0, "perplexity 0 must be"),
+            (0.2, "perplexity 0.2 must be"),
+            (1e20, "points, got 40"),
+            (f32::NAN, "perplexity NaN must be"),
+        ] {
+            let settings = TsneSettings {
+                perplexity,
                 ..fast()
-            },
-        )
-        .unwrap_err()
-        .to_string();
-        assert!(err.contains("perplexity 0 must be"), "{err}");
+            };
+            let err = embed(&clusters(&[0.0], 40, 3).0, &settings)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(expected), "{perplexity}: {err}");
+        }
+        // The smallest allowed perplexity embeds.
+        let one = TsneSettings {
+            perplexity: 1.0,
+            ..fast()
+        };
+        assert_eq!(
+            embed(&clusters(&[0.0], 4, 3).0, &one)
+                .expect("4 points")
+                .len(),
+            4
+        );
     }
 
     #[test]

@@ -129,7 +129,7 @@ fn returned_states_are_embedded_per_method_and_the_runs_are_left_as_they_were() 
     let states = std::fs::read_to_string(out.join("returned_states.csv")).expect("states");
     let lines: Vec<&str> = states.lines().collect();
     assert_eq!(lines.len(), 1 + 30, "a header and 15 episodes per run");
-    assert!(lines[0].starts_with("run,label,method,t_env,start,explored_return,s0,"));
+    assert!(lines[0].starts_with("run,label,method,t_env,start,explored_return,state_0,"));
     let column = |name: &str| {
         let k = lines[0].split(',').position(|h| h == name).expect(name);
         lines[1..]
@@ -145,13 +145,15 @@ fn returned_states_are_embedded_per_method_and_the_runs_are_left_as_they_were() 
         "read at the final checkpoint"
     );
     // A restored prefix ends before the returned state: it starts past step 0.
-    let restored_starts = methods
-        .iter()
-        .zip(column("start"))
-        .filter(|(m, _)| *m == "restore");
-    assert!(restored_starts
-        .into_iter()
-        .all(|(_, s)| s.parse::<usize>().expect("start") > 0));
+    // A walk that used up its episode is a `terminal` fallback, never a return: every walk
+    // stopped at least one step before the episode limit (10).
+    for (m, s) in methods.iter().zip(column("start")) {
+        let s: usize = s.parse().expect("start");
+        assert!(s > 0, "{m}: start {s}");
+        if m == "gc_policy" {
+            assert!(s < 10, "gc_policy: start {s}");
+        }
+    }
     let tsne = std::fs::read_to_string(out.join("tsne.csv")).expect("tsne");
     let coords: Vec<(f64, f64)> = tsne
         .lines()
@@ -172,7 +174,9 @@ fn returned_states_are_embedded_per_method_and_the_runs_are_left_as_they_were() 
     }
     let summary = std::fs::read_to_string(out.join("summary.md")).expect("summary");
     assert!(summary.contains("| gc_policy |") && summary.contains("| restore |"));
-    assert!(!out.join(".scratch-0").exists(), "scratch logs are removed");
+    for scratch in [".scratch-0", ".scratch-1"] {
+        assert!(!out.join(scratch).exists(), "{scratch} is removed");
+    }
 
     // The same command and seed again: the same episodes and embedding.
     let again = tmp.path().join("again");
@@ -196,12 +200,29 @@ fn a_run_without_a_returning_method_is_refused_by_name() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let plain = train(&tmp.path().join("q"), &plain_recipe(), &[]);
     let plain_str = plain.display().to_string();
-    let o = iie(&["returned", &plain_str, "--episodes", "5"], tmp.path());
+    let o = iie(
+        &[
+            "returned",
+            &plain_str,
+            "--episodes",
+            "5",
+            "--perplexity",
+            "1",
+        ],
+        tmp.path(),
+    );
     assert!(!o.status.success());
     let msg = text(&o);
     assert!(
         msg.contains(&plain_str) && msg.contains("no [iie] table"),
         "{msg}"
+    );
+    // Settings the embedding cannot use are refused before anything is played.
+    let o = iie(&["returned", &plain_str, "--episodes", "5"], tmp.path());
+    assert!(
+        text(&o).contains("needs at least 91 points, got 5"),
+        "{}",
+        text(&o)
     );
     let o = iie(&["returned", &plain_str, "--episodes", "0"], tmp.path());
     assert!(
@@ -209,4 +230,57 @@ fn a_run_without_a_returning_method_is_refused_by_name() {
         "{}",
         text(&o)
     );
+}
+
+#[test]
+fn a_run_being_trained_is_not_read_and_a_run_without_a_lock_file_gets_none() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let run = train(
+        &tmp.path().join("r"),
+        RECIPE,
+        &["iie.returning=\"restore\""],
+    );
+    let run_str = run.display().to_string();
+    let args = [
+        "returned",
+        &run_str,
+        "--episodes",
+        "12",
+        "--perplexity",
+        "3",
+        "--epochs",
+        "50",
+    ];
+    {
+        let _trainer = iie::run_dir::lock(&run).expect("lock");
+        let o = iie(&args, tmp.path());
+        assert!(!o.status.success());
+        assert!(text(&o).contains("is writing this run"), "{}", text(&o));
+    }
+    std::fs::remove_file(run.join(iie::run_dir::LOCK_FILE)).expect("rm .lock");
+    let o = iie(&args, tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        !run.join(iie::run_dir::LOCK_FILE).exists(),
+        "a reader creates no lock file"
+    );
+}
+
+#[test]
+fn a_run_opened_read_only_refuses_to_train_or_checkpoint() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let run = train(
+        &tmp.path().join("r"),
+        RECIPE,
+        &["iie.returning=\"restore\""],
+    );
+    let scratch = tmp.path().join("scratch");
+    let mut reader = Trainer::open_read_only(&run, &scratch).expect("opens");
+    let err = reader.checkpoint().expect_err("read-only").to_string();
+    assert!(err.contains("opened read-only"), "{err}");
+    let err = reader
+        .run(&TrainOptions::default())
+        .expect_err("read-only")
+        .to_string();
+    assert!(err.contains("opened read-only"), "{err}");
 }

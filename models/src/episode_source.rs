@@ -38,6 +38,16 @@ impl Returned {
     }
 }
 
+/// Why an episode meant to start at a returned state started at s0 instead.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Fallback {
+    /// In a word (e.g. `decode_failed`, `terminal`; see
+    /// [`FallbackReason::kind`](iie_framework::iie::FallbackReason::kind)).
+    pub kind: &'static str,
+    /// The particulars, as the explorer gave them.
+    pub detail: String,
+}
+
 pub trait EpisodeSource {
     /// Plays one training episode with the learner's exploring policy (`seed` resets the env).
     /// Imagined steps, if any, are marked in `Episode::imagined`.
@@ -96,16 +106,18 @@ pub trait EpisodeSource {
     }
 
     /// Plays one episode started by the returning method, for analysis: nothing trains and
-    /// nothing joins a store. Inner `Err`: why it started at s0 instead (the fallback's kind,
-    /// e.g. `decode_failed`, or that there is no returning method).
+    /// nothing joins a store. Inner `Err`: why it started at s0 instead.
     fn play_returned(
         &mut self,
         env: &mut dyn ResettableMultiAgentEnv,
         learner: &mut Learner,
         seed: u64,
-    ) -> Result<std::result::Result<Returned, String>> {
+    ) -> Result<std::result::Result<Returned, Fallback>> {
         let _ = (env, learner, seed);
-        Ok(Err("every episode starts at the env's reset".into()))
+        Ok(Err(Fallback {
+            kind: "no_returning_method",
+            detail: "every episode starts at the env's reset".into(),
+        }))
     }
 
     /// Where its time went, one line (printed with `IIE_TIMERS=1`); `None`: nothing to say.

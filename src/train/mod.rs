@@ -26,7 +26,7 @@ mod evaluate;
 mod returned;
 mod window;
 
-pub use returned::ReturnedSample;
+pub use returned::{FallbackCount, ReturnedSample};
 pub use window::{MetricSums, Window};
 
 /// Knobs that are not part of the experiment.
@@ -77,6 +77,8 @@ pub struct Trainer {
     resolved: String,
     /// What resuming had to skip or could not verify (empty for a new run).
     pub resume_warnings: Vec<String>,
+    /// Opened by [`open_read_only`](Self::open_read_only): `run` and `checkpoint` refuse.
+    read_only: bool,
     /// Held for the trainer's life: no second process writes this run.
     _lock: RunLock,
 }
@@ -174,6 +176,7 @@ impl Trainer {
             window_start: Instant::now(),
             resolved: resolved.to_string(),
             resume_warnings: Vec::new(),
+            read_only: false,
             _lock: lock,
         })
     }
@@ -210,8 +213,9 @@ impl Trainer {
     }
 
     /// The run in `dir` at its latest checkpoint, for reading only (`iie returned`): its logs
-    /// open in `scratch` and it never checkpoints, so nothing in `dir` changes. `dir` stays
-    /// locked meanwhile, so no training process rotates the checkpoint being read.
+    /// open in `scratch`, its replay buffer is not read, and `run` / `checkpoint` refuse, so
+    /// nothing in `dir` changes. A shared lock on `dir` (never created) keeps a trainer from
+    /// rotating the checkpoint being read.
     pub fn open_read_only(dir: &Path, scratch: &Path) -> Result<Self> {
         std::fs::create_dir_all(scratch).map_err(|source| IieError::Io {
             path: scratch.display().to_string(),
@@ -222,7 +226,10 @@ impl Trainer {
 
     /// [`resume_with`](Self::resume_with), with the logs in `log_dir` instead of `dir`.
     fn resume_into(dir: &Path, t_max: Option<u64>, log_dir: Option<&Path>) -> Result<Self> {
-        let lock = run_dir::lock(dir)?;
+        let lock = match log_dir {
+            None => run_dir::lock(dir)?,
+            Some(_) => run_dir::lock_shared(dir)?,
+        };
         let path = dir.join("recipe.toml");
         let overrides: Vec<String> = t_max.iter().map(|n| format!("run.t_max={n}")).collect();
         let (recipe, resolved) = Recipe::load(&path, &overrides)?;
@@ -260,14 +267,20 @@ impl Trainer {
             }
         };
         t.resume_warnings = warnings;
-        let expect_replay = t.recipe.replay.save_replay;
-        checkpoint::restore(
-            &ckpt,
-            &mut t.learner,
-            &mut t.buffer,
-            t.source.as_mut(),
-            expect_replay,
-        )?;
+        if log_dir.is_some() {
+            // A reader plays no updates: the replay buffer stays unread.
+            t.read_only = true;
+            checkpoint::restore_networks(&ckpt, &mut t.learner, t.source.as_mut())?;
+        } else {
+            let expect_replay = t.recipe.replay.save_replay;
+            checkpoint::restore(
+                &ckpt,
+                &mut t.learner,
+                &mut t.buffer,
+                t.source.as_mut(),
+                expect_replay,
+            )?;
+        }
         t.learner.counters = state.learner;
         t.learner.policy.rng = state.policy_rng.clone();
         if let Some(n) = t_max {
@@ -310,6 +323,7 @@ impl Trainer {
     /// Runs to `t_max` (or `crash_at`); returns the run directory. A finished run is left as
     /// it is (no second final row or checkpoint).
     pub fn run(mut self, options: &TrainOptions) -> Result<PathBuf> {
+        self.refuse_if_read_only("train")?;
         if self.is_finished() {
             return Ok(self.dir);
         }
@@ -408,6 +422,16 @@ impl Trainer {
         Ok(self.dir)
     }
 
+    fn refuse_if_read_only(&self, what: &str) -> Result<()> {
+        if self.read_only {
+            return Err(IieError::Run(format!(
+                "this run was opened read-only (Trainer::open_read_only); cannot {what} it: use \
+                 Trainer::resume"
+            )));
+        }
+        Ok(())
+    }
+
     /// The error that stops a run whose numbers went non-finite: where, and what survives.
     fn stopped(&self, e: iie_models::ModelError) -> IieError {
         let kept = match checkpoint::latest(&self.dir) {
@@ -424,6 +448,7 @@ impl Trainer {
 
     /// Writes a checkpoint atomically and records it as the latest.
     pub fn checkpoint(&mut self) -> Result<()> {
+        self.refuse_if_read_only("checkpoint")?;
         self.state.learner = self.learner.counters;
         self.state.policy_rng = self.learner.policy.rng.clone();
         self.state.last_checkpoint_t = self.state.t_env;

@@ -21,6 +21,7 @@ pub mod layers;
 pub mod pipeline;
 pub mod prompt_generator;
 pub mod qmix;
+mod returned;
 pub mod rollout;
 pub mod runner;
 mod runner_saved;

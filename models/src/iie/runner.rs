@@ -20,7 +20,7 @@ use iie_framework::iie::{
     ExploreClock, IieExplorer, InfluenceScale, InitializeConfig, PromptSpace,
 };
 
-use crate::episode_source::{EpisodeSource, Returned};
+use crate::episode_source::{EpisodeSource, Fallback, Returned};
 use crate::error::{ModelError, Result};
 use crate::iie::cg_diffusion::CgDiffusion;
 use crate::iie::config::Returning;
@@ -481,7 +481,7 @@ impl EpisodeSource for IieRunner {
         env: &mut dyn ResettableMultiAgentEnv,
         learner: &mut Learner,
         seed: u64,
-    ) -> Result<std::result::Result<Returned, String>> {
+    ) -> Result<std::result::Result<Returned, Fallback>> {
         let played = self.explorer.run_episode(
             env,
             &mut learner.policy,
@@ -490,20 +490,7 @@ impl EpisodeSource for IieRunner {
             true,
             &mut self.rng,
         )?;
-        if !played.from_imagination {
-            let why = played.fallback.map_or("unrecorded", |r| r.kind());
-            return Ok(Err(why.into()));
-        }
-        // A walk's episode is real from s0; a prefix's ends where the imagined steps do.
-        let start = if played.walked > 0 {
-            played.walked
-        } else {
-            played.episode.imagined.iter().take_while(|&&i| i).count()
-        };
-        Ok(Ok(Returned {
-            episode: played.episode,
-            start,
-        }))
+        Ok(crate::iie::returned::returned(played))
     }
 }
 
