@@ -9,7 +9,8 @@ cd "$(dirname "$0")/.."
 iie="${IIE:-target/release/iie}"
 if [ -z "${IIE:-}" ]; then cargo build --release --bin iie; fi
 OUT=results/returning_methods
-jobs="${2:-1}"
+jobs=1
+if [ "${1:-}" = "--jobs" ]; then jobs="${2:?--jobs needs a number}"; fi
 start=$(date +%s)
 nice -n 10 "$iie" sweep "$OUT/sweep.toml" --jobs "$jobs"
 nice -n 10 "$iie" sweep "$OUT/qmix_sweep.toml" --jobs "$jobs"

@@ -27,7 +27,7 @@ if [ -f book/book.toml ]; then
   step "mdbook build + test"
   mdbook build book
   step "rustdoc for the book's API page"
-  RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p iie-framework
+  RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p iie-framework -p iie-models -p iie
   rm -rf book/book/api && cp -r target/doc book/book/api
   ./scripts/check-book-links.sh
 fi

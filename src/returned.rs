@@ -52,9 +52,9 @@ const OUTPUTS: [&str; 5] = [
     "summary.md",
 ];
 
-/// Plays, embeds and writes [`OUTPUTS`] into `options.out`; returns the summary. Shortfalls
-/// (a run that returned fewer than `episodes` in `4 x episodes` tries) and checkpoints skipped
-/// as damaged are reported on stderr.
+/// Plays, embeds and writes the five output files into `options.out`; returns the summary.
+/// Shortfalls (a run that returned fewer than `episodes` in `4 x episodes` tries) and
+/// checkpoints skipped as damaged are reported on stderr.
 pub fn write(dirs: &[PathBuf], options: &ReturnedOptions) -> Result<String> {
     if options.episodes == 0 {
         return Err(IieError::Run(

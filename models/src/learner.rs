@@ -1,6 +1,6 @@
 //! The QMIX / VDN / QPLEX learner: online and target networks, double-Q TD targets, masked TD
-//! loss. Weighted QMIX (CW / OW) adds its central networks and weighted loss from [`weighted`];
-//! QPLEX's mixer also takes the agents' values and the joint action ([`joint`]).
+//! loss. Weighted QMIX (CW / OW) adds its central networks and weighted loss from `weighted`;
+//! QPLEX's mixer also takes the agents' values and the joint action (`joint`).
 
 use std::path::Path;
 

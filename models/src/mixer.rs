@@ -1,6 +1,6 @@
 //! Mixers turn per-agent chosen-action Qs into Q_tot: QMIX (monotonic, state-conditioned
 //! hypernetworks), VDN (a sum), weighted QMIX's unrestricted central mixer, and QPLEX's duplex
-//! dueling mixer ([`qplex`]), which also takes the agents' values and the joint action.
+//! dueling mixer (`qplex`), which also takes the agents' values and the joint action.
 
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};

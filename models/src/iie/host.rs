@@ -206,7 +206,7 @@ impl HostGpt {
     /// LayerNorm) into `out`.
     ///
     /// On x86-64 CPUs with AVX2 the same code runs compiled for 256-bit vectors (every kernel
-    /// is inlined into [`Self::step_avx2`]); without FMA contraction the sums are formed in
+    /// is inlined into `step_avx2`); without FMA contraction the sums are formed in
     /// the same order, so both paths give the same bits (tested below).
     pub fn step(&mut self, x: &[f32], cache: &mut HostCache, out: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]

@@ -11,7 +11,7 @@ use crate::policy::QPolicy;
 
 /// QMIX, VDN and weighted QMIX (its monotonic QMIX mixer, not the central Q-hat*) mix the
 /// chosen Qs alone; QPLEX mixes each counterfactual joint action with its one-hot and the
-/// agents' values (see [`crate::iie::influence`]).
+/// agents' values (see `crate::iie::influence`).
 impl JointQ for Mixer {
     fn mix(&self, agent_qs: &Tensor, states: &Tensor) -> Tensor {
         self.forward(agent_qs, states)
