@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Issue 16, Fig. 4h: where each returning method starts episodes at the end of pretraining, on
 # the reference predator-prey env (recipes/predator_prey_iie.toml, pretrain_steps = 5000), and a
-# t-SNE of those states (`iie returned`) into results/returning_methods/tsne/.
+# t-SNE of those states (`iie returned`) into results/returning_methods/tsne/seed<seed>/.
 # Usage: scripts/bench_returned_tsne.sh [seed] [episodes per method]   (defaults: 0, 200)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,5 +24,5 @@ for method in imagination restore bc cvae_gan cg_diffusion gc_policy; do
   # the newest run with a checkpoint (an older, stopped attempt may sit beside it)
   dirs+=("$(dirname "$(ls -d "$home"/run/*/checkpoints | tail -1)")")
 done
-"$iie" returned "${dirs[@]}" --out "$OUT" --episodes "$EPISODES" --seed "$SEED"
+"$iie" returned "${dirs[@]}" --out "$OUT/seed$SEED" --episodes "$EPISODES" --seed "$SEED"
 echo "wall-clock $(($(date +%s) - start)) s, seed $SEED, $EPISODES episodes per method ($(date -u +%F))" >>"$OUT/wallclock.txt"
