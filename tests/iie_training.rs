@@ -1,54 +1,19 @@
 //! End to end: a very short IIE run on the reference env starts episodes at imagined states
 //! through `reset_to` once pretraining ends, and logs the IIE diagnostics.
 
+mod common;
+
+use common::SMALL_IIE_RECIPE;
 use iie::commands;
 use iie::metrics::read_csv;
 use iie::models::iie::IIE_COLUMNS;
 use iie::recipe::Recipe;
 use iie::train::{TrainOptions, Trainer};
 
-const RECIPE: &str = r#"
-[env]
-kind = "predator_prey"
-grid = 5
-predators = 4
-prey = 2
-episode_limit = 10
-
-[algorithm]
-kind = "qmix"
-target_update_episodes = 20
-epsilon = { start = 1.0, finish = 0.05, anneal_steps = 500 }
-
-[iie]
-alpha = { pretrain_steps = 100, anneal_steps = 0, start = 1.0, end = 0.3 }
-segments = { k = 2, lambda = 0.1 }
-segment_batch = 2
-store_capacity = 200
-imagination = { layers = 1, heads = 2, embed = 16, obs_hidden = 16 }
-prompt = { hidden = [16] }
-max_projection_rms = 10.0
-epochs = 2
-replay_segments = 2
-train_batch_size = 4
-
-[replay]
-batch_size = 8
-buffer_size = 200
-
-[run]
-name = "iie_e2e"
-seed = 3
-t_max = 800
-test_interval = 200
-test_episodes = 2
-checkpoint_interval = 0
-"#;
-
 fn parse(runs: &std::path::Path, overrides: &[&str]) -> (Recipe, String) {
     let mut set: Vec<String> = vec![format!("run.runs_dir={:?}", runs.display().to_string())];
     set.extend(overrides.iter().map(|s| s.to_string()));
-    Recipe::parse("iie_test.toml", RECIPE, &set).expect("recipe parses")
+    Recipe::parse("iie_test.toml", SMALL_IIE_RECIPE, &set).expect("recipe parses")
 }
 
 #[test]
@@ -151,11 +116,19 @@ fn short_iie_run_starts_from_imagined_states_and_logs_diagnostics() {
 #[test]
 fn iie_knobs_are_validated_and_paired_recipes_match() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let e = Recipe::parse("iie_test.toml", RECIPE, &["iie.segments.k=0".into()])
-        .expect_err("k = 0 is refused");
+    let e = Recipe::parse(
+        "iie_test.toml",
+        SMALL_IIE_RECIPE,
+        &["iie.segments.k=0".into()],
+    )
+    .expect_err("k = 0 is refused");
     assert_eq!(e.field, "iie.segments.k", "{e}");
-    let e = Recipe::parse("iie_test.toml", RECIPE, &["iie.prompt_variant=wo_x".into()])
-        .expect_err("unknown ablation");
+    let e = Recipe::parse(
+        "iie_test.toml",
+        SMALL_IIE_RECIPE,
+        &["iie.prompt_variant=wo_x".into()],
+    )
+    .expect_err("unknown ablation");
     assert!(e.message.contains("wo_rtg"), "lists the variants: {e}");
     let (r, _) = parse(tmp.path(), &["iie.prompt_variant=rtg_only"]);
     let iie = r.iie.expect("[iie]");

@@ -8,50 +8,21 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{iie, text};
+use common::{iie, text, SMALL_IIE_RECIPE};
 use iie::recipe::Recipe;
 use iie::train::{TrainOptions, Trainer};
 
-const RECIPE: &str = r#"
-[env]
-kind = "predator_prey"
-grid = 5
-predators = 4
-prey = 2
-episode_limit = 10
-
-[algorithm]
-kind = "qmix"
-epsilon = { start = 1.0, finish = 0.05, anneal_steps = 300 }
-
-[iie]
-alpha = { pretrain_steps = 100, anneal_steps = 0, start = 1.0, end = 0.3 }
-segments = { k = 2, lambda = 0.1 }
-segment_batch = 2
-store_capacity = 200
-imagination = { layers = 1, heads = 2, embed = 16, obs_hidden = 16 }
-prompt = { hidden = [16] }
-max_projection_rms = 10.0
-epochs = 1
-replay_segments = 2
-train_batch_size = 4
-
-[replay]
-batch_size = 8
-buffer_size = 200
-
-[run]
-name = "returned_e2e"
-seed = 5
-t_max = 300
-test_interval = 300
-test_episodes = 2
-checkpoint_interval = 0
-"#;
+/// The shared small IIE recipe, shorter: 300 env steps, one test phase at the end.
+const OVERRIDES: [&str; 4] = [
+    "run.name=\"returned_e2e\"",
+    "run.seed=5",
+    "run.t_max=300",
+    "run.test_interval=300",
+];
 
 fn train(runs: &Path, recipe: &str, overrides: &[&str]) -> PathBuf {
     let mut set = vec![format!("run.runs_dir={:?}", runs.display().to_string())];
-    set.extend(overrides.iter().map(|s| s.to_string()));
+    set.extend(OVERRIDES.iter().chain(overrides).map(|s| s.to_string()));
     let (recipe, resolved) = Recipe::parse("returned_test.toml", recipe, &set).expect("parses");
     Trainer::create(recipe, &resolved)
         .expect("builds")
@@ -64,9 +35,9 @@ fn train(runs: &Path, recipe: &str, overrides: &[&str]) -> PathBuf {
 
 /// The recipe without its `[iie]` table: plain QMIX.
 fn plain_recipe() -> String {
-    let cut = RECIPE.find("[iie]").expect("[iie]");
-    let end = RECIPE.find("[replay]").expect("[replay]");
-    format!("{}{}", &RECIPE[..cut], &RECIPE[end..])
+    let cut = SMALL_IIE_RECIPE.find("[iie]").expect("[iie]");
+    let end = SMALL_IIE_RECIPE.find("[replay]").expect("[replay]");
+    format!("{}{}", &SMALL_IIE_RECIPE[..cut], &SMALL_IIE_RECIPE[end..])
 }
 
 /// Every file under `dir` with its bytes, sorted by path.
@@ -93,12 +64,12 @@ fn returned_states_are_embedded_per_method_and_the_runs_are_left_as_they_were() 
     let tmp = tempfile::tempdir().expect("tempdir");
     let walked = train(
         &tmp.path().join("a"),
-        RECIPE,
+        SMALL_IIE_RECIPE,
         &["iie.returning=\"gc_policy\""],
     );
     let restored = train(
         &tmp.path().join("b"),
-        RECIPE,
+        SMALL_IIE_RECIPE,
         &["iie.returning=\"restore\""],
     );
     let before = (snapshot(&walked), snapshot(&restored));
@@ -237,7 +208,7 @@ fn a_run_being_trained_is_not_read_and_a_run_without_a_lock_file_gets_none() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let run = train(
         &tmp.path().join("r"),
-        RECIPE,
+        SMALL_IIE_RECIPE,
         &["iie.returning=\"restore\""],
     );
     let run_str = run.display().to_string();
@@ -271,7 +242,7 @@ fn a_run_opened_read_only_refuses_to_train_or_checkpoint() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let run = train(
         &tmp.path().join("r"),
-        RECIPE,
+        SMALL_IIE_RECIPE,
         &["iie.returning=\"restore\""],
     );
     let scratch = tmp.path().join("scratch");

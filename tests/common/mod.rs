@@ -63,3 +63,43 @@ pub fn text(o: &Output) -> String {
         String::from_utf8_lossy(&o.stderr)
     )
 }
+
+/// A very short IIE run on predator-prey 5x5 (4 predators, 2 prey, 10 steps): pretraining ends
+/// at 100 env steps, tiny networks. Shared by the IIE end-to-end tests; override with `--set`.
+pub const SMALL_IIE_RECIPE: &str = r#"
+[env]
+kind = "predator_prey"
+grid = 5
+predators = 4
+prey = 2
+episode_limit = 10
+
+[algorithm]
+kind = "qmix"
+target_update_episodes = 20
+epsilon = { start = 1.0, finish = 0.05, anneal_steps = 500 }
+
+[iie]
+alpha = { pretrain_steps = 100, anneal_steps = 0, start = 1.0, end = 0.3 }
+segments = { k = 2, lambda = 0.1 }
+segment_batch = 2
+store_capacity = 200
+imagination = { layers = 1, heads = 2, embed = 16, obs_hidden = 16 }
+prompt = { hidden = [16] }
+max_projection_rms = 10.0
+epochs = 2
+replay_segments = 2
+train_batch_size = 4
+
+[replay]
+batch_size = 8
+buffer_size = 200
+
+[run]
+name = "iie_e2e"
+seed = 3
+t_max = 800
+test_interval = 200
+test_episodes = 2
+checkpoint_interval = 0
+"#;
