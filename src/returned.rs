@@ -36,6 +36,18 @@ struct RunSample {
     sample: ReturnedSample,
 }
 
+impl RunSample {
+    /// `run,label,method`: how every CSV row of this run begins.
+    fn row_prefix(&self) -> String {
+        format!(
+            "{},{},{}",
+            csv_field(&self.run.display().to_string()),
+            csv_field(&self.label),
+            self.sample.method
+        )
+    }
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> IieError + '_ {
     move |source| IieError::Io {
         path: path.display().to_string(),
@@ -138,10 +150,8 @@ pub fn write(dirs: &[PathBuf], options: &ReturnedOptions) -> Result<String> {
         for e in &s.sample.episodes {
             let _ = write!(
                 states,
-                "{},{},{},{},{},{}",
-                csv_field(&s.run.display().to_string()),
-                csv_field(&s.label),
-                s.sample.method,
+                "{},{},{},{}",
+                s.row_prefix(),
                 s.sample.t_env,
                 e.start,
                 e.explored_return()
@@ -167,15 +177,7 @@ pub fn write(dirs: &[PathBuf], options: &ReturnedOptions) -> Result<String> {
         .flat_map(|s| s.sample.episodes.iter().map(move |e| (s, e)));
     for ((s, e), p) in episodes.zip(&xy) {
         let ret = e.explored_return();
-        let _ = writeln!(
-            tsne,
-            "{},{},{},{ret},{},{}",
-            csv_field(&s.run.display().to_string()),
-            csv_field(&s.label),
-            s.sample.method,
-            p[0],
-            p[1]
-        );
+        let _ = writeln!(tsne, "{},{ret},{},{}", s.row_prefix(), p[0], p[1]);
         dots.push(Dot {
             xy: *p,
             method: s.sample.method,
@@ -301,13 +303,13 @@ fn scatter(dots: &[Dot], colour: Colour, out: &Path) -> Result<()> {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), d| {
             (l.min(d.ret), h.max(d.ret))
         });
-    let shade = |d: &Dot| match colour {
-        Colour::Method => {
-            let i = methods.iter().position(|&m| m == d.method).unwrap_or(0);
-            COLORS[i % COLORS.len()]
+    // By return: viridis over the explored returns' range (by method: a colour per method).
+    let shade = |d: &Dot| {
+        if r_hi > r_lo {
+            viridis((d.ret - r_lo) / (r_hi - r_lo))
+        } else {
+            viridis(0.5)
         }
-        Colour::Return if r_hi > r_lo => viridis((d.ret - r_lo) / (r_hi - r_lo)),
-        Colour::Return => viridis(0.5),
     };
     let root = BitMapBackend::new(out, (800, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
