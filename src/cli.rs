@@ -389,6 +389,13 @@ fn run_entry(entry: &crate::sweep::Entry) -> crate::Result<ExitCode> {
             Trainer::resume(&dir)?
         }
         crate::sweep::Plan::Start => {
+            for to in crate::sweep::set_aside_unresumable(entry)? {
+                println!(
+                    "{}: a run without a checkpoint set aside in {}",
+                    entry.id,
+                    to.display()
+                );
+            }
             let (recipe, resolved) = Recipe::load(&entry.recipe, &entry.overrides)?;
             Trainer::create(recipe, &resolved)?
         }

@@ -99,4 +99,44 @@ fn a_local_sweep_runs_skips_finished_and_resumes_crashed_entries() {
     assert!(o.status.success(), "{}", text(&o));
     let script = std::fs::read_to_string(cwd.join("out/sweep.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0-2"), "{script}");
+
+    // A results folder in git keeps metrics, not checkpoints (they are ignored): a finished run
+    // is still skipped, and one that stopped before its end is set aside and started over.
+    let home = |s: u32| cwd.join(format!("out/pp__algorithm.lr=0.0005/seed{s}"));
+    let only_run = |s: u32| {
+        let runs: Vec<_> = std::fs::read_dir(home(s).join("run")).unwrap().collect();
+        assert_eq!(runs.len(), 1, "seed{s}: {runs:?}");
+        runs.into_iter().next().unwrap().unwrap().path()
+    };
+    for s in [0, 1] {
+        std::fs::remove_dir_all(only_run(s).join("checkpoints")).unwrap();
+    }
+    let stopped = only_run(1).join("metrics.csv");
+    let metrics = std::fs::read_to_string(&stopped).unwrap();
+    let first_row: Vec<&str> = metrics.lines().take(2).collect();
+    std::fs::write(&stopped, first_row.join("\n") + "\n").unwrap();
+    let o = iie(&["sweep", "sweep.toml", "--jobs", "2"], cwd);
+    let out = text(&o);
+    assert!(o.status.success(), "{out}");
+    assert_eq!(out.matches("finished before, skipped").count(), 2, "{out}");
+    assert!(
+        out.contains("seed1: a run without a checkpoint set aside"),
+        "{out}"
+    );
+    assert!(out.contains("seed1: started"), "{out}");
+    let set_aside: Vec<_> = std::fs::read_dir(home(1).join(iie::sweep::ABANDONED_DIR))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(set_aside.len(), 1, "{set_aside:?}");
+    assert_eq!(
+        std::fs::read_to_string(set_aside[0].join("metrics.csv")).unwrap(),
+        first_row.join("\n") + "\n",
+        "the stopped run is kept as it was"
+    );
+    assert!(
+        iie::sweep::finished(&only_run(1)).unwrap(),
+        "seed1 ran again to its end"
+    );
+    assert!(status(cwd).contains("3 done"), "{}", status(cwd));
 }

@@ -177,25 +177,93 @@ pub fn entry_of(run_dir: &Path) -> Option<String> {
     (name_dir.file_name()? == RUN_NAME && is_seed).then(|| entry.to_string())
 }
 
-/// Whether the run in `dir` reached its `t_max` and ran its final test there.
+/// Whether the run in `dir` reached its `t_max` and ran its final test there: from its latest
+/// checkpoint, or, for a run kept without checkpoints (a results folder in git keeps metrics
+/// only: checkpoints are ignored), from the last row of its `metrics.csv`.
 pub fn finished(dir: &Path) -> Result<bool> {
-    Ok(crate::checkpoint::latest(dir)?
-        .map(|c| crate::checkpoint::read_state(&c))
-        .transpose()?
-        .zip(crate::recipe::Recipe::load(&dir.join("recipe.toml"), &[]).ok())
-        .is_some_and(|(s, (r, _))| s.t_env >= r.run.t_max && s.last_test_t == Some(s.t_env)))
+    let Ok((recipe, _)) = crate::recipe::Recipe::load(&dir.join("recipe.toml"), &[]) else {
+        return Ok(false);
+    };
+    let t_max = recipe.run.t_max;
+    Ok(match crate::checkpoint::latest(dir)? {
+        Some(c) => {
+            let s = crate::checkpoint::read_state(&c)?;
+            s.t_env >= t_max && s.last_test_t == Some(s.t_env)
+        }
+        None => logged_final_test(dir, t_max),
+    })
 }
 
-/// The entry's existing run dir (`<home>/run/<timestamp>/`) with a checkpoint, if any.
-pub fn plan(entry: &Entry) -> Result<Plan> {
-    let Some(dir) = newest_run(entry, |p| p.join("checkpoints/latest").exists()) else {
-        return Ok(Plan::Start);
+/// Whether the last row of `dir/metrics.csv` is at `t_max` or later and holds a test result.
+fn logged_final_test(dir: &Path, t_max: u64) -> bool {
+    let Ok((header, rows)) = crate::metrics::read_csv(&dir.join("metrics.csv")) else {
+        return false;
     };
-    Ok(if finished(&dir)? {
-        Plan::Finished(dir)
-    } else {
-        Plan::Resume(dir)
-    })
+    let col = |name: &str| header.iter().position(|h| h == name);
+    let (Some(t), Some(test), Some(last)) = (col("t_env"), col("test_return_mean"), rows.last())
+    else {
+        return false;
+    };
+    last.get(t).is_some_and(|&t| t >= t_max as f64) && last.get(test).is_some_and(|v| v.is_finite())
+}
+
+/// What to do for `entry`: resume its newest run that has a checkpoint, skip it if that run
+/// (or, with no checkpoint anywhere, its newest run) is finished, else start it.
+pub fn plan(entry: &Entry) -> Result<Plan> {
+    if let Some(dir) = newest_run(entry, |p| p.join("checkpoints/latest").exists()) {
+        return Ok(if finished(&dir)? {
+            Plan::Finished(dir)
+        } else {
+            Plan::Resume(dir)
+        });
+    }
+    if let Some(dir) = newest_run(entry, |_| true) {
+        if finished(&dir)? {
+            return Ok(Plan::Finished(dir));
+        }
+    }
+    Ok(Plan::Start)
+}
+
+/// Where [`set_aside_unresumable`] moves runs that cannot be resumed (`<home>/abandoned/`), out
+/// of the `seed<s>/run/*` glob that `iie report` and `iie plot` are pointed at.
+pub const ABANDONED_DIR: &str = "abandoned";
+
+/// Before [`Plan::Start`]: moves the entry's runs that stopped without a checkpoint (or lost it)
+/// to [`ABANDONED_DIR`], so the restarted run is the only one under `run/`. Nothing is deleted.
+/// Refuses if a process holds one of them. Returns where each one went.
+pub fn set_aside_unresumable(entry: &Entry) -> Result<Vec<PathBuf>> {
+    let Ok(dirs) = std::fs::read_dir(entry.home.join(RUN_NAME)) else {
+        return Ok(Vec::new());
+    };
+    let mut moved = Vec::new();
+    let mut runs: Vec<PathBuf> = dirs.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    runs.sort();
+    for dir in runs.into_iter().filter(|p| p.is_dir()) {
+        if dir.join("checkpoints/latest").exists() || finished(&dir)? {
+            continue;
+        }
+        let _hold = crate::run_dir::lock(&dir)?;
+        let parent = entry.home.join(ABANDONED_DIR);
+        let io = |path: &Path| {
+            let path = path.display().to_string();
+            move |source| IieError::Io { path, source }
+        };
+        std::fs::create_dir_all(&parent).map_err(io(&parent))?;
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let mut to = parent.join(&name);
+        let mut n = 1;
+        while to.exists() {
+            to = parent.join(format!("{name}-{n}"));
+            n += 1;
+        }
+        std::fs::rename(&dir, &to).map_err(io(&dir))?;
+        moved.push(to);
+    }
+    Ok(moved)
 }
 
 /// Records how the process that ran `entry` ended (see [`EXIT_FILE`]).
@@ -251,6 +319,15 @@ pub fn run_local(sweep: &SweepFile, jobs: usize, exe: &Path) -> Result<usize> {
                 break;
             };
             let plan = plan(&entry)?;
+            if matches!(plan, Plan::Start) {
+                for to in set_aside_unresumable(&entry)? {
+                    println!(
+                        "{}: a run without a checkpoint set aside in {}",
+                        entry.id,
+                        to.display()
+                    );
+                }
+            }
             let Some(mut cmd) = command(exe, &entry, &plan) else {
                 println!("[{}/{total}] {}: finished before, skipped", i + 1, entry.id);
                 continue;
@@ -375,5 +452,30 @@ mod tests {
                 && e.contains("replay.batch_size"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn without_a_checkpoint_the_metrics_say_whether_a_run_finished() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        std::fs::write(
+            dir.join("recipe.toml"),
+            "[env]\nkind = \"predator_prey\"\n\n[algorithm]\nkind = \"qmix\"\n\n[run]\nt_max = 1000\n",
+        )
+        .unwrap();
+        let cases = [
+            ("500,1.5\n1000,2.0\n", true),
+            ("500,1.5\n1004,2.0\n", true),
+            ("500,1.5\n1000,\n", false),
+            ("500,1.5\n900,2.0\n", false),
+            ("", false),
+        ];
+        for (rows, want) in cases {
+            let csv = format!("t_env,test_return_mean\n{rows}");
+            std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+            assert_eq!(finished(dir).unwrap(), want, "{rows:?}");
+        }
+        std::fs::remove_file(dir.join("metrics.csv")).unwrap();
+        assert!(!finished(dir).unwrap(), "no metrics");
     }
 }

@@ -47,6 +47,8 @@ pub struct RunInfo {
     /// The recorded exit status of the last process (see [`EXIT_FILE`]), if no process wrote
     /// the run after it (a later `iie resume` by hand makes it stale).
     pub exit: Option<String>,
+    /// The run has a checkpoint to resume from (a results folder in git keeps none).
+    pub resumable: bool,
 }
 
 fn mtime(path: &Path) -> Option<SystemTime> {
@@ -79,6 +81,7 @@ pub fn run_info(entry: &Entry) -> RunInfo {
         .flatten()
         .and_then(|c| crate::checkpoint::read_state(&c).ok())
         .map(|s| s.t_env);
+    info.resumable = checkpoint_t.is_some();
     let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap_or_default();
     let col = |name| last_value(&metrics, name);
     info.t_env = checkpoint_t.max(col("t_env").map(|t| t as u64));
@@ -156,6 +159,10 @@ pub fn classify(info: &RunInfo, task: Option<&Task>) -> (State, String) {
         Some("0") if info.started => (State::Interrupted, "exited 0 before t_max".into()),
         Some(e) if e.starts_with("signal") => (State::Failed, format!("killed by {e}")),
         Some(e) if e != "0" => (State::Failed, format!("exit {e}")),
+        _ if info.started && !info.resumable => (
+            State::Interrupted,
+            "no checkpoint: the sweep sets it aside and starts over".into(),
+        ),
         _ if info.started => (State::Interrupted, "stopped without an exit status".into()),
         _ => (State::Pending, String::new()),
     }
@@ -295,7 +302,21 @@ mod tests {
             classify(&exit("signal 9"), None),
             (State::Failed, "killed by signal 9".into())
         );
-        assert_eq!(classify(&started(), None).0, State::Interrupted);
+        assert_eq!(
+            classify(&started(), None),
+            (
+                State::Interrupted,
+                "no checkpoint: the sweep sets it aside and starts over".into()
+            )
+        );
+        let resumable = RunInfo {
+            resumable: true,
+            ..started()
+        };
+        assert_eq!(
+            classify(&resumable, None),
+            (State::Interrupted, "stopped without an exit status".into())
+        );
         // A task that failed before making its run dir.
         let early = RunInfo {
             exit: Some("1".into()),
