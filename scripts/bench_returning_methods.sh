@@ -1,21 +1,43 @@
 #!/usr/bin/env bash
-# Issue 16: every returning method (imagination, restore, bc, cvae_gan, cg_diffusion,
-# gc_policy) against QMIX on the reference predator-prey env, 3 seeds
-# (results/returning_methods/*.toml), then `iie report` and `iie plot` over the groups. Started
-# again, it resumes unfinished runs.
-# Usage: scripts/bench_returning_methods.sh [--jobs N]   (default 1)
+# Issue 16, Fig. 4a-d on the reference predator-prey env, two maps: every returning method
+# (imagination, restore, bc, cvae_gan, cg_diffusion, gc_policy) against QMIX, 3 seeds, 40k env
+# steps each (results/returning_methods/*.toml): the 7x7 default with 4 predators and 2 prey
+# (sweep.toml, qmix_sweep.toml) and the 10x10 variant with 6 predators and 3 prey
+# (sweep_6v3.toml, qmix_sweep_6v3.toml). Then `iie report` over all runs and `iie plot` per map.
+# Started again, it skips finished runs and resumes the others (see book: many-experiments).
+# Usage: scripts/bench_returning_methods.sh [--jobs N] [default|6v3]...   (default: 1 job, both)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 iie="${IIE:-target/release/iie}"
 if [ -z "${IIE:-}" ]; then cargo build --release --bin iie; fi
 OUT=results/returning_methods
 jobs=1
-if [ "${1:-}" = "--jobs" ]; then jobs="${2:?--jobs needs a number}"; fi
+if [ "${1:-}" = "--jobs" ]; then
+  jobs="${2:?--jobs needs a number}"
+  shift 2
+fi
+maps=("${@:-default 6v3}")
+read -r -a maps <<<"${maps[*]}"
 start=$(date +%s)
-nice -n 10 "$iie" sweep "$OUT/sweep.toml" --jobs "$jobs"
-nice -n 10 "$iie" sweep "$OUT/qmix_sweep.toml" --jobs "$jobs"
-echo "sweeps wall-clock $(( $(date +%s) - start )) s" >>"$OUT/wallclock.txt"
+for map in "${maps[@]}"; do
+  case $map in
+    default) suffix="" ;;
+    6v3) suffix="_6v3" ;;
+    *) echo "unknown map $map (default, 6v3)" >&2; exit 2 ;;
+  esac
+  nice -n 10 "$iie" sweep "$OUT/qmix_sweep$suffix.toml" --jobs "$jobs"
+  nice -n 10 "$iie" sweep "$OUT/sweep$suffix.toml" --jobs "$jobs"
+done
+echo "sweeps ${maps[*]}: wall-clock $(( $(date +%s) - start )) s, $jobs at a time ($(date -u +%F))" >>"$OUT/wallclock.txt"
 "$iie" report "$OUT"/runs/*/seed*/run/* --out "$OUT/report"
-for metric in test_return_mean iie_init_prey_left iie_init_prey_distance; do
-  "$iie" plot "$OUT"/runs/*/seed*/run/* -o "$OUT/report/$metric.png" --metric "$metric" >/dev/null || true
+for map in default 6v3; do
+  if [ $map = default ]; then
+    runs=("$OUT"/runs/predator_prey_{iie,qmix}*/seed*/run/*)
+  else
+    runs=("$OUT"/runs/predator_prey_6v3_*/seed*/run/*)
+  fi
+  [ -e "${runs[0]}" ] || continue
+  for metric in test_win_rate test_return_mean iie_init_prey_left iie_init_prey_distance; do
+    "$iie" plot "${runs[@]}" -o "$OUT/report/${map}_$metric.png" --metric "$metric" >/dev/null || true
+  done
 done
