@@ -70,6 +70,10 @@ pub struct RunConfig {
     /// Training envs played in lockstep per round (pymarl2's `batch_size_run`); after each
     /// round of this many episodes the learner makes one update.
     pub parallel_envs: usize,
+    /// libtorch intra-op threads for the run's networks (process-wide, the imagination model's
+    /// training thread included). Part of the run: reductions split over threads add in
+    /// another order. Above 1 only for a run alone on the machine (not `iie sweep --jobs 2`).
+    pub torch_threads: usize,
 }
 
 impl Default for RunConfig {
@@ -84,12 +88,15 @@ impl Default for RunConfig {
             device: DeviceSetting::Cpu,
             runs_dir: PathBuf::from("runs"),
             parallel_envs: 1,
+            torch_threads: 1,
         }
     }
 }
 
 /// Each env holds its own simulator; more than this is a typo, not a plan, on one machine.
 const MAX_PARALLEL_ENVS: usize = 1024;
+/// More intra-op threads than this is a typo on any one machine.
+const MAX_TORCH_THREADS: usize = 256;
 
 impl Validate for RunConfig {
     fn validate(&self) -> iie_models::Result<()> {
@@ -108,6 +115,16 @@ impl Validate for RunConfig {
                 &format!(
                     "{} must be in 1..={MAX_PARALLEL_ENVS} (envs played in lockstep per update)",
                     self.parallel_envs
+                ),
+            );
+        }
+        if !(1..=MAX_TORCH_THREADS).contains(&self.torch_threads) {
+            return invalid(
+                "run.torch_threads",
+                &format!(
+                    "{} must be in 1..={MAX_TORCH_THREADS} (libtorch threads; 1 unless the run \
+                     has the machine to itself)",
+                    self.torch_threads
                 ),
             );
         }

@@ -108,7 +108,8 @@ impl Trainer {
         (keep_rows, resumed_at): (u64, Option<u64>),
         lock: RunLock,
     ) -> Result<Self> {
-        iie_models::init_torch_threads();
+        // Validated to 1..=256 with the recipe.
+        iie_models::set_torch_threads(recipe.run.torch_threads as i32);
         let seed = recipe.run.seed;
         let mut envs = Vec::with_capacity(recipe.run.parallel_envs);
         for i in 0..recipe.run.parallel_envs as u64 {

@@ -171,7 +171,7 @@ impl std::fmt::Debug for GptTrainer {
 }
 
 fn serve(mut model: ImaginationModel, rx: Receiver<Request>, tx: Sender<Reply>) {
-    crate::init_torch_threads();
+    crate::apply_torch_threads();
     while let Ok(request) = rx.recv() {
         let reply = match request {
             Request::Train(job) => {
