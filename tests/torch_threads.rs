@@ -45,13 +45,10 @@ fn a_run_on_two_torch_threads_repeats_exactly() {
         seeded_metrics(&dir)
     };
     let (a, b) = (run("a"), run("b"));
-    let gpt_steps = a
-        .iter()
-        .flatten()
-        .filter_map(|c| c.strip_prefix("iie_gpt_steps="))
-        .filter_map(|v| v.parse::<f64>().ok())
-        .fold(0.0, f64::max);
-    assert!(gpt_steps > 0.0, "the GPT trained");
+    assert!(
+        common::max_logged(&a, "iie_gpt_steps") > 0.0,
+        "the GPT trained"
+    );
     assert_eq!(a, b, "two threads changed the run between repeats");
 }
 

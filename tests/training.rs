@@ -308,12 +308,9 @@ fn background_gpt_training_gives_the_same_run_as_inline_training() {
         seeded_metrics(&dir)
     };
     let (inline, threaded) = (run(false), run(true));
-    let gpt_steps = inline
-        .iter()
-        .flatten()
-        .filter_map(|c| c.strip_prefix("iie_gpt_steps="))
-        .filter_map(|v| v.parse::<f64>().ok())
-        .fold(0.0, f64::max);
-    assert!(gpt_steps > 0.0, "the GPT trained");
+    assert!(
+        common::max_logged(&inline, "iie_gpt_steps") > 0.0,
+        "the GPT trained"
+    );
     assert_eq!(inline, threaded, "the GPT trainer's thread changed the run");
 }

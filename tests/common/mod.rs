@@ -42,6 +42,16 @@ pub fn seeded_metrics(dir: &Path) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// The largest value column `name` reached in [`seeded_metrics`] rows (0 if never logged).
+pub fn max_logged(rows: &[Vec<String>], name: &str) -> f64 {
+    let prefix = format!("{name}=");
+    rows.iter()
+        .flatten()
+        .filter_map(|c| c.strip_prefix(&prefix))
+        .filter_map(|v| v.parse::<f64>().ok())
+        .fold(0.0, f64::max)
+}
+
 /// Runs the `iie` binary in `cwd`.
 pub fn iie(args: &[&str], cwd: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_iie"))
