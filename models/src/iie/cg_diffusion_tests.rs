@@ -97,8 +97,17 @@ fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them()
     // libtorch's thread count is process-global and other tests set it to 1: a run that
     // starts on the default and finishes on 1 thread reduces in another order.
     crate::init_torch_threads();
+    // The two runs start from the same weights copied through a checkpoint, not rebuilt from
+    // the seed: other tests in this binary draw from libtorch's global generator without the
+    // seeding lock (`randn`, `manual_seed`) and can land inside a locked build; a rebuilt
+    // classifier once came out different that way in CI (2026-12-23).
+    let init = tempfile::tempdir().expect("tempdir");
+    model(7, small(1.0))
+        .save(init.path(), "init")
+        .expect("save");
     let run = || {
-        let mut m = model(7, small(1.0));
+        let mut m = model(123, small(1.0));
+        m.load(init.path(), "init").expect("load");
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let (_, last) = train(&mut m, 10, &mut rng);
         let s = m.propose(&S0, &prompt(5), &mut rng);

@@ -78,8 +78,15 @@ fn a_seed_gives_the_same_training_and_proposals_and_a_checkpoint_restores_them()
     // libtorch's thread count is process-global and other tests set it to 1: a run that
     // starts on the default and finishes on 1 thread reduces in another order.
     crate::init_torch_threads();
+    // The two runs start from the same weights copied through a checkpoint, not rebuilt from
+    // the seed: other tests in this binary draw from libtorch's global generator without the
+    // seeding lock (`randn`, `manual_seed`) and can land inside a locked build; a rebuilt
+    // classifier once came out different that way in CI (2026-12-23).
+    let init = tempfile::tempdir().expect("tempdir");
+    gan(7).save(init.path(), "init").expect("save");
     let run = || {
-        let mut g = gan(7);
+        let mut g = gan(123);
+        g.load(init.path(), "init").expect("load");
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let (_, last) = train(&mut g, 20, &mut rng);
         let s = g.propose(&S0, &prompt(5), &mut rng);
