@@ -71,6 +71,9 @@ fn recipe_key(dir: &Path) -> Result<(String, String, u64)> {
         path: path.display().to_string(),
         source,
     })?;
+    // A key added by a newer build appears in later runs' recipe.toml at its default: compared
+    // as this build resolves them, runs of one recipe stay one group across that change.
+    let text = crate::recipe::Recipe::load(&path, &[]).map_or(text, |(_, resolved)| resolved);
     let mut table: toml::Table = toml::from_str(&text)
         .map_err(|e| IieError::Run(format!("{}: {}", path.display(), e.message())))?;
     let run = table.get_mut("run").and_then(toml::Value::as_table_mut);
@@ -380,5 +383,34 @@ mod tests {
         ] {
             assert_eq!(group_name(dir, name), label, "{name}");
         }
+    }
+
+    #[test]
+    fn a_key_a_newer_build_added_at_its_default_does_not_split_a_group() {
+        let tmp = tempfile::tempdir().unwrap();
+        let recipe = |seed: u64, extra: &str| {
+            format!(
+                "[env]\nkind = \"predator_prey\"\n\n[algorithm]\nkind = \"qmix\"\n\n\
+                 [run]\nname = \"pp\"\nseed = {seed}\nt_max = 2000\n{extra}"
+            )
+        };
+        write_run(&tmp.path().join("pp/s0"), &recipe(0, ""), &[0.0, 0.5]);
+        write_run(
+            &tmp.path().join("pp/s1"),
+            &recipe(1, "torch_threads = 1\n"),
+            &[0.0, 0.25],
+        );
+        write_run(
+            &tmp.path().join("pp/s2"),
+            &recipe(2, "torch_threads = 2\n"),
+            &[0.0, 1.0],
+        );
+        let groups = collect(&[tmp.path().to_path_buf()]).unwrap();
+        let sizes: Vec<usize> = groups.iter().map(|g| g.runs.len()).collect();
+        assert_eq!(
+            sizes,
+            [2, 1],
+            "the default joins the old runs; another value does not"
+        );
     }
 }
