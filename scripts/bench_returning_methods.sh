@@ -31,13 +31,16 @@ done
 echo "sweeps ${maps[*]}: wall-clock $(( $(date +%s) - start )) s, $jobs at a time ($(date -u +%F))" >>"$OUT/wallclock.txt"
 "$iie" report "$OUT"/runs/*/seed*/run/* --out "$OUT/report"
 for map in default 6v3; do
-  if [ $map = default ]; then
-    runs=("$OUT"/runs/predator_prey_{iie,qmix}*/seed*/run/*)
-  else
-    runs=("$OUT"/runs/predator_prey_6v3_*/seed*/run/*)
-  fi
+  prefix=predator_prey
+  [ $map = 6v3 ] && prefix=predator_prey_6v3
+  runs=("$OUT"/runs/${prefix}_{iie,qmix}*/seed*/run/*)
+  iie_runs=("$OUT"/runs/${prefix}_iie*/seed*/run/*)
   [ -e "${runs[0]}" ] || continue
-  for metric in test_win_rate test_return_mean iie_init_prey_left iie_init_prey_distance; do
-    "$iie" plot "${runs[@]}" -o "$OUT/report/${map}_$metric.png" --metric "$metric" >/dev/null || true
+  for metric in test_win_rate test_return_mean; do
+    "$iie" plot "${runs[@]}" -o "$OUT/report/${map}_$metric.png" --metric "$metric" >/dev/null
+  done
+  # The initialized-state diagnostics (Fig. 4e-g's analogue): IIE runs only, QMIX has none.
+  for metric in iie_init_prey_left iie_init_prey_distance; do
+    "$iie" plot "${iie_runs[@]}" -o "$OUT/report/${map}_$metric.png" --metric "$metric" >/dev/null
   done
 done
