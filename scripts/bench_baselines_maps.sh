@@ -7,7 +7,8 @@
 # Usage: scripts/bench_baselines_maps.sh [t_max] [algorithms...]
 #   default: 300000 mappo. `... 300000 mappo qplex cw_qmix` runs all three; a value-based run
 #   costs ~1 h per seed on 8m on the 2-core build machine (its update is ~5x 3m's), MAPPO
-#   ~10 min. Started again, it resumes unfinished runs and skips finished ones.
+#   ~10 min. Started again, it resumes unfinished runs and skips finished ones (also from
+#   committed metrics alone); a run stopped without a checkpoint moves to seed<s>/abandoned/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 T=${1:-300000}
@@ -22,6 +23,16 @@ IIE=$PWD/target/release/iie
 # shellcheck source=scripts/pymarl2_protocol.sh
 source scripts/pymarl2_protocol.sh
 
+# Whether a run under $1/run/ logged t_env >= $T in the first column of its last metrics row.
+finished() {
+  local m
+  for m in "$1"/run/*/metrics.csv; do
+    [ -f "$m" ] || continue
+    [ "$(tail -1 "$m" | cut -d, -f1)" -ge "$T" ] 2>/dev/null && return 0
+  done
+  return 1
+}
+
 for algo in "${ALGOS[@]}"; do
   case $algo in
     mappo | ippo | qplex) extra=() ;;
@@ -35,7 +46,14 @@ for algo in "${ALGOS[@]}"; do
       dir=$RUNS/${map}_$algo/seed$seed
       if ls -d "$dir"/run/*/checkpoints >/dev/null 2>&1; then
         printf '%q ' "$IIE" resume "$(ls -d "$dir"/run/* | tail -1)" --t-max "$T" --quiet
+      elif finished "$dir"; then
+        continue # committed metrics reached t_max; checkpoints are gitignored
       else
+        # a run stopped without a checkpoint cannot resume: keep it out of the report's glob
+        for stale in "$dir"/run/*; do
+          [ -d "$stale" ] || continue
+          mkdir -p "$dir/abandoned" && mv "$stale" "$dir/abandoned/"
+        done
         printf '%q ' "$IIE" train "$recipe" --quiet --set "env.map=\"$map\"" \
           --set "run.runs_dir=\"$dir\"" --set 'run.name="run"' --set run.seed=$seed \
           --set run.t_max="$T" "${extra[@]}"
