@@ -389,13 +389,7 @@ fn run_entry(entry: &crate::sweep::Entry) -> crate::Result<ExitCode> {
             Trainer::resume(&dir)?
         }
         crate::sweep::Plan::Start => {
-            for to in crate::sweep::set_aside_unresumable(entry)? {
-                println!(
-                    "{}: a run without a checkpoint set aside in {}",
-                    entry.id,
-                    to.display()
-                );
-            }
+            crate::sweep::announce_set_aside(entry)?;
             let (recipe, resolved) = Recipe::load(&entry.recipe, &entry.overrides)?;
             Trainer::create(recipe, &resolved)?
         }

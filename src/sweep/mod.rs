@@ -266,6 +266,18 @@ pub fn set_aside_unresumable(entry: &Entry) -> Result<Vec<PathBuf>> {
     Ok(moved)
 }
 
+/// [`set_aside_unresumable`], saying on stdout where each run went (local and Slurm backends).
+pub fn announce_set_aside(entry: &Entry) -> Result<()> {
+    for to in set_aside_unresumable(entry)? {
+        println!(
+            "{}: a run without a checkpoint set aside in {}",
+            entry.id,
+            to.display()
+        );
+    }
+    Ok(())
+}
+
 /// Records how the process that ran `entry` ended (see [`EXIT_FILE`]).
 pub fn record_exit(entry: &Entry, status: &str) -> Result<()> {
     let path = entry.home.join(EXIT_FILE);
@@ -320,13 +332,7 @@ pub fn run_local(sweep: &SweepFile, jobs: usize, exe: &Path) -> Result<usize> {
             };
             let plan = plan(&entry)?;
             if matches!(plan, Plan::Start) {
-                for to in set_aside_unresumable(&entry)? {
-                    println!(
-                        "{}: a run without a checkpoint set aside in {}",
-                        entry.id,
-                        to.display()
-                    );
-                }
+                announce_set_aside(&entry)?;
             }
             let Some(mut cmd) = command(exe, &entry, &plan) else {
                 println!("[{}/{total}] {}: finished before, skipped", i + 1, entry.id);
