@@ -52,28 +52,56 @@ impl LanePool {
 
     /// Runs `f` once on every item, each item on one thread; returns when all are done. A
     /// panic in `f` reaches the caller.
+    ///
+    /// Each thread owns a contiguous region of the items and claims its chunks first, then
+    /// helps the others. Why: with one shared counter the chunks went to whichever thread
+    /// claimed first, so every call moved most lanes' env state to the other core's cache.
+    /// Measured on 3m (256 lanes, 2 threads, `iie bench combat`): 1.55x one thread with the
+    /// shared counter, 1.9x with home regions, 2.0x for two processes of one thread each.
     pub fn for_each<T: Send>(&self, items: &mut [T], f: impl Fn(&mut T) + Sync + Send) {
         let Some(pool) = self.helpers.as_ref().filter(|_| items.len() > CLAIM) else {
             items.iter_mut().for_each(f);
             return;
         };
         let chunks: Vec<Mutex<&mut [T]>> = items.chunks_mut(CLAIM).map(Mutex::new).collect();
-        let next = AtomicUsize::new(0);
-        let work = || {
-            while let Some(chunk) = chunks.get(next.fetch_add(1, Ordering::Relaxed)) {
-                // Each chunk is claimed once, so the lock is never contended; after a panic
-                // elsewhere the scope re-raises it, whatever the poison flag says.
-                let mut guard = chunk.lock().unwrap_or_else(PoisonError::into_inner);
-                guard.iter_mut().for_each(&f);
+        let regions = home_regions(chunks.len(), self.threads);
+        let cursors: Vec<Cursor> = regions
+            .iter()
+            .map(|r| Cursor(AtomicUsize::new(r.start)))
+            .collect();
+        let work = |home: usize| {
+            for r in (0..regions.len()).map(|k| (home + k) % regions.len()) {
+                loop {
+                    let i = cursors[r].0.fetch_add(1, Ordering::Relaxed);
+                    if i >= regions[r].end {
+                        break;
+                    }
+                    // Each chunk is claimed once, so the lock is never contended; after a
+                    // panic elsewhere the scope re-raises it, whatever the poison flag says.
+                    let mut guard = chunks[i].lock().unwrap_or_else(PoisonError::into_inner);
+                    guard.iter_mut().for_each(&f);
+                }
             }
         };
         pool.in_place_scope(|scope| {
             for _ in 0..pool.current_num_threads() {
-                scope.spawn(|_| work());
+                // A helper's index is stable, so it comes back to the same region each call.
+                scope.spawn(|_| work(rayon::current_thread_index().map_or(1, |i| i + 1)));
             }
-            work();
+            work(0);
         });
     }
+}
+
+/// A claim counter on its own cache line, so the threads' counters do not share one.
+#[repr(align(128))]
+struct Cursor(AtomicUsize);
+
+/// `chunks` split into `threads` contiguous regions of near-equal size, the caller's first.
+fn home_regions(chunks: usize, threads: usize) -> Vec<std::ops::Range<usize>> {
+    (0..threads)
+        .map(|t| t * chunks / threads..(t + 1) * chunks / threads)
+        .collect()
 }
 
 #[cfg(test)]
@@ -99,6 +127,16 @@ mod tests {
                 let got: Vec<usize> = items.iter().map(|&(i, _)| i).collect();
                 assert_eq!(got, expect);
             }
+        }
+    }
+
+    #[test]
+    fn home_regions_cover_every_chunk_once() {
+        for (chunks, threads) in [(32, 2), (33, 2), (5, 3), (1, 2), (0, 4)] {
+            let regions = home_regions(chunks, threads);
+            assert_eq!(regions.len(), threads);
+            let flat: Vec<usize> = regions.into_iter().flatten().collect();
+            assert_eq!(flat, (0..chunks).collect::<Vec<_>>(), "{chunks} chunks, {threads}");
         }
     }
 
