@@ -44,5 +44,12 @@ for case in ["3m", "8m"]:
         emit(case, f"torch_{torch_key}", statistics.median(t), "ms")
         emit(case, f"speedup_{threads}_thread{'s' if threads > 1 else ''}",
              statistics.median(tt / oo for tt, oo in zip(t, o)), "x")
+    # The mixed-lengths batch (episodes of 8 to the limit transitions): pymarl computes every
+    # padded slot, ours only the slots episodes have.
+    o = [r[(case, "update_ms_mixed_lengths")] for r in ours]
+    t = [r[(case, "update_ms_mixed_lengths")] for r in torch]
+    emit(case, "ours_update_ms_mixed_lengths", statistics.median(o), "ms")
+    emit(case, "torch_update_ms_mixed_lengths", statistics.median(t), "ms")
+    emit(case, "speedup_mixed_lengths", statistics.median(tt / oo for tt, oo in zip(t, o)), "x")
     emit(case, "ours_update_gflop_per_s", statistics.median(r[(case, "update_gflop_per_s")] for r in ours), "GFLOP/s")
 EOF

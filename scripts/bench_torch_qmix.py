@@ -10,7 +10,8 @@ alpha 0.99, eps 1e-5) and grad-norm clipping at 10. Same matmul shapes as ours, 
 the two update times is the ratio of the implementations.
 
 Usage: .venv/bin/python scripts/bench_torch_qmix.py [--map 3m|8m] [--iters N] [--threads T] [--json]
-Prints one row per map (median wall ms of `--iters` updates after two warm-ups), in the format of
+Also times the mixed-lengths batch (`update_ms_mixed_lengths`: episodes of 8 to the limit
+transitions, padded and masked as pymarl pads them). Prints one row per map and batch (median wall ms of `--iters` updates after two warm-ups), in the format of
 `iie bench ... --json` with bench = "torch_qmix". scripts/bench_qmix_vs_torch.sh interleaves it
 with `iie bench qmix` over rounds.
 """
@@ -65,9 +66,24 @@ class QMixer(nn.Module):
         return (torch.bmm(hidden, w_final) + v).view(bs, -1, 1)
 
 
-def random_batch(n, obs_dim, state_dim, n_actions, limit, batch=32, seed=0):
+def mixed_lengths(limit):
+    """Transitions per episode of the mixed-lengths batch, as models/src/bench.rs::mixed_lengths."""
+    return [8 + i * (limit - 8) // 31 for i in range(32)]
+
+
+def random_batch(n, obs_dim, state_dim, n_actions, limit, batch=32, seed=0, lengths=None):
     g = torch.Generator().manual_seed(seed)
     t = limit + 1
+    if lengths is not None:
+        # pymarl pads every episode to the batch's longest and masks the rest: the same
+        # shapes as the full-length batch, with `filled` and `terminated` per episode.
+        filled = torch.zeros(batch, t, 1)
+        terminated = torch.zeros(batch, t, 1)
+        for b, length in enumerate(lengths):
+            filled[b, :length] = 1.0
+            terminated[b, length - 1] = 1.0
+        full = random_batch(n, obs_dim, state_dim, n_actions, limit, batch, seed)
+        return {**full, "filled": filled, "terminated": terminated}
     return {
         "obs": torch.rand(batch, t, n, obs_dim, generator=g),
         "state": torch.rand(batch, t, state_dim, generator=g),
@@ -140,11 +156,12 @@ class QLearner:
         return loss.item()
 
 
-def time_map(name, iters):
+def time_map(name, iters, mixed=False):
     n, obs_dim, state_dim, n_actions, limit = CASES[name]
     torch.manual_seed(0)
     learner = QLearner(n, obs_dim, state_dim, n_actions)
-    batch = random_batch(n, obs_dim, state_dim, n_actions, limit)
+    lengths = mixed_lengths(limit) if mixed else None
+    batch = random_batch(n, obs_dim, state_dim, n_actions, limit, lengths=lengths)
     for _ in range(2):
         learner.train(batch)
     ms = []
@@ -166,9 +183,11 @@ def main():
     torch.set_num_threads(args.threads)
     metric = "update_ms" if args.threads == 1 else f"update_ms_{args.threads}_threads"
     for name in args.map or ["3m", "8m"]:
-        ms = time_map(name, args.iters)
-        row = {"bench": "torch_qmix", "case": name, "metric": metric, "value": ms, "unit": "ms"}
-        print(json.dumps(row) if args.json else f"torch_qmix {name} {metric} {ms:.2f} ms")
+        for mixed in [False, True]:
+            ms = time_map(name, args.iters, mixed)
+            name_of = metric + ("_mixed_lengths" if mixed else "")
+            row = {"bench": "torch_qmix", "case": name, "metric": name_of, "value": ms, "unit": "ms"}
+            print(json.dumps(row) if args.json else f"torch_qmix {name} {name_of} {ms:.2f} ms")
 
 
 if __name__ == "__main__":

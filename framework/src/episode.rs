@@ -284,6 +284,46 @@ impl EpisodeBatch {
         }
         batch
     }
+
+    /// Transitions of each episode (its `filled` slots).
+    pub fn lengths(&self) -> Vec<usize> {
+        self.filled
+            .chunks(self.max_t.max(1))
+            .map(|row| row.iter().filter(|&&f| f > 0.0).count())
+            .collect()
+    }
+
+    /// The same batch with its episodes longest first (ties keep their order), or `None` when
+    /// they already are. Why: a learner that stops computing an episode's rows after its last
+    /// slot needs the live rows of each step to be a prefix (`iie_models::live_rows`).
+    pub fn longest_first(&self) -> Option<EpisodeBatch> {
+        let lengths = self.lengths();
+        if lengths.windows(2).all(|w| w[0] >= w[1]) {
+            return None;
+        }
+        let mut order: Vec<usize> = (0..self.batch_size).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(lengths[i]));
+        fn rows<T: Copy>(v: &[T], order: &[usize]) -> Vec<T> {
+            let per_row = v.len() / order.len().max(1);
+            order
+                .iter()
+                .flat_map(|&i| v[i * per_row..(i + 1) * per_row].iter().copied())
+                .collect()
+        }
+        Some(Self {
+            shape: self.shape,
+            batch_size: self.batch_size,
+            max_t: self.max_t,
+            obs: rows(&self.obs, &order),
+            state: rows(&self.state, &order),
+            avail: rows(&self.avail, &order),
+            actions: rows(&self.actions, &order),
+            rewards: rows(&self.rewards, &order),
+            terminated: rows(&self.terminated, &order),
+            filled: rows(&self.filled, &order),
+            imagined: rows(&self.imagined, &order),
+        })
+    }
 }
 
 #[cfg(test)]
@@ -339,6 +379,16 @@ mod tests {
             &[1.0, 0.0, 1.0, 0.0]
         );
         assert_eq!(&batch.actions[0..2], &[1, 0]);
+    }
+
+    #[test]
+    fn longest_first_reorders_whole_episodes_stably() {
+        let (a, b, c) = (episode(1, 0.0), episode(3, 10.0), episode(1, 20.0));
+        let batch = EpisodeBatch::from_episodes(&[&a, &b, &c]);
+        assert_eq!(batch.lengths(), vec![1, 3, 1]);
+        let sorted = batch.longest_first().expect("not sorted yet");
+        assert_eq!(sorted, EpisodeBatch::from_episodes(&[&b, &a, &c]));
+        assert_eq!(sorted.longest_first(), None, "already longest first");
     }
 
     #[test]

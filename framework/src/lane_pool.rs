@@ -136,7 +136,11 @@ mod tests {
             let regions = home_regions(chunks, threads);
             assert_eq!(regions.len(), threads);
             let flat: Vec<usize> = regions.into_iter().flatten().collect();
-            assert_eq!(flat, (0..chunks).collect::<Vec<_>>(), "{chunks} chunks, {threads}");
+            assert_eq!(
+                flat,
+                (0..chunks).collect::<Vec<_>>(),
+                "{chunks} chunks, {threads}"
+            );
         }
     }
 

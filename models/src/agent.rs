@@ -6,6 +6,11 @@ use tch::{Device, Kind, Tensor};
 
 use iie_framework::episode::{EpisodeBatch, EpisodeShape};
 
+use crate::live_rows::LiveRows;
+
+mod gru_tape;
+pub use gru_tape::GruTape;
+
 /// The GRU's parameters in PyTorch's layout (gates r, z, n), shared with `RnnAgent::gru`.
 #[derive(Debug)]
 struct GruWeights {
@@ -133,24 +138,7 @@ impl RnnAgent {
         let (b, t, n, d) = inputs.size4().expect("agent inputs are [B, T, N, in]");
         let na = self.shape.n_actions as i64;
         if fused {
-            // Time-major rows so that each step's slice is contiguous.
-            let x = inputs.permute([1, 0, 2, 3]).reshape([t, b * n, d]);
-            let x = self.fc1.forward(&x).relu();
-            let w = &self.gru_w;
-            let gi = x.linear(&w.w_ih, Some(&w.b_ih));
-            let mut h = Tensor::zeros([b * n, self.hidden], (Kind::Float, self.device));
-            let mut outs = Vec::with_capacity(t as usize);
-            // unbind (not select) per step: its backward is one stack, select's a full-size
-            // zero tensor per step.
-            for gi_t in gi.unbind(0) {
-                h = self.cell(&gi_t, &h);
-                outs.push(h.shallow_clone());
-            }
-            return self
-                .fc2
-                .forward(&Tensor::stack(&outs, 0))
-                .view([t, b, n, na])
-                .permute([1, 0, 2, 3]);
+            return self.forward_live(inputs, &LiveRows::all(t, b * n));
         }
         let x = inputs.permute([0, 2, 1, 3]).reshape([b * n, t, d]);
         let x = self.fc1.forward(&x).relu();
@@ -166,55 +154,32 @@ impl RnnAgent {
             .permute([0, 2, 1, 3])
     }
 
-    /// The fused forward for training, `[B, T, N, A]`, with a hand-written GRU backward: the
-    /// recurrence runs without autograd and keeps its gates in the returned [`GruTape`]; after
-    /// `loss.backward()`, [`GruTape::backward`] adds the GRU's and `fc1`'s gradients. Same
-    /// maths as `forward_seq(inputs, true)`, about half the backward's op count.
-    pub fn forward_train(&self, inputs: &Tensor) -> (Tensor, GruTape<'_>) {
+    /// The fused forward computing only the `live` rows of each step (see
+    /// [`LiveRows`]): `[B, T, N, A]`, 0 where a row is not live.
+    pub fn forward_live(&self, inputs: &Tensor, live: &LiveRows) -> Tensor {
         let (b, t, n, d) = inputs.size4().expect("agent inputs are [B, T, N, in]");
-        let x = inputs.permute([1, 0, 2, 3]).reshape([t, b * n, d]);
-        let x1 = self.fc1.forward(&x).relu();
+        let na = self.shape.n_actions as i64;
+        // Time-major rows so that each step's rows are contiguous.
+        let x = live.pack(&inputs.permute([1, 0, 2, 3]).reshape([t * b * n, d]));
+        let x = self.fc1.forward(&x).relu();
         let w = &self.gru_w;
-        let mut steps = Vec::with_capacity(t as usize);
-        let hs = tch::no_grad(|| {
-            let gi = x1.linear(&w.w_ih, Some(&w.b_ih));
-            let mut h = Tensor::zeros([b * n, self.hidden], (Kind::Float, self.device));
-            let mut outs = Vec::with_capacity(t as usize);
-            for gi_t in gi.unbind(0) {
-                let (h_new, step) = self.cell_saving(&gi_t, &h);
-                h = h_new;
-                outs.push(h.shallow_clone());
-                steps.push(step);
-            }
-            Tensor::stack(&outs, 0)
-        });
-        let hs = hs.set_requires_grad(true);
-        let q = self
-            .fc2
-            .forward(&hs)
-            .view([t, b, n, self.shape.n_actions as i64])
-            .permute([1, 0, 2, 3]);
-        let tape = GruTape {
-            agent: self,
-            x1,
-            hs,
-            steps,
-        };
-        (q, tape)
-    }
-
-    /// [`cell`](Self::cell) without autograd, keeping what its backward needs.
-    fn cell_saving(&self, gi: &Tensor, h: &Tensor) -> (Tensor, GateTape) {
-        let hd = self.hidden;
-        let w = &self.gru_w;
-        let gh = w.b_hh.addmm(h, &w.w_hh_t);
-        let gh_parts = gh.split_with_sizes([2 * hd, hd], 1);
-        let gi = gi.split_with_sizes([2 * hd, hd], 1);
-        let rz = (&gi[0] + &gh_parts[0]).sigmoid();
-        let n = gi[1].addcmul(&rz.narrow(1, 0, hd), &gh_parts[1]).tanh();
-        let h_new = n.lerp_tensor(h, &rz.narrow(1, hd, hd));
-        let gh_n = gh_parts[1].shallow_clone();
-        (h_new, GateTape { rz, n, gh_n })
+        let gi = x.linear(&w.w_ih, Some(&w.b_ih));
+        let first = live.per_step().first().copied().unwrap_or(0);
+        let mut h = Tensor::zeros([first, self.hidden], (Kind::Float, self.device));
+        let mut outs = Vec::with_capacity(live.steps());
+        // One split (not a narrow per step): its backward is one cat, a narrow's a zero
+        // tensor of the whole input per step.
+        for (gi_t, &rows) in gi
+            .split_with_sizes(live.per_step(), 0)
+            .iter()
+            .zip(live.per_step())
+        {
+            h = self.cell(gi_t, &live_prefix(&h, rows));
+            outs.push(h.shallow_clone());
+        }
+        live.unpack(&self.fc2.forward(&Tensor::cat(&outs, 0)))
+            .view([t, b, n, na])
+            .permute([1, 0, 2, 3])
     }
 
     /// One GRU step from the input projection `gi = x · W_ih^T + b_ih` (`[rows, 3H]`) and `h`
@@ -260,93 +225,13 @@ impl RnnAgent {
     }
 }
 
-/// One step's gates: `rz = [r, z]`, `n`, and `gh_n = W_hn h + b_hn`.
-#[derive(Debug)]
-struct GateTape {
-    rz: Tensor,
-    n: Tensor,
-    gh_n: Tensor,
-}
-
-/// What [`RnnAgent::forward_train`] keeps for the GRU's backward.
-#[derive(Debug)]
-pub struct GruTape<'a> {
-    agent: &'a RnnAgent,
-    /// `relu(fc1(x))`, `[T, rows, H]`, still in autograd's graph (so fc1 gets its gradient).
-    x1: Tensor,
-    /// The GRU outputs `[T, rows, H]`, a leaf: `fc2` and the loss see it, its grad seeds BPTT.
-    hs: Tensor,
-    steps: Vec<GateTape>,
-}
-
-impl GruTape<'_> {
-    /// Back-propagates `hs`'s gradient (set by `loss.backward()`) through time and adds the
-    /// gradients of the GRU's weights and of `fc1` to theirs. PyTorch's GRU equations:
-    /// `r, z = σ(gi_rz + gh_rz)`, `n = tanh(gi_n + r * gh_n)`, `h' = n + z * (h - n)`.
-    pub fn backward(self) {
-        let d_hs = self.hs.grad();
-        if !d_hs.defined() {
-            return;
-        }
-        let agent = self.agent;
-        let (w, hd) = (&agent.gru_w, agent.hidden);
-        let (t, rows) = (self.steps.len() as i64, d_hs.size()[1]);
-        let hs = self.hs.detach();
-        let x1 = self.x1.detach();
-        // Weight gradients accumulate step by step in place (in-cache matmuls; on 8m shapes the
-        // stacked all-steps form is memory-bound and slower).
-        let (g_w_ih, g_b_ih, g_w_hh, g_b_hh, d_x1) = tch::no_grad(|| {
-            let zeros = |shape: &[i64]| Tensor::zeros(shape, (Kind::Float, agent.device));
-            let (mut g_w_ih, mut g_w_hh) = (zeros(&[3 * hd, hd]), zeros(&[3 * hd, hd]));
-            let (mut g_b_ih, mut g_b_hh) = (zeros(&[1, 3 * hd]), zeros(&[1, 3 * hd]));
-            let ones = Tensor::ones([1, rows], (Kind::Float, agent.device));
-            let w_hh = w.w_hh_t.tr();
-            let mut d_x1 = Vec::with_capacity(t as usize);
-            let mut d_next: Option<Tensor> = None;
-            for (step, g) in self.steps.iter().enumerate().rev() {
-                let i = step as i64;
-                let d_out = d_hs.get(i);
-                let dh = match &d_next {
-                    Some(d) => d_out + d,
-                    None => d_out,
-                };
-                let h_prev = if step == 0 {
-                    zeros(&[rows, hd])
-                } else {
-                    hs.get(i - 1)
-                };
-                let (r, z) = (g.rz.narrow(1, 0, hd), g.rz.narrow(1, hd, hd));
-                let dz = &dh * (&h_prev - &g.n);
-                let dh_z = &dh * &z;
-                let da_n = Tensor::tanh_backward(&(&dh - &dh_z), &g.n);
-                let da_r = Tensor::sigmoid_backward(&(&da_n * &g.gh_n), &r);
-                let da_z = Tensor::sigmoid_backward(&dz, &z);
-                let d_gh = Tensor::cat(&[&da_r, &da_z, &(&da_n * &r)], 1);
-                let d_gi = Tensor::cat(&[da_r, da_z, da_n], 1);
-                d_next = Some(dh_z.addmm(&d_gh, &w_hh));
-                let _ = g_w_hh.addmm_(&d_gh.tr(), &h_prev);
-                let _ = g_b_hh.addmm_(&ones, &d_gh);
-                let _ = g_w_ih.addmm_(&d_gi.tr(), &x1.get(i));
-                let _ = g_b_ih.addmm_(&ones, &d_gi);
-                d_x1.push(d_gi.mm(&w.w_ih));
-            }
-            d_x1.reverse();
-            (
-                g_w_ih,
-                g_b_ih.view([-1]),
-                g_w_hh,
-                g_b_hh.view([-1]),
-                Tensor::stack(&d_x1, 0),
-            )
-        });
-        // Handed to autograd as the gradients of `sum(param * g)`, which also carries `d x1`
-        // back through fc1 and the ReLU.
-        let surrogate = (&self.x1 * d_x1).sum(Kind::Float)
-            + (&w.w_ih * g_w_ih).sum(Kind::Float)
-            + (&w.b_ih * g_b_ih).sum(Kind::Float)
-            + (&w.w_hh_t * g_w_hh.tr()).sum(Kind::Float)
-            + (&w.b_hh * g_b_hh).sum(Kind::Float);
-        surrogate.backward();
+/// The first `rows` rows of `h` (all of it when it has no more): a step's live rows are a
+/// prefix of the previous step's.
+fn live_prefix(h: &Tensor, rows: i64) -> Tensor {
+    if rows < h.size()[0] {
+        h.narrow(0, 0, rows)
+    } else {
+        h.shallow_clone()
     }
 }
 

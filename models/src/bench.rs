@@ -33,8 +33,9 @@ fn shape_of(case: (&str, usize, usize, usize, usize, usize)) -> EpisodeShape {
     }
 }
 
-/// A full-length episode of random data (the slowest case for an update).
-fn random_episode(shape: EpisodeShape, rng: &mut ChaCha8Rng) -> Episode {
+/// An episode of `len` transitions of random data (full length: the slowest case for an
+/// update).
+fn random_episode(shape: EpisodeShape, len: usize, rng: &mut ChaCha8Rng) -> Episode {
     let mut v = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random::<f32>()).collect() };
     let avail = vec![true; shape.n_agents * shape.n_actions];
     let mut e = Episode::new(
@@ -44,7 +45,7 @@ fn random_episode(shape: EpisodeShape, rng: &mut ChaCha8Rng) -> Episode {
         &avail,
     );
     let mut rng2 = ChaCha8Rng::seed_from_u64(e.obs.len() as u64);
-    for t in 0..shape.max_len - 1 {
+    for t in 0..len {
         let acts: Vec<usize> = (0..shape.n_agents)
             .map(|_| rng2.random_range(0..shape.n_actions))
             .collect();
@@ -57,7 +58,7 @@ fn random_episode(shape: EpisodeShape, rng: &mut ChaCha8Rng) -> Episode {
         e.push(
             &acts,
             rng2.random(),
-            t + 2 == shape.max_len,
+            t + 1 == len,
             false,
             &obs,
             &state,
@@ -74,7 +75,32 @@ pub fn case_episodes(map: &str) -> Option<(EpisodeShape, Vec<Episode>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     Some((
         shape,
-        (0..32).map(|_| random_episode(shape, &mut rng)).collect(),
+        (0..32)
+            .map(|_| random_episode(shape, shape.max_len - 1, &mut rng))
+            .collect(),
+    ))
+}
+
+/// Transitions of the 32 episodes of the mixed-lengths batch of a map with episode limit
+/// `limit`: spread evenly from 8 to `limit` (3m: mean 34 of 60; dense 3m's replay averages
+/// ~17). pymarl pads such a batch to its longest episode and computes every slot, so its
+/// update costs what the full-length batch costs; ours computes the slots episodes have.
+pub fn mixed_lengths(limit: usize) -> Vec<usize> {
+    (0..32).map(|i| 8 + i * (limit - 8) / 31).collect()
+}
+
+/// The mixed-lengths batch for `map`: [`mixed_lengths`], random data, shortest first (the
+/// order a replay sample has none of; the learner sorts).
+pub fn case_episodes_mixed(map: &str) -> Option<(EpisodeShape, Vec<Episode>)> {
+    let case = CASES.into_iter().find(|c| c.0 == map)?;
+    let shape = shape_of(case);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    Some((
+        shape,
+        mixed_lengths(case.5)
+            .into_iter()
+            .map(|len| random_episode(shape, len, &mut rng))
+            .collect(),
     ))
 }
 
@@ -207,6 +233,17 @@ pub fn qmix_rows(quick: bool, device: Device) -> Result<Vec<BenchRow>> {
                     flops * 1e-9 / (ms * 1e-3),
                     "GFLOP/s",
                 ));
+                let (_, mixed) = case_episodes_mixed(case.0).expect("CASES names its own maps");
+                let mixed: Vec<&Episode> = mixed.iter().collect();
+                update_rows(
+                    &mut rows,
+                    &mut learner,
+                    &EpisodeBatch::from_episodes(&mixed),
+                    "qmix",
+                    case.0,
+                    "update_ms_mixed_lengths",
+                    iters,
+                )?;
                 act_rows(&mut rows, &mut learner, "qmix", case.0, &episodes[0], quick);
                 // The same update on two libtorch threads (both cores of the build machine):
                 // what a 2-thread update would buy over the one-thread default.

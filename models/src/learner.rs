@@ -12,6 +12,7 @@ use iie_framework::episode::{EpisodeBatch, EpisodeShape};
 use crate::agent::RnnAgent;
 use crate::config::{LearnerConfig, OptimizerKind, TargetKind};
 use crate::error::{ModelError, Result};
+use crate::live_rows::LiveRows;
 use crate::mixer::Mixer;
 use crate::optim::{Optimizer, Params, Rule};
 use crate::policy::{Exploration, QPolicy};
@@ -211,15 +212,20 @@ impl Learner {
 
     /// Target-network per-agent Qs `[B, T, N, A]` (no grad).
     pub fn target_agent_qs(&self, batch: &EpisodeBatch) -> Tensor {
-        self.target_agent_qs_from(&self.target_agent.batch_inputs(batch))
+        let inputs = self.target_agent.batch_inputs(batch);
+        let (b, t, n, _) = inputs.size4().expect("agent inputs are [B, T, N, in]");
+        self.target_agent_qs_from(&inputs, &LiveRows::all(t, b * n))
     }
 
     /// As [`target_agent_qs`](Self::target_agent_qs) from inputs built by `batch_inputs` (the
     /// online and target agents take the same inputs).
-    fn target_agent_qs_from(&self, inputs: &Tensor) -> Tensor {
+    fn target_agent_qs_from(&self, inputs: &Tensor, live: &LiveRows) -> Tensor {
         tch::no_grad(|| {
-            self.target_agent
-                .forward_seq(inputs, self.config.model.fused_gru)
+            if self.config.model.fused_gru {
+                self.target_agent.forward_live(inputs, live)
+            } else {
+                self.target_agent.forward_seq(inputs, false)
+            }
         })
     }
 
@@ -270,9 +276,10 @@ impl Learner {
         inputs: &Tensor,
         states: &Tensor,
         online_qs: &Tensor,
+        live: &LiveRows,
     ) -> (Tensor, Tensor) {
         let target_tot = tch::no_grad(|| {
-            let target_qs = self.target_agent_qs_from(inputs);
+            let target_qs = self.target_agent_qs_from(inputs, live);
             let unavailable = self.unavailable(batch);
             // Double Q: the online agents pick u', the target networks value it.
             let chooser = if self.config.algorithm.double_q {
@@ -281,7 +288,15 @@ impl Learner {
                 &target_qs
             };
             let best = self.greedy_actions(chooser, &unavailable);
-            Self::mixed(&self.target_mixer, &target_qs, &best, &unavailable, states)
+            let slots = live.slot_index(batch.max_t as i64, self.device());
+            Self::mixed(
+                &self.target_mixer,
+                &target_qs,
+                &best,
+                &unavailable,
+                states,
+                slots.as_ref(),
+            )
         });
         (self.td_targets(batch, &target_tot), self.loss_mask(batch))
     }
@@ -373,11 +388,24 @@ impl Learner {
             batch.max_t as i64,
             self.shape.n_agents as i64,
         );
+        // Longest first, so that the agent networks compute only the slots episodes have
+        // (`LiveRows`); the loss is a masked mean, which the order does not change.
+        let sorted = batch.longest_first();
+        let batch = sorted.as_ref().unwrap_or(batch);
+        // The per-step path stays pymarl's reference: every padded slot computed.
+        let live = if self.config.model.fused_gru {
+            LiveRows::of_batch(batch, self.device())
+        } else {
+            LiveRows::all(
+                batch.max_t as i64,
+                (batch.batch_size * self.shape.n_agents) as i64,
+            )
+        };
         let states = self.batch_states(batch);
         let agent = &self.policy.agent;
         let inputs = agent.batch_inputs(batch);
         let (qs, tape) = if self.config.model.fused_gru {
-            let (qs, tape) = agent.forward_train(&inputs);
+            let (qs, tape) = agent.forward_train_live(&inputs, &live);
             (qs, Some(tape))
         } else {
             (agent.forward_seq(&inputs, false), None)
@@ -391,14 +419,15 @@ impl Learner {
             &actions.narrow(1, 0, t - 1),
             &self.unavailable(batch).narrow(1, 0, t - 1),
             &states.narrow(1, 0, t - 1),
+            live.slot_index(t - 1, self.device()).as_ref(),
         );
         let (y, mask, central) = match &self.central {
             None => {
-                let (y, mask) = self.targets(batch, &inputs, &states, &qs);
+                let (y, mask) = self.targets(batch, &inputs, &states, &qs, &live);
                 (y, mask, None)
             }
             Some(c) => {
-                let (terms, tape) = c.terms(self, batch, &inputs, &states, &qs, &actions);
+                let (terms, tape) = c.terms(self, batch, &inputs, &states, &qs, &actions, &live);
                 (
                     terms.y.shallow_clone(),
                     self.loss_mask(batch),

@@ -11,6 +11,7 @@ pub mod host_agent;
 pub mod iie;
 pub mod init;
 pub mod learner;
+pub mod live_rows;
 pub mod mixer;
 pub mod optim;
 pub mod policy;

@@ -15,8 +15,41 @@ use crate::mixer::Mixer;
 impl Learner {
     /// Q_tot `[B, T]` through `mixer` of the joint actions `actions` (int64 `[B, T, N, 1]`)
     /// with per-agent Qs `qs` `[B, T, N, A]`; `unavailable` `[B, T, N, A]` is true where an
-    /// action is unavailable (left out of V_i).
+    /// action is unavailable (left out of V_i). With `live` (positions of the live slots in
+    /// the flat `[B * T]` layout, `LiveRows::slot_index`), only those slots are mixed and the
+    /// others come out as 0: every mixer here mixes each slot on its own.
     pub(super) fn mixed(
+        mixer: &Mixer,
+        qs: &Tensor,
+        actions: &Tensor,
+        unavailable: &Tensor,
+        states: &Tensor,
+        live: Option<&Tensor>,
+    ) -> Tensor {
+        let Some(index) = live else {
+            return Self::mixed_all(mixer, qs, actions, unavailable, states);
+        };
+        let (b, t) = (qs.size()[0], qs.size()[1]);
+        let pick = |x: &Tensor| {
+            let mut size = x.size();
+            let rest = size.split_off(2);
+            x.reshape([&[b * t][..], &rest[..]].concat())
+                .index_select(0, index)
+                .unsqueeze(0)
+        };
+        let packed = Self::mixed_all(
+            mixer,
+            &pick(qs),
+            &pick(actions),
+            &pick(unavailable),
+            &pick(states),
+        );
+        Tensor::zeros([b * t], (packed.kind(), packed.device()))
+            .index_copy(0, index, &packed.view([-1]))
+            .view([b, t])
+    }
+
+    fn mixed_all(
         mixer: &Mixer,
         qs: &Tensor,
         actions: &Tensor,

@@ -241,6 +241,7 @@ fn q_tot_converges_to_the_discounted_return_on_a_fixed_task() {
         &actions,
         &unavailable,
         &states,
+        None,
     ));
     let gamma: f32 = 0.99;
     for slot in 0..5 {

@@ -25,7 +25,8 @@ fn padding_does_not_change_the_loss() {
         let states = l.batch_states(batch);
         let inputs = l.policy.agent.batch_inputs(batch);
         let qs = l.agent_qs(batch);
-        let (y, mask) = l.targets(batch, &inputs, &states, &qs);
+        let live = LiveRows::of_batch(batch, Device::Cpu);
+        let (y, mask) = l.targets(batch, &inputs, &states, &qs, &live);
         to_vec(&(y * mask).get(0))
     };
     let a = terms(&alone);
@@ -34,6 +35,60 @@ fn padding_does_not_change_the_loss() {
     assert!(p[2..].iter().all(|&v| v == 0.0), "padding leaked: {p:?}");
     for (x, y) in a.iter().zip(&p) {
         assert!((x - y).abs() < 1e-5, "{a:?} vs {p:?}");
+    }
+}
+
+#[test]
+fn live_rows_and_the_per_step_gru_give_the_same_update_on_mixed_lengths() {
+    // The fused path sorts the batch longest first and computes only the slots episodes have;
+    // the per-step (pymarl GRUCell) path computes every padded slot. One update from the same
+    // start must agree: the loss, the gradient norm and every parameter after the step.
+    crate::init_torch_threads(); // process-global: see `init_torch_threads`
+    let eps: Vec<_> = [2, 5, 1, 4, 5]
+        .iter()
+        .enumerate()
+        .map(|(i, &len)| episode(len, i as f32))
+        .collect();
+    let refs: Vec<_> = eps.iter().collect();
+    let batch = EpisodeBatch::from_episodes(&refs);
+    for kind in [
+        AlgorithmKind::Qmix,
+        AlgorithmKind::Vdn,
+        AlgorithmKind::Qplex,
+    ] {
+        let run = |fused: bool| {
+            let mut c = LearnerConfig::new(kind);
+            c.model.rnn_hidden = 8;
+            c.model.mixing_embed = 4;
+            c.model.hypernet_embed = 8;
+            c.model.fused_gru = fused;
+            let mut l = Learner::new(c, shape(), Device::Cpu, 7).unwrap();
+            let stats = l.train(&batch).unwrap();
+            let params: Vec<(String, Vec<f32>)> =
+                l.vs.variables()
+                    .into_iter()
+                    .map(|(k, v)| (k, to_vec(&v.view([-1]))))
+                    .collect();
+            (stats, params)
+        };
+        let ((s1, p1), (s2, p2)) = (run(true), run(false));
+        assert!(
+            (s1.loss - s2.loss).abs() < 1e-5,
+            "{kind:?}: {s1:?} vs {s2:?}"
+        );
+        assert!(
+            (s1.grad_norm - s2.grad_norm).abs() < 1e-4 * s2.grad_norm.max(1.0),
+            "{kind:?}: {s1:?} vs {s2:?}"
+        );
+        let p2: std::collections::HashMap<_, _> = p2.into_iter().collect();
+        for (name, a) in &p1 {
+            let d = a
+                .iter()
+                .zip(&p2[name])
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f32::max);
+            assert!(d < 1e-5, "{kind:?} {name}: the steps differ by {d}");
+        }
     }
 }
 
@@ -47,7 +102,8 @@ fn masking_imagined_steps_drops_exactly_them_from_the_loss() {
         let states = l.batch_states(&batch);
         let inputs = l.policy.agent.batch_inputs(&batch);
         let qs = l.agent_qs(&batch);
-        to_vec(&l.targets(&batch, &inputs, &states, &qs).1)
+        let live = LiveRows::of_batch(&batch, Device::Cpu);
+        to_vec(&l.targets(&batch, &inputs, &states, &qs, &live).1)
     };
     assert_eq!(mask_of(&l), vec![1.0; 5], "imagined steps train by default");
     l.mask_imagined = true;

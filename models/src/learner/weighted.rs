@@ -22,6 +22,7 @@ use iie_framework::episode::{EpisodeBatch, EpisodeShape};
 use super::Learner;
 use crate::agent::{GruTape, RnnAgent};
 use crate::config::{AlgorithmKind, LearnerConfig};
+use crate::live_rows::LiveRows;
 use crate::mixer::CentralMixer;
 
 /// Which transitions keep weight 1.
@@ -128,15 +129,17 @@ impl Central {
         states: &Tensor,
         qs: &Tensor,
         actions: &Tensor,
+        live: &LiveRows,
     ) -> (Terms, Option<GruTape<'a>>) {
         let t = batch.max_t as i64;
         let (q_star, greedy) = tch::no_grad(|| {
             let greedy = learner.greedy_actions(qs, &learner.unavailable(batch));
-            let utilities = self
-                .target_agent
-                .forward_seq(inputs, self.fused)
-                .gather(3, &greedy, false)
-                .squeeze_dim(3);
+            let target_qs = if self.fused {
+                self.target_agent.forward_live(inputs, live)
+            } else {
+                self.target_agent.forward_seq(inputs, false)
+            };
+            let utilities = target_qs.gather(3, &greedy, false).squeeze_dim(3);
             (self.target_mixer.forward(&utilities, states), greedy)
         });
         let y = learner.td_targets(batch, &q_star);
@@ -146,7 +149,7 @@ impl Central {
             .to_kind(Kind::Float)
             .amin([2, 3], false);
         let (central_qs, tape) = if self.fused {
-            let (q, tape) = self.agent.forward_train(inputs);
+            let (q, tape) = self.agent.forward_train_live(inputs, live);
             (q, Some(tape))
         } else {
             (self.agent.forward_seq(inputs, false), None)

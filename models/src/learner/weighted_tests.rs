@@ -110,7 +110,15 @@ fn a_hand_made_batch_gets_the_targets_weights_and_loss_of_the_definition() {
         let qs = l.agent_qs(&batch);
         let actions = Tensor::from_slice(&batch.actions).view([b as i64, t as i64, n as i64, 1]);
         let c = l.central.as_ref().unwrap();
-        let (terms, _) = c.terms(&l, &batch, &inputs, &states, &qs, &actions);
+        let (terms, _) = c.terms(
+            &l,
+            &batch,
+            &inputs,
+            &states,
+            &qs,
+            &actions,
+            &LiveRows::of_batch(&batch, Device::Cpu),
+        );
 
         // Greedy joint actions of the online QMIX agents, among available actions.
         let qv = to_vec(&qs);
@@ -148,6 +156,10 @@ fn a_hand_made_batch_gets_the_targets_weights_and_loss_of_the_definition() {
         for bi in 0..b {
             for s in 0..t - 1 {
                 let (k, j) = (bi * t + s, bi * (t - 1) + s);
+                if batch.filled[k] == 0.0 {
+                    // Padding: masked out of every loss, and the learner skips its rows.
+                    continue;
+                }
                 let want_y = batch.rewards[k]
                     + 0.99f32 * (1.0 - batch.terminated[k]) * q_star[bi * t + s + 1];
                 assert!((y[j] - want_y).abs() < 1e-5, "{kind:?} y[{j}]");
@@ -358,7 +370,15 @@ fn q_tot_and_q_star_converge_to_the_discounted_return_on_a_fixed_task() {
             .squeeze_dim(3);
         let q_tot = to_vec(&l.mix(&chosen, &states.narrow(1, 0, 5)));
         let central = l.central.as_ref().unwrap();
-        let (terms, _) = central.terms(&l, &batch, &inputs, &states, &qs, &actions);
+        let (terms, _) = central.terms(
+            &l,
+            &batch,
+            &inputs,
+            &states,
+            &qs,
+            &actions,
+            &LiveRows::of_batch(&batch, Device::Cpu),
+        );
         let q_star = to_vec(&terms.central_tot);
         let gamma: f32 = 0.99;
         for (what, q) in [("Q_tot", &q_tot), ("Q-hat*", &q_star)] {
