@@ -74,6 +74,10 @@ pub struct RunConfig {
     /// training thread included). Part of the run: reductions split over threads add in
     /// another order. Above 1 only for a run alone on the machine (not `iie sweep --jobs 2`).
     pub torch_threads: usize,
+    /// Threads of a value-based learner's update: 2 runs the target networks' forward beside
+    /// the online one (same result; for a run alone on a 2-core machine, with
+    /// `torch_threads = 1`).
+    pub learner_threads: usize,
 }
 
 impl Default for RunConfig {
@@ -89,6 +93,7 @@ impl Default for RunConfig {
             runs_dir: PathBuf::from("runs"),
             parallel_envs: 1,
             torch_threads: 1,
+            learner_threads: 1,
         }
     }
 }
@@ -125,6 +130,15 @@ impl Validate for RunConfig {
                     "{} must be in 1..={MAX_TORCH_THREADS} (libtorch threads; 1 unless the run \
                      has the machine to itself)",
                     self.torch_threads
+                ),
+            );
+        }
+        if !(1..=2).contains(&self.learner_threads) {
+            return invalid(
+                "run.learner_threads",
+                &format!(
+                    "{} must be 1 or 2 (2: the target networks' forward on a second thread)",
+                    self.learner_threads
                 ),
             );
         }

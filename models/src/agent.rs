@@ -21,6 +21,81 @@ struct GruWeights {
     b_hh: Tensor,
 }
 
+impl GruWeights {
+    fn shallow_clone(&self) -> Self {
+        Self {
+            w_ih: self.w_ih.shallow_clone(),
+            w_hh_t: self.w_hh_t.shallow_clone(),
+            b_ih: self.b_ih.shallow_clone(),
+            b_hh: self.b_hh.shallow_clone(),
+        }
+    }
+
+    /// One GRU step from the input projection `gi = x · W_ih^T + b_ih` (`[rows, 3H]`) and `h`
+    /// (`[rows, H]`): PyTorch's equations, `n + z * (h - n)` written as `lerp(n, h, z)`.
+    fn cell(&self, gi: &Tensor, h: &Tensor) -> Tensor {
+        let hd = self.w_hh_t.size()[0];
+        let gh = self
+            .b_hh
+            .addmm(h, &self.w_hh_t)
+            .split_with_sizes([2 * hd, hd], 1);
+        let gi = gi.split_with_sizes([2 * hd, hd], 1);
+        let rz = (&gi[0] + &gh[0]).sigmoid().split(hd, 1);
+        let n = gi[1].addcmul(&rz[0], &gh[1]).tanh();
+        n.lerp_tensor(h, &rz[1])
+    }
+}
+
+/// What the fused forward reads, as shallow copies of an agent's parameters. `Send` (an
+/// `RnnAgent` also holds libtorch's GRU module, which cannot be copied), so that a learner can
+/// run the target network's forward on its own thread.
+#[derive(Debug)]
+pub struct FusedAgent {
+    fc1: nn::Linear,
+    gru_w: GruWeights,
+    fc2: nn::Linear,
+    hidden: i64,
+    n_actions: i64,
+    device: Device,
+}
+
+fn shallow_linear(l: &nn::Linear) -> nn::Linear {
+    nn::Linear {
+        ws: l.ws.shallow_clone(),
+        bs: l.bs.as_ref().map(Tensor::shallow_clone),
+    }
+}
+
+impl FusedAgent {
+    /// The fused forward computing only the `live` rows of each step (see
+    /// [`LiveRows`]): `[B, T, N, A]`, 0 where a row is not live.
+    pub fn forward_live(&self, inputs: &Tensor, live: &LiveRows) -> Tensor {
+        let (b, t, n, d) = inputs.size4().expect("agent inputs are [B, T, N, in]");
+        let na = self.n_actions;
+        // Time-major rows so that each step's rows are contiguous.
+        let x = live.pack(&inputs.permute([1, 0, 2, 3]).reshape([t * b * n, d]));
+        let x = self.fc1.forward(&x).relu();
+        let w = &self.gru_w;
+        let gi = x.linear(&w.w_ih, Some(&w.b_ih));
+        let first = live.per_step().first().copied().unwrap_or(0);
+        let mut h = Tensor::zeros([first, self.hidden], (Kind::Float, self.device));
+        let mut outs = Vec::with_capacity(live.steps());
+        // One split (not a narrow per step): its backward is one cat, a narrow's a zero
+        // tensor of the whole input per step.
+        for (gi_t, &rows) in gi
+            .split_with_sizes(live.per_step(), 0)
+            .iter()
+            .zip(live.per_step())
+        {
+            h = w.cell(gi_t, &live_prefix(&h, rows));
+            outs.push(h.shallow_clone());
+        }
+        live.unpack(&self.fc2.forward(&Tensor::cat(&outs, 0)))
+            .view([t, b, n, na])
+            .permute([1, 0, 2, 3])
+    }
+}
+
 /// Parameters live under the given VarStore path (`fc1`, `gru`, `fc2`).
 #[derive(Debug)]
 pub struct RnnAgent {
@@ -157,41 +232,24 @@ impl RnnAgent {
     /// The fused forward computing only the `live` rows of each step (see
     /// [`LiveRows`]): `[B, T, N, A]`, 0 where a row is not live.
     pub fn forward_live(&self, inputs: &Tensor, live: &LiveRows) -> Tensor {
-        let (b, t, n, d) = inputs.size4().expect("agent inputs are [B, T, N, in]");
-        let na = self.shape.n_actions as i64;
-        // Time-major rows so that each step's rows are contiguous.
-        let x = live.pack(&inputs.permute([1, 0, 2, 3]).reshape([t * b * n, d]));
-        let x = self.fc1.forward(&x).relu();
-        let w = &self.gru_w;
-        let gi = x.linear(&w.w_ih, Some(&w.b_ih));
-        let first = live.per_step().first().copied().unwrap_or(0);
-        let mut h = Tensor::zeros([first, self.hidden], (Kind::Float, self.device));
-        let mut outs = Vec::with_capacity(live.steps());
-        // One split (not a narrow per step): its backward is one cat, a narrow's a zero
-        // tensor of the whole input per step.
-        for (gi_t, &rows) in gi
-            .split_with_sizes(live.per_step(), 0)
-            .iter()
-            .zip(live.per_step())
-        {
-            h = self.cell(gi_t, &live_prefix(&h, rows));
-            outs.push(h.shallow_clone());
-        }
-        live.unpack(&self.fc2.forward(&Tensor::cat(&outs, 0)))
-            .view([t, b, n, na])
-            .permute([1, 0, 2, 3])
+        self.fused().forward_live(inputs, live)
     }
 
-    /// One GRU step from the input projection `gi = x · W_ih^T + b_ih` (`[rows, 3H]`) and `h`
-    /// (`[rows, H]`): PyTorch's equations, `n + z * (h - n)` written as `lerp(n, h, z)`.
+    /// Shallow copies of what the fused forward reads (the same tensors, not copies of them).
+    pub fn fused(&self) -> FusedAgent {
+        FusedAgent {
+            fc1: shallow_linear(&self.fc1),
+            gru_w: self.gru_w.shallow_clone(),
+            fc2: shallow_linear(&self.fc2),
+            hidden: self.hidden,
+            n_actions: self.shape.n_actions as i64,
+            device: self.device,
+        }
+    }
+
+    /// One GRU step (see [`GruWeights::cell`]).
     fn cell(&self, gi: &Tensor, h: &Tensor) -> Tensor {
-        let hd = self.hidden;
-        let w = &self.gru_w;
-        let gh = w.b_hh.addmm(h, &w.w_hh_t).split_with_sizes([2 * hd, hd], 1);
-        let gi = gi.split_with_sizes([2 * hd, hd], 1);
-        let rz = (&gi[0] + &gh[0]).sigmoid().split(hd, 1);
-        let n = gi[1].addcmul(&rz[0], &gh[1]).tanh();
-        n.lerp_tensor(h, &rz[1])
+        self.gru_w.cell(gi, h)
     }
 
     /// One step for `rows` agent-rows: inputs `[rows, in]`, hidden `[1, rows, H]`;

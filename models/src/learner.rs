@@ -74,6 +74,9 @@ pub struct Learner {
     /// GRU still runs over them, so the real part starts from the warmed hidden state, and
     /// the last imagined step's successor is only bootstrapped from.
     pub mask_imagined: bool,
+    /// Run the target networks' forward on a second thread during each update (the run's
+    /// `learner_threads = 2`). Same result either way; see `train` for when it pays.
+    pub concurrent_target: bool,
 }
 
 impl Learner {
@@ -153,6 +156,7 @@ impl Learner {
             optim,
             counters: LearnerCounters::default(),
             mask_imagined: false,
+            concurrent_target: false,
         })
     }
 
@@ -273,25 +277,24 @@ impl Learner {
     fn targets(
         &self,
         batch: &EpisodeBatch,
-        inputs: &Tensor,
+        target_qs: &Tensor,
         states: &Tensor,
         online_qs: &Tensor,
         live: &LiveRows,
     ) -> (Tensor, Tensor) {
         let target_tot = tch::no_grad(|| {
-            let target_qs = self.target_agent_qs_from(inputs, live);
             let unavailable = self.unavailable(batch);
             // Double Q: the online agents pick u', the target networks value it.
             let chooser = if self.config.algorithm.double_q {
                 online_qs
             } else {
-                &target_qs
+                target_qs
             };
             let best = self.greedy_actions(chooser, &unavailable);
             let slots = live.slot_index(batch.max_t as i64, self.device());
             Self::mixed(
                 &self.target_mixer,
-                &target_qs,
+                target_qs,
                 &best,
                 &unavailable,
                 states,
@@ -404,12 +407,41 @@ impl Learner {
         let states = self.batch_states(batch);
         let agent = &self.policy.agent;
         let inputs = agent.batch_inputs(batch);
-        let (qs, tape) = if self.config.model.fused_gru {
-            let (qs, tape) = agent.forward_train_live(&inputs, &live);
-            (qs, Some(tape))
-        } else {
-            (agent.forward_seq(&inputs, false), None)
-        };
+        let fused = self.config.model.fused_gru;
+        // The target agents' forward needs only the inputs, so with `concurrent_target` it
+        // runs on a second thread while this one runs the online forward; the result is the
+        // same on either thread. Dense 3m alone on the 2-core build machine: whole trainings
+        // 1.2x faster; two trainings side by side, 8-14% slower in all; with 2 libtorch
+        // threads as well, slower (`results/qmix_bench.md`). So it is opt-in.
+        let concurrent = fused && self.central.is_none() && self.concurrent_target;
+        let target_job = concurrent.then(|| {
+            let (net, inputs, live) = (
+                self.target_agent.fused(),
+                inputs.shallow_clone(),
+                live.shallow_clone(),
+            );
+            move || {
+                // OpenMP keeps the thread count per thread: without this a new thread runs
+                // every op on the default (all cores), spinning against the online forward.
+                crate::apply_torch_threads();
+                tch::no_grad(|| net.forward_live(&inputs, &live))
+            }
+        });
+        let ((qs, tape), target_qs) = std::thread::scope(|scope| {
+            let target = target_job.map(|job| scope.spawn(job));
+            let online = if fused {
+                let (qs, tape) = agent.forward_train_live(&inputs, &live);
+                (qs, Some(tape))
+            } else {
+                (agent.forward_seq(&inputs, false), None)
+            };
+            let target_qs = target.map(|handle| {
+                handle
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            });
+            (online, target_qs)
+        });
         let actions = Tensor::from_slice(&batch.actions)
             .view([b, t, n, 1])
             .to_device(self.device());
@@ -423,7 +455,9 @@ impl Learner {
         );
         let (y, mask, central) = match &self.central {
             None => {
-                let (y, mask) = self.targets(batch, &inputs, &states, &qs, &live);
+                let target_qs =
+                    target_qs.unwrap_or_else(|| self.target_agent_qs_from(&inputs, &live));
+                let (y, mask) = self.targets(batch, &target_qs, &states, &qs, &live);
                 (y, mask, None)
             }
             Some(c) => {

@@ -77,6 +77,16 @@ impl LiveRows {
         Some(Tensor::from_slice(&index).to_device(device))
     }
 
+    /// The same live rows (the index tensor shared, not copied).
+    pub fn shallow_clone(&self) -> Self {
+        Self {
+            per_step: self.per_step.clone(),
+            rows: self.rows,
+            slots: self.slots.clone(),
+            index: self.index.as_ref().map(Tensor::shallow_clone),
+        }
+    }
+
     /// Steps of the layout.
     pub fn steps(&self) -> usize {
         self.per_step.len()

@@ -137,7 +137,8 @@ impl Trainer {
         crate::commands::preflight(&recipe)?;
         let shape = EpisodeShape::of(env.spec());
         let device = recipe.run.device.to_tch()?;
-        let learner = Learner::new(recipe.learner_config(), shape, device, seed)?;
+        let mut learner = Learner::new(recipe.learner_config(), shape, device, seed)?;
+        learner.concurrent_target = recipe.run.learner_threads == 2;
         let source: Box<dyn EpisodeSource> = match &recipe.iie {
             Some(c) => Box::new(
                 IieRunner::new(c.clone(), env.as_mut(), device, seed)

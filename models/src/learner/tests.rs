@@ -26,7 +26,8 @@ fn padding_does_not_change_the_loss() {
         let inputs = l.policy.agent.batch_inputs(batch);
         let qs = l.agent_qs(batch);
         let live = LiveRows::of_batch(batch, Device::Cpu);
-        let (y, mask) = l.targets(batch, &inputs, &states, &qs, &live);
+        let target_qs = l.target_agent_qs_from(&inputs, &live);
+        let (y, mask) = l.targets(batch, &target_qs, &states, &qs, &live);
         to_vec(&(y * mask).get(0))
     };
     let a = terms(&alone);
@@ -103,7 +104,8 @@ fn masking_imagined_steps_drops_exactly_them_from_the_loss() {
         let inputs = l.policy.agent.batch_inputs(&batch);
         let qs = l.agent_qs(&batch);
         let live = LiveRows::of_batch(&batch, Device::Cpu);
-        to_vec(&l.targets(&batch, &inputs, &states, &qs, &live).1)
+        let target_qs = l.target_agent_qs_from(&inputs, &live);
+        to_vec(&l.targets(&batch, &target_qs, &states, &qs, &live).1)
     };
     assert_eq!(mask_of(&l), vec![1.0; 5], "imagined steps train by default");
     l.mask_imagined = true;
