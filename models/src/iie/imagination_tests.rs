@@ -189,7 +189,6 @@ fn rollout_decrements_t_by_one_and_r_by_predicted_reward() {
 
 #[test]
 fn prompt_generator_learns_its_targets_and_the_tilt_prefers_high_values() {
-    tch::manual_seed(2);
     let (_, space, mut segs) = segments(4, 3);
     for s in segs.iter_mut() {
         s.prompt = Prompt {
@@ -200,15 +199,19 @@ fn prompt_generator_learns_its_targets_and_the_tilt_prefers_high_values() {
     }
     let refs: Vec<&Segment> = segs.iter().collect();
     let state_dim = segs[0].episode.shape.state_dim;
-    let mut g = PromptGenerator::new(
-        state_dim,
-        space,
-        PromptGeneratorConfig {
-            kappa: 0.0,
-            ..Default::default()
-        },
-        tch::Device::Cpu,
-    )
+    // Built under the seeding lock: a bare seed here was once overtaken by another test's
+    // draw, and the init it got trained the logits past what kappa = 10 tilts.
+    let mut g = crate::seeding::with_torch_seed(2, || {
+        PromptGenerator::new(
+            state_dim,
+            space,
+            PromptGeneratorConfig {
+                kappa: 0.0,
+                ..Default::default()
+            },
+            tch::Device::Cpu,
+        )
+    })
     .unwrap();
     let first = g.train_step(&refs);
     let mut last = first;
