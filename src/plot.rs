@@ -187,13 +187,18 @@ pub(crate) fn register_font() -> bool {
     false
 }
 
-pub(crate) const COLORS: [RGBColor; 6] = [
+/// matplotlib's tab10: a returning-methods figure has seven groups, and six colours repeated.
+pub(crate) const COLORS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 /// Draws `series` into `out` (`.png`, or `.svg` for a vector file).

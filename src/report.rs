@@ -14,8 +14,9 @@ use crate::metrics::read_csv;
 use crate::plot::{draw, Series};
 use crate::stats::mean_ci95;
 
-/// Keys that differ between the seeds of one experiment.
-const PER_RUN_KEYS: [&str; 3] = ["seed", "name", "runs_dir"];
+/// Keys that differ between the seeds of one experiment, or (`learner_threads`) change how a
+/// run is computed but not its numbers.
+const PER_RUN_KEYS: [&str; 4] = ["seed", "name", "runs_dir", "learner_threads"];
 
 /// One run's numbers.
 #[derive(Debug, Clone, PartialEq)]

@@ -4,8 +4,9 @@
 //!
 //! Why not `par_iter` inside `ThreadPool::install`: there the caller sleeps while the pool
 //! works, so every call pays a wake-up of the pool and then one of the caller. Here the caller
-//! works too, claiming chunks of lanes from a shared counter with the helpers, so a helper that
-//! wakes late (or is descheduled on a busy machine) only leaves more chunks to the others.
+//! works too, claiming chunks of lanes with the helpers (each thread its own region first, see
+//! [`LanePool::for_each`]), so a helper that wakes late (or is descheduled on a busy machine)
+//! only leaves more chunks to the others.
 //! Each lane is touched by exactly one thread per call and carries its own RNG, so results do
 //! not depend on the thread count or on which thread ran a lane.
 

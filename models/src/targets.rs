@@ -24,8 +24,12 @@ pub fn one_step(
 }
 
 /// TD(lambda) returns as in pymarl's `build_td_lambda_targets`:
-/// `G_t = lambda*gamma*G_{t+1} + mask_t * (r_t + (1-lambda)*gamma*(1-term_t)*Q'(t+1))`, with
-/// `G_{T-1} = Q'(T-1) * (1 - any terminated)`.
+/// `G_t = lambda*gamma*G_{t+1} + mask_t * (r_t + (1-lambda)*gamma*(1-term_t)*Q'(t+1))`, except
+/// that each episode starts from its own last slot `L` (its filled transitions), with
+/// `G_L = Q'(L) * (1 - terminated)`, where pymarl starts every row at the batch's last slot.
+/// The two agree for an episode that terminates or fills the batch; an episode truncated
+/// before the batch's longest (a PettingZoo env's truncation) bootstraps from `Q'(L)` instead
+/// of from a padded slot's value. Targets past `L` are 0 (the loss masks them).
 pub fn td_lambda(
     rewards: &[f32],
     terminated: &[f32],
@@ -39,9 +43,13 @@ pub fn td_lambda(
     let mut out = vec![0.0; b * (t - 1)];
     for i in 0..b {
         let row = i * t;
-        let ended: f32 = terminated[row..row + t - 1].iter().sum();
-        let mut g = target_q[row + t - 1] * (1.0 - ended.min(1.0));
-        for s in (0..t - 1).rev() {
+        let len = (0..t - 1)
+            .rev()
+            .find(|&s| mask[row + s] > 0.0)
+            .map_or(0, |s| s + 1);
+        let ended: f32 = terminated[row..row + len].iter().sum();
+        let mut g = target_q[row + len] * (1.0 - ended.min(1.0));
+        for s in (0..len).rev() {
             let k = row + s;
             g = lambda * gamma * g
                 + mask[k]
@@ -98,5 +106,27 @@ mod tests {
             1.0,
         );
         assert_eq!(y, vec![32.0, 31.0]);
+    }
+
+    #[test]
+    fn an_episode_truncated_before_the_longest_bootstraps_from_its_own_last_slot() {
+        // Row 0: two transitions, truncated (not terminal), padded to T = 4; row 1 fills it.
+        // Row 0's G2 = Q'(2) = 30, whatever the padded slot 3 holds (99).
+        let (gamma, lambda) = (0.5, 0.5);
+        let y = td_lambda(
+            &[1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0],
+            &[0.0; 8],
+            &[1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0],
+            &[10.0, 20.0, 30.0, 99.0, 10.0, 20.0, 30.0, 40.0],
+            2,
+            4,
+            gamma,
+            lambda,
+        );
+        // G1 = 0.25*30 + (1 + 0.25*30) = 16; G0 = 0.25*16 + (1 + 0.25*20) = 10.
+        assert_eq!(&y[..3], &[10.0, 16.0, 0.0]);
+        // Row 1 as pymarl: G3 = 40; G2 = 0.25*40 + 1 + 0.25*40 = 21; G1 = 0.25*21 + 1 +
+        // 0.25*30 = 13.75; G0 = 0.25*13.75 + 1 + 0.25*20 = 9.4375.
+        assert_eq!(&y[3..], &[9.4375, 13.75, 21.0]);
     }
 }

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::agent::tests::{episode, shape};
-use crate::config::AlgorithmKind;
+use crate::config::{AlgorithmKind, TargetKind};
 
 fn learner(kind: AlgorithmKind) -> Learner {
     let mut c = LearnerConfig::new(kind);
@@ -20,7 +20,8 @@ fn padding_does_not_change_the_loss() {
     let short = episode(2, 0.0);
     let long = episode(5, 1.0);
     let alone = EpisodeBatch::from_episodes(&[&short]);
-    let padded = EpisodeBatch::from_episodes(&[&short, &long]);
+    // Longest first, as `train` orders a batch, so that the live-rows path runs.
+    let padded = EpisodeBatch::from_episodes(&[&long, &short]);
     let terms = |batch: &EpisodeBatch| {
         let states = l.batch_states(batch);
         let inputs = l.policy.agent.batch_inputs(batch);
@@ -28,7 +29,8 @@ fn padding_does_not_change_the_loss() {
         let live = LiveRows::of_batch(batch, Device::Cpu);
         let target_qs = l.target_agent_qs_from(&inputs, &live);
         let (y, mask) = l.targets(batch, &target_qs, &states, &qs, &live);
-        to_vec(&(y * mask).get(0))
+        let row = if batch.batch_size == 1 { 0 } else { 1 };
+        to_vec(&(y * mask).get(row))
     };
     let a = terms(&alone);
     let p = terms(&padded);
@@ -40,55 +42,66 @@ fn padding_does_not_change_the_loss() {
 }
 
 #[test]
-fn live_rows_and_the_per_step_gru_give_the_same_update_on_mixed_lengths() {
+fn live_rows_and_the_per_step_gru_give_the_same_gradients_on_mixed_lengths() {
     // The fused path sorts the batch longest first and computes only the slots episodes have;
     // the per-step (pymarl GRUCell) path computes every padded slot. One update from the same
-    // start must agree: the loss, the gradient norm and every parameter after the step.
+    // start must agree: the loss and every parameter's gradient.
     crate::init_torch_threads(); // process-global: see `init_torch_threads`
-    let eps: Vec<_> = [2, 5, 1, 4, 5]
+    let mut eps: Vec<_> = [2, 5, 1, 4, 5]
         .iter()
         .enumerate()
         .map(|(i, &len)| episode(len, i as f32))
         .collect();
+    // Episode 3 is truncated, not terminated, before the longest: TD(lambda) bootstraps it.
+    eps[3].terminated.iter_mut().for_each(|t| *t = false);
     let refs: Vec<_> = eps.iter().collect();
     let batch = EpisodeBatch::from_episodes(&refs);
-    for kind in [
-        AlgorithmKind::Qmix,
-        AlgorithmKind::Vdn,
-        AlgorithmKind::Qplex,
-    ] {
+    let cases = [
+        (AlgorithmKind::Qmix, TargetKind::OneStep),
+        (AlgorithmKind::Qmix, TargetKind::TdLambda),
+        (AlgorithmKind::Vdn, TargetKind::OneStep),
+        (AlgorithmKind::Qplex, TargetKind::TdLambda),
+    ];
+    for (kind, targets) in cases {
         let run = |fused: bool| {
             let mut c = LearnerConfig::new(kind);
             c.model.rnn_hidden = 8;
             c.model.mixing_embed = 4;
             c.model.hypernet_embed = 8;
             c.model.fused_gru = fused;
+            c.algorithm.targets = targets;
             let mut l = Learner::new(c, shape(), Device::Cpu, 7).unwrap();
             let stats = l.train(&batch).unwrap();
-            let params: Vec<(String, Vec<f32>)> =
+            // The gradients themselves: a first adaptive step is nearly their signs alone.
+            let grads: Vec<(String, Vec<f32>)> =
                 l.vs.variables()
                     .into_iter()
-                    .map(|(k, v)| (k, to_vec(&v.view([-1]))))
+                    .map(|(k, v)| (k, to_vec(&v.grad().view([-1]))))
                     .collect();
-            (stats, params)
+            (stats, grads)
         };
-        let ((s1, p1), (s2, p2)) = (run(true), run(false));
+        let ((s1, g1), (s2, g2)) = (run(true), run(false));
         assert!(
             (s1.loss - s2.loss).abs() < 1e-5,
-            "{kind:?}: {s1:?} vs {s2:?}"
+            "{kind:?} {targets:?}: {s1:?} vs {s2:?}"
         );
         assert!(
-            (s1.grad_norm - s2.grad_norm).abs() < 1e-4 * s2.grad_norm.max(1.0),
-            "{kind:?}: {s1:?} vs {s2:?}"
+            g1.iter().all(|(_, g)| g.iter().any(|x| x.abs() > 1e-7)),
+            "{kind:?}: every parameter has a gradient after the update"
         );
-        let p2: std::collections::HashMap<_, _> = p2.into_iter().collect();
-        for (name, a) in &p1 {
+        let g2: std::collections::HashMap<_, _> = g2.into_iter().collect();
+        for (name, a) in &g1 {
+            let b = &g2[name];
+            let scale = b.iter().fold(1e-3f32, |m, x| m.max(x.abs()));
             let d = a
                 .iter()
-                .zip(&p2[name])
+                .zip(b)
                 .map(|(x, y)| (x - y).abs())
                 .fold(0.0, f32::max);
-            assert!(d < 1e-5, "{kind:?} {name}: the steps differ by {d}");
+            assert!(
+                d < 1e-4 * scale,
+                "{kind:?} {targets:?} {name}: gradients differ by {d} (scale {scale})"
+            );
         }
     }
 }
