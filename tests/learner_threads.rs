@@ -4,11 +4,10 @@
 use std::path::Path;
 
 use iie::recipe::Recipe;
-use iie::train::Trainer;
 
 mod common;
 
-use common::{quiet, seeded_metrics};
+use common::train_seeded_metrics;
 
 #[test]
 fn a_second_learner_thread_changes_nothing_in_the_run() {
@@ -26,12 +25,7 @@ fn a_second_learner_thread_changes_nothing_in_the_run() {
             "replay.batch_size=8".into(),
         ]
         .into();
-        let (recipe, resolved) = Recipe::load(&path, &set).expect("recipe loads");
-        let dir = Trainer::create(recipe, &resolved)
-            .expect("trainer builds")
-            .run(&quiet(None))
-            .expect("run");
-        seeded_metrics(&dir)
+        train_seeded_metrics(&path, &set)
     };
     let (one, two) = (run(1), run(2));
     assert!(

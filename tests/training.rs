@@ -300,12 +300,7 @@ fn background_gpt_training_gives_the_same_run_as_inline_training() {
             format!("iie.background_training={background}"),
         ]
         .into();
-        let (recipe, resolved) = Recipe::load(&path, &set).expect("recipe loads");
-        let dir = Trainer::create(recipe, &resolved)
-            .expect("trainer builds")
-            .run(&quiet(None))
-            .expect("run");
-        seeded_metrics(&dir)
+        common::train_seeded_metrics(&path, &set)
     };
     let (inline, threaded) = (run(false), run(true));
     assert!(

@@ -42,6 +42,17 @@ pub fn seeded_metrics(dir: &Path) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// Trains the recipe at `path` with `set` overrides, quietly, to its end; its
+/// [`seeded_metrics`].
+pub fn train_seeded_metrics(path: &Path, set: &[String]) -> Vec<Vec<String>> {
+    let (recipe, resolved) = iie::recipe::Recipe::load(path, set).expect("recipe loads");
+    let dir = iie::train::Trainer::create(recipe, &resolved)
+        .expect("trainer builds")
+        .run(&quiet(None))
+        .expect("run");
+    seeded_metrics(&dir)
+}
+
 /// The largest value column `name` reached in [`seeded_metrics`] rows (0 if never logged).
 pub fn max_logged(rows: &[Vec<String>], name: &str) -> f64 {
     let prefix = format!("{name}=");

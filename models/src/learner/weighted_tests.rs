@@ -35,6 +35,23 @@ fn batch() -> EpisodeBatch {
     EpisodeBatch::from_episodes(&refs)
 }
 
+/// The central networks' terms for `batch`, on its live rows (all of them unless the batch is
+/// longest first).
+fn terms_of(
+    l: &Learner,
+    batch: &EpisodeBatch,
+    inputs: &Tensor,
+    states: &Tensor,
+    qs: &Tensor,
+    actions: &Tensor,
+) -> Terms {
+    let central = l.central.as_ref().expect("a weighted learner");
+    let live = LiveRows::of_batch(batch, Device::Cpu);
+    central
+        .terms(l, batch, inputs, states, qs, actions, &live)
+        .0
+}
+
 /// Every variable of a store by name, as host values.
 fn values(vs: &nn::VarStore) -> BTreeMap<String, Vec<f32>> {
     vs.variables()
@@ -110,15 +127,7 @@ fn a_hand_made_batch_gets_the_targets_weights_and_loss_of_the_definition() {
         let qs = l.agent_qs(&batch);
         let actions = Tensor::from_slice(&batch.actions).view([b as i64, t as i64, n as i64, 1]);
         let c = l.central.as_ref().unwrap();
-        let (terms, _) = c.terms(
-            &l,
-            &batch,
-            &inputs,
-            &states,
-            &qs,
-            &actions,
-            &LiveRows::of_batch(&batch, Device::Cpu),
-        );
+        let terms = terms_of(&l, &batch, &inputs, &states, &qs, &actions);
 
         // Greedy joint actions of the online QMIX agents, among available actions.
         let qv = to_vec(&qs);
@@ -369,16 +378,7 @@ fn q_tot_and_q_star_converge_to_the_discounted_return_on_a_fixed_task() {
             .gather(3, &actions.narrow(1, 0, 5), false)
             .squeeze_dim(3);
         let q_tot = to_vec(&l.mix(&chosen, &states.narrow(1, 0, 5)));
-        let central = l.central.as_ref().unwrap();
-        let (terms, _) = central.terms(
-            &l,
-            &batch,
-            &inputs,
-            &states,
-            &qs,
-            &actions,
-            &LiveRows::of_batch(&batch, Device::Cpu),
-        );
+        let terms = terms_of(&l, &batch, &inputs, &states, &qs, &actions);
         let q_star = to_vec(&terms.central_tot);
         let gamma: f32 = 0.99;
         for (what, q) in [("Q_tot", &q_tot), ("Q-hat*", &q_star)] {
