@@ -130,6 +130,7 @@ pub fn bench_iie(case: IieBenchCase) -> Vec<BenchRow> {
         median(train) * 1e3,
         "ms",
     )];
+    rows.extend(time_attention(case, tokens, &median));
     let rollout_case = format!("{} T={} demo={}", case.name, case.steps, case.steps / 2);
     for (engine, suffix) in [
         (RolloutEngine::Host, ""),
@@ -149,6 +150,59 @@ pub fn bench_iie(case: IieBenchCase) -> Vec<BenchRow> {
             &rollout_case,
             &format!("imagined_step_cpu{suffix}"),
             per_step(cpu),
+            "ms",
+        ));
+    }
+    rows
+}
+
+/// One layer's causal attention, forward and backward, at the training step's shape: this
+/// crate's op (`attention_fwd_bwd`) and libtorch's flash kernel (`_libtorch`), side by side.
+fn time_attention(
+    case: IieBenchCase,
+    tokens: usize,
+    median: &dyn Fn(Vec<f64>) -> f64,
+) -> Vec<BenchRow> {
+    use crate::iie::causal_attention::causal_attention;
+    use tch::{Kind, Tensor};
+    let heads = case.config.heads as i64;
+    let shape = [
+        case.batch as i64,
+        heads,
+        tokens as i64,
+        case.config.embed as i64 / heads.max(1),
+    ];
+    let make = || Tensor::randn(shape, (Kind::Float, tch::Device::Cpu)).set_requires_grad(true);
+    let (q, k, v) = (make(), make(), make());
+    let name = format!(
+        "{} B={} H={} L={tokens} hd={}",
+        case.name, shape[0], shape[1], shape[3]
+    );
+    let mut rows = Vec::new();
+    for suffix in ["", "_libtorch"] {
+        let run = || {
+            let out = if suffix.is_empty() {
+                causal_attention(&q, &k, &v)
+            } else {
+                Tensor::scaled_dot_product_attention::<Tensor>(
+                    &q, &k, &v, None, 0.0, true, None, false,
+                )
+            };
+            let _ = Tensor::run_backward(&[out.sum(Kind::Float)], &[&q, &k, &v], false, false);
+        };
+        run(); // warm-up
+        let times = (0..case.repeats)
+            .map(|_| {
+                let t = Instant::now();
+                run();
+                t.elapsed().as_secs_f64()
+            })
+            .collect();
+        rows.push(BenchRow::new(
+            "iie",
+            &name,
+            &format!("attention_fwd_bwd{suffix}"),
+            median(times) * 1e3,
             "ms",
         ));
     }

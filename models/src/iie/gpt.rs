@@ -4,6 +4,7 @@
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
+use crate::iie::causal_attention;
 use crate::iie::host::{HostBlock, HostCache, HostGpt, HostNorm};
 use crate::iie::layers::{layer_norm, Linear};
 use crate::tensors::host_values;
@@ -98,6 +99,8 @@ impl Block {
         let pa = if train { self.attention_dropout } else { 0.0 };
         let att = if l == 1 {
             Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, pa, false, None, false)
+        } else if past == 0 && pa == 0.0 && causal_attention::supported(&q) {
+            causal_attention::causal_attention(&q, &k, &v)
         } else if past == 0 {
             Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, pa, true, None, false)
         } else {

@@ -69,9 +69,9 @@ pub(crate) fn sum(a: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + tail
 }
 
-/// In place: `row <- softmax(row)`. Separate passes, so the max and the exps vectorise.
+/// The largest element (-inf when empty), with 16 independent running maxima so it vectorises.
 #[inline(always)]
-pub(crate) fn softmax(row: &mut [f32]) {
+pub(crate) fn max(row: &[f32]) -> f32 {
     const LANES: usize = 16;
     let chunks = row.chunks_exact(LANES);
     let tail = chunks
@@ -85,7 +85,13 @@ pub(crate) fn softmax(row: &mut [f32]) {
             acc[i] = acc[i].max(x[i]);
         }
     }
-    let max = acc.iter().copied().fold(tail, f32::max);
+    acc.iter().copied().fold(tail, f32::max)
+}
+
+/// In place: `row <- softmax(row)`. Separate passes, so the max and the exps vectorise.
+#[inline(always)]
+pub(crate) fn softmax(row: &mut [f32]) {
+    let max = max(row);
     for v in row.iter_mut() {
         *v = exp_nonpositive(*v - max);
     }

@@ -4,6 +4,7 @@
 
 #[cfg(feature = "bench")]
 pub mod bench;
+pub mod causal_attention;
 pub mod cg_diffusion;
 pub mod config;
 pub mod cvae_gan;
