@@ -4,7 +4,7 @@
 # pymarl2's protocol as in scripts/bench_baselines_3m.sh (8 envs in lockstep, batch 128,
 # TD(lambda) 0.6, Adam 1e-3; QPLEX's recipe already holds it).
 #
-# Usage: scripts/bench_baselines_maps.sh [t_max] [algorithms...]
+# Usage: [MAPS="2s3z 8m"] scripts/bench_baselines_maps.sh [t_max] [algorithms...]
 #   default: 300000 mappo. `... 300000 mappo qplex cw_qmix` runs all three; a value-based run
 #   costs ~1 h per seed on 8m on the 2-core build machine (its update is ~5x 3m's), MAPPO
 #   ~10 min. Started again, it resumes unfinished runs and skips finished ones (also from
@@ -45,7 +45,7 @@ for algo in "${ALGOS[@]}"; do
   esac
   recipe=recipes/combat_3m_$algo.toml
   [ "$algo" = qmix ] && recipe=recipes/combat_3m_qmix_pymarl2.toml && extra=()
-  for map in 8m 2s3z; do
+  for map in ${MAPS:-8m 2s3z}; do
     for seed in 0 1 2; do
       dir=$RUNS/${map}_$algo/seed$seed
       if ls -d "$dir"/run/*/checkpoints >/dev/null 2>&1; then
