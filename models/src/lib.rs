@@ -38,9 +38,9 @@ pub fn init_torch_threads() {
 /// Sets libtorch's intra-op threads (a run's `run.torch_threads`) and remembers the count for
 /// threads a run starts later ([`apply_torch_threads`]). More than one pays where big matmuls
 /// dominate and a core would otherwise idle: the imagination model's training step on its own
-/// thread took 2.36-2.50 s on one thread and 1.39-1.50 s on two (3m-like batch of 16 segments,
-/// `print_iie_bench`, 2-core build machine, 2026-12-23). The count changes the order of
-/// reductions, so it is part of what makes a run the same run.
+/// thread took 0.25 s on one thread and 0.155 s on two while sparse 3m pretrained (minibatches
+/// of 16 segments, `results/iie_algorithm2/cost_2026-12-23/`, 2-core build machine). The count
+/// changes the order of reductions, so it is part of what makes a run the same run.
 pub fn set_torch_threads(threads: i32) {
     TORCH_THREADS.store(threads, std::sync::atomic::Ordering::SeqCst);
     tch::set_num_threads(threads);
