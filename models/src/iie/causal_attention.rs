@@ -249,6 +249,18 @@ fn transpose_into(t: &[f32], out: &mut [f32], hd: usize, stride: usize) {
     }
 }
 
+/// Query `i`'s output gradient and `rowsum(do * o)`, the softmax backward's shift.
+#[inline(always)]
+fn grad_row<'g, const D: usize>(grad_o: &'g [f32], o: &[f32], i: usize) -> (&'g [f32], f32) {
+    let go = &grad_o[i * D..(i + 1) * D];
+    let delta = go
+        .iter()
+        .zip(&o[i * D..(i + 1) * D])
+        .map(|(a, b)| a * b)
+        .sum();
+    (go, delta)
+}
+
 #[inline(always)]
 fn block(x: &[f32], at: usize) -> &Block {
     let s = &x[at..at + W];
@@ -374,12 +386,7 @@ impl<'a> Head<'a> {
         let mut dkt = vec![0f32; D * stride];
         let mut dvt = vec![0f32; D * stride];
         for i in 0..self.l {
-            let go = &grad_o[i * D..(i + 1) * D];
-            let delta: f32 = go
-                .iter()
-                .zip(&o[i * D..(i + 1) * D])
-                .map(|(a, b)| a * b)
-                .sum();
+            let (go, delta) = grad_row::<D>(grad_o, o, i);
             let mut dq = [[0f32; W]; D];
             for c in 0..i / W + 1 {
                 let s = self.scores::<D>(i, c);

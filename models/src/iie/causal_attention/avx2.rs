@@ -135,12 +135,7 @@ impl Head<'_> {
         let mut dvt = vec![0f32; D * stride];
         let (kt, vt) = (self.kt.as_ptr(), self.vt.as_ptr());
         for i in 0..self.l {
-            let go = &grad_o[i * D..(i + 1) * D];
-            let delta: f32 = go
-                .iter()
-                .zip(&o[i * D..(i + 1) * D])
-                .map(|(a, b)| a * b)
-                .sum();
+            let (go, delta) = super::grad_row::<D>(grad_o, o, i);
             let (delta, lse_i) = (_mm256_set1_ps(delta), _mm256_set1_ps(lse[i]));
             let mut dq = [_mm256_setzero_ps(); D];
             let blocks = i / W + 1;
