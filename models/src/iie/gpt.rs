@@ -99,7 +99,8 @@ impl Block {
         let pa = if train { self.attention_dropout } else { 0.0 };
         let att = if l == 1 {
             Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, pa, false, None, false)
-        } else if past == 0 && pa == 0.0 && causal_attention::supported(&q) {
+        } else if past == 0 && pa == 0.0 {
+            // libtorch's kernel where the op does not apply (GPU, other kinds or head sizes)
             causal_attention::causal_attention(&q, &k, &v)
         } else if past == 0 {
             Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, pa, true, None, false)
