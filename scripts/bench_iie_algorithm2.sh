@@ -3,7 +3,8 @@
 # epochs): the restore control and the imagined IIE run on sparse 3m, and the cost of the
 # schedule against QMIX. Writes results/iie_algorithm2/.
 #
-# Usage: scripts/bench_iie_algorithm2.sh restore|imagined|cost [seeds...]   (default seeds: 0 1)
+# Usage: [MAP=3s_vs_5z] [IIE=binary] scripts/bench_iie_algorithm2.sh restore|imagined|cost [seeds...]
+#   default map 3m, seeds 0 1; MAP picks recipes/combat_<map>_sparse_iie[_restore].toml.
 # Cost on the 2-core build machine (2026-12-18): restore 500k ~40 min per seed (two at once,
 # nice'd, while other work ran); imagined ~10.6 env steps/s while pretraining (50k steps ~80 min),
 # so a 500k imagined run is ~10 h per seed here; cost: ~4 min.
@@ -13,16 +14,21 @@ OUT=results/iie_algorithm2
 what=${1:?restore|imagined|cost}
 shift || true
 seeds=${*:-0 1}
-cargo build --release --bin iie
-IIE=target/release/iie
+MAP=${MAP:-3m}
+# IIE=path runs a fixed binary (a copy, so that rebuilding while the runs go on changes nothing)
+if [ -z "${IIE:-}" ]; then
+  cargo build --release --bin iie
+  IIE=target/release/iie
+fi
+tag=$([ "$MAP" = 3m ] || echo "${MAP}_")
 mkdir -p "$OUT/logs"
 case "$what" in
   restore | imagined)
-    recipe=recipes/combat_3m_sparse_iie.toml
-    [ "$what" = restore ] && recipe=recipes/combat_3m_sparse_iie_restore.toml
+    recipe=recipes/combat_${MAP}_sparse_iie.toml
+    [ "$what" = restore ] && recipe=recipes/combat_${MAP}_sparse_iie_restore.toml
     for s in $seeds; do
       "$IIE" train "$recipe" --quiet --set run.seed="$s" \
-        --set "run.runs_dir=\"$OUT/runs\"" >"$OUT/logs/${what}_s$s.log" 2>&1 &
+        --set "run.runs_dir=\"$OUT/runs\"" >"$OUT/logs/${tag}${what}_s$s.log" 2>&1 &
     done
     wait
     ;;

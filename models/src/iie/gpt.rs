@@ -5,6 +5,7 @@ use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
 use crate::iie::causal_attention;
+use crate::iie::dropout::dropout;
 use crate::iie::host::{HostBlock, HostCache, HostGpt, HostNorm};
 use crate::iie::layers::{layer_norm, Linear};
 use crate::tensors::host_values;
@@ -112,11 +113,11 @@ impl Block {
             Tensor::scaled_dot_product_attention(&q, &k, &v, Some(mask), pa, false, None, false)
         };
         let att = att.transpose(1, 2).contiguous().view([b, l, d]);
-        let x = x + self.proj.forward(&att).dropout(p, train);
+        let x = x + dropout(&self.proj.forward(&att), p, train);
         let h = self
             .out
             .forward(&self.fc.forward(&self.ln2.forward(&x)).gelu("none"));
-        &x + h.dropout(p, train)
+        &x + dropout(&h, p, train)
     }
 }
 

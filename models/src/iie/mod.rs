@@ -8,6 +8,7 @@ pub mod causal_attention;
 pub mod cg_diffusion;
 pub mod config;
 pub mod cvae_gan;
+pub mod dropout;
 pub mod gc_policy;
 pub mod gpt;
 pub mod hindsight;
