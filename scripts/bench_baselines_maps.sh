@@ -48,10 +48,10 @@ for algo in "${ALGOS[@]}"; do
   for map in ${MAPS:-8m 2s3z}; do
     for seed in 0 1 2; do
       dir=$RUNS/${map}_$algo/seed$seed
-      if ls -d "$dir"/run/*/checkpoints >/dev/null 2>&1; then
+      if finished "$dir"; then
+        continue # its metrics reached t_max (a finished run's checkpoint cannot be resumed to it)
+      elif ls -d "$dir"/run/*/checkpoints >/dev/null 2>&1; then
         printf '%q ' "$IIE" resume "$(ls -d "$dir"/run/* | tail -1)" --t-max "$T" --quiet
-      elif finished "$dir"; then
-        continue # committed metrics reached t_max; checkpoints are gitignored
       else
         # a run stopped without a checkpoint cannot resume: keep it out of the report's glob
         for stale in "$dir"/run/*; do
