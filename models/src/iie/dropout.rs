@@ -20,7 +20,7 @@ pub fn dropout(x: &Tensor, p: f64, train: bool) -> Tensor {
     if !train || p <= 0.0 {
         return x.shallow_clone();
     }
-    if x.device() != Device::Cpu || x.kind() != Kind::Float || !(p < 1.0) {
+    if x.device() != Device::Cpu || x.kind() != Kind::Float || !(0.0..1.0).contains(&p) {
         return x.dropout(p, train);
     }
     let seed = Tensor::randint(i64::MAX, [1], (Kind::Int64, Device::Cpu)).int64_value(&[0]);
@@ -87,7 +87,7 @@ mod tests {
                 assert!((y - x / 0.75).abs() < 1e-5);
             }
         }
-        assert!(g.iter().any(|&g| g == 0.0) && g.iter().any(|&g| g != 0.0));
+        assert!(g.contains(&0.0) && g.iter().any(|&g| g != 0.0));
     }
 
     #[test]
