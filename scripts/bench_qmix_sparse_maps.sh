@@ -3,15 +3,19 @@
 # maps at the paper's 500k budget, one run at a time, nice'd. Writes results/qmix_sparse_maps/
 # (runs, logs, and `iie report` over the seeds). Sparse 3m is in results/iie_vs_qmix/.
 #
-# Usage: scripts/bench_qmix_sparse_maps.sh [maps...]   (default: 3s_vs_5z 2s3z 8m; seeds 0 1 2)
+# Usage: [SEEDS="0 1 2"] [IIE=binary] scripts/bench_qmix_sparse_maps.sh [maps...]
+#   (default: 3s_vs_5z 2s3z 8m; seeds 0 1 2)
 # Cost on the 2-core build machine next to other work: see results/qmix_sparse_maps/NOTE.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=results/qmix_sparse_maps
 maps=${*:-3s_vs_5z 2s3z 8m}
 seeds=${SEEDS:-0 1 2}
-cargo build --release --bin iie
-IIE=target/release/iie
+# IIE=path runs a fixed binary (a copy, so that rebuilding while the runs go on changes nothing)
+if [ -z "${IIE:-}" ]; then
+  cargo build --release --bin iie
+  IIE=target/release/iie
+fi
 mkdir -p "$OUT/logs"
 for map in $maps; do
   for s in $seeds; do
