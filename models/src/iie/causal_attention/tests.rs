@@ -51,6 +51,34 @@ fn matches_libtorch_outputs_and_gradients() {
     check([1, 2, 12, 5], 5); // a head size the op leaves to libtorch
 }
 
+/// The GPT's layout: q, k and v are head views of one packed `[B, L, 3D]` projection (rows 3D
+/// apart), merged back after the op; the gradient reaches the projection.
+#[test]
+fn takes_the_gpts_packed_heads() {
+    let (b, l, h, hd) = (2, 29, 8, 8);
+    let d = h * hd;
+    tch::manual_seed(6);
+    let opts = (Kind::Float, Device::Cpu);
+    let qkv = Tensor::randn([b, l, 3 * d], opts).set_requires_grad(true);
+    let parts = qkv.split(d, -1);
+    let heads = |t: &Tensor| t.view([b, l, h, hd]).transpose(1, 2);
+    let (q, k, v) = (heads(&parts[0]), heads(&parts[1]), heads(&parts[2]));
+    assert_eq!(q.stride()[2], 3 * d);
+    let w = Tensor::randn([b, l, d], opts);
+    let ours = causal_attention(&q, &k, &v);
+    let merge = |t: Tensor| t.transpose(1, 2).contiguous().view([b, l, d]);
+    let loss = (merge(ours.shallow_clone()) * &w).sum(Kind::Float);
+    let g_ours = Tensor::run_backward(&[loss], &[&qkv], false, false);
+    let theirs =
+        Tensor::scaled_dot_product_attention::<Tensor>(&q, &k, &v, None, 0.0, true, None, false);
+    let loss = (merge(theirs.shallow_clone()) * &w).sum(Kind::Float);
+    let g_theirs = Tensor::run_backward(&[loss], &[&qkv], false, false);
+    assert!(max_abs_diff(&ours, &theirs) < 1e-5);
+    let scale = g_theirs[0].abs().max().double_value(&[]).max(1.0);
+    let diff = max_abs_diff(&g_ours[0], &g_theirs[0]);
+    assert!(diff < 2e-5 * scale, "grad qkv: {diff}");
+}
+
 #[test]
 fn is_deterministic_and_thread_count_independent() {
     let [q, k, v] = inputs(4, [4, 8, 50, 8]);
