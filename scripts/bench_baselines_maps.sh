@@ -18,12 +18,8 @@ JOBS=${JOBS:-2}
 OUT=results/baselines_maps
 RUNS=$OUT/runs
 mkdir -p "$RUNS"
-# IIE=path runs a fixed binary (e.g. a copy, so that rebuilding while the runs go on changes
-# nothing); the default builds and runs target/release/iie.
-if [ -z "${IIE:-}" ]; then
-  cargo build --release --bin iie
-  IIE=$PWD/target/release/iie
-fi
+# shellcheck source=scripts/iie_binary.sh
+source scripts/iie_binary.sh
 # shellcheck source=scripts/pymarl2_protocol.sh
 source scripts/pymarl2_protocol.sh
 

@@ -15,11 +15,8 @@ what=${1:?restore|imagined|cost}
 shift || true
 seeds=${*:-0 1}
 MAP=${MAP:-3m}
-# IIE=path runs a fixed binary (a copy, so that rebuilding while the runs go on changes nothing)
-if [ -z "${IIE:-}" ]; then
-  cargo build --release --bin iie
-  IIE=target/release/iie
-fi
+# shellcheck source=scripts/iie_binary.sh
+source scripts/iie_binary.sh
 tag=$([ "$MAP" = 3m ] || echo "${MAP}_")
 mkdir -p "$OUT/logs"
 case "$what" in

@@ -11,11 +11,8 @@ cd "$(dirname "$0")/.."
 OUT=results/qmix_sparse_maps
 maps=${*:-3s_vs_5z 2s3z 8m}
 seeds=${SEEDS:-0 1 2}
-# IIE=path runs a fixed binary (a copy, so that rebuilding while the runs go on changes nothing)
-if [ -z "${IIE:-}" ]; then
-  cargo build --release --bin iie
-  IIE=target/release/iie
-fi
+# shellcheck source=scripts/iie_binary.sh
+source scripts/iie_binary.sh
 mkdir -p "$OUT/logs"
 for map in $maps; do
   for s in $seeds; do
