@@ -3,8 +3,9 @@
 # epochs): the restore control and the imagined IIE run on sparse 3m, and the cost of the
 # schedule against QMIX. Writes results/iie_algorithm2/.
 #
-# Usage: [MAP=3s_vs_5z] [IIE=binary] scripts/bench_iie_algorithm2.sh restore|imagined|cost [seeds...]
-#   default map 3m, seeds 0 1; MAP picks recipes/combat_<map>_sparse_iie[_restore].toml.
+# Usage: [MAP=3s_vs_5z] [T_MAX=500000] [IIE=binary] scripts/bench_iie_algorithm2.sh restore|imagined|cost [seeds...]
+#   default map 3m, seeds 0 1; MAP picks recipes/combat_<map>_sparse_iie[_restore].toml; T_MAX
+#   overrides the recipe's run.t_max (the 2s3z recipes ship 200k; issue 14's budget is 500k).
 # Cost on the 2-core build machine (2026-12-18): restore 500k ~40 min per seed (two at once,
 # nice'd, while other work ran); imagined ~10.6 env steps/s while pretraining (50k steps ~80 min),
 # so a 500k imagined run is ~10 h per seed here; cost: ~4 min.
@@ -23,8 +24,10 @@ case "$what" in
   restore | imagined)
     recipe=recipes/combat_${MAP}_sparse_iie.toml
     [ "$what" = restore ] && recipe=recipes/combat_${MAP}_sparse_iie_restore.toml
+    budget=()
+    [ -n "${T_MAX:-}" ] && budget=(--set run.t_max="$T_MAX")
     for s in $seeds; do
-      "$IIE" train "$recipe" --quiet --set run.seed="$s" \
+      "$IIE" train "$recipe" --quiet --set run.seed="$s" "${budget[@]}" \
         --set "run.runs_dir=\"$OUT/runs\"" >"$OUT/logs/${tag}${what}_s$s.log" 2>&1 &
     done
     wait

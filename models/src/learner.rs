@@ -10,19 +10,21 @@ use tch::{nn, Device, Kind, Tensor};
 use iie_framework::episode::{EpisodeBatch, EpisodeShape};
 
 use crate::agent::RnnAgent;
-use crate::config::{LearnerConfig, OptimizerKind, TargetKind};
+use crate::config::{LearnerConfig, OptimizerKind};
 use crate::error::{ModelError, Result};
 use crate::live_rows::LiveRows;
 use crate::mixer::Mixer;
 use crate::optim::{Optimizer, Params, Rule};
 use crate::policy::{Exploration, QPolicy};
 use crate::ppo::Ppo;
-use crate::targets;
-use crate::tensors::to_vec;
 use crate::validate::Validate;
 
+mod fits;
 mod joint;
+mod td;
 mod weighted;
+
+pub use fits::check_fits;
 
 use weighted::Central;
 pub use weighted::WeightedStats;
@@ -272,95 +274,6 @@ impl Learner {
         Ok(false)
     }
 
-    /// TD targets `[B, T-1]` (no grad) and the loss mask `[B, T-1]`.
-    /// `inputs` are the batch's agent inputs (`RnnAgent::batch_inputs`).
-    fn targets(
-        &self,
-        batch: &EpisodeBatch,
-        target_qs: &Tensor,
-        states: &Tensor,
-        online_qs: &Tensor,
-        live: &LiveRows,
-    ) -> (Tensor, Tensor) {
-        let target_tot = tch::no_grad(|| {
-            let unavailable = self.unavailable(batch);
-            // Double Q: the online agents pick u', the target networks value it.
-            let chooser = if self.config.algorithm.double_q {
-                online_qs
-            } else {
-                target_qs
-            };
-            let best = self.greedy_actions(chooser, &unavailable);
-            let slots = live.slot_index(batch.max_t as i64, self.device());
-            Self::mixed(
-                &self.target_mixer,
-                target_qs,
-                &best,
-                &unavailable,
-                states,
-                slots.as_ref(),
-            )
-        });
-        (self.td_targets(batch, &target_tot), self.loss_mask(batch))
-    }
-
-    /// `[B, T, N, A]`, true where an action is unavailable.
-    fn unavailable(&self, batch: &EpisodeBatch) -> Tensor {
-        let (b, t) = (batch.batch_size as i64, batch.max_t as i64);
-        let (n, a) = (self.shape.n_agents as i64, self.shape.n_actions as i64);
-        self.tensor(&batch.avail, &[b, t, n, a]).eq(0.0)
-    }
-
-    /// The greedy available actions of per-agent Qs `[B, T, N, A]`, as indices `[B, T, N, 1]`.
-    fn greedy_actions(&self, qs: &Tensor, unavailable: &Tensor) -> Tensor {
-        qs.detach().masked_fill(unavailable, -1e9).argmax(3, true)
-    }
-
-    /// TD targets `[B, T-1]` from a bootstrap Q_tot `[B, T]` at every slot (no grad).
-    fn td_targets(&self, batch: &EpisodeBatch, target_tot: &Tensor) -> Tensor {
-        let (b, t) = (batch.batch_size, batch.max_t);
-        let q: Vec<f32> = to_vec(target_tot);
-        let gamma = self.config.algorithm.gamma as f32;
-        let y = match self.config.algorithm.targets {
-            TargetKind::OneStep => {
-                targets::one_step(&batch.rewards, &batch.terminated, &q, b, t, gamma)
-            }
-            TargetKind::TdLambda => targets::td_lambda(
-                &batch.rewards,
-                &batch.terminated,
-                &batch.filled,
-                &q,
-                b,
-                t,
-                gamma,
-                self.config.algorithm.td_lambda as f32,
-            ),
-        };
-        self.tensor(&y, &[b as i64, t as i64 - 1])
-    }
-
-    /// Which transitions the loss counts, `[B, T-1]`: filled ones, less imagined ones where
-    /// `mask_imagined`.
-    fn loss_mask(&self, batch: &EpisodeBatch) -> Tensor {
-        let (b, t) = (batch.batch_size, batch.max_t);
-        let mask: Vec<f32> = (0..b)
-            .flat_map(|i| {
-                let row = i * t..i * t + t - 1;
-                batch.filled[row.clone()]
-                    .iter()
-                    .zip(&batch.imagined[row])
-                    .map(|(&f, &im)| {
-                        if self.mask_imagined {
-                            f * (1.0 - im)
-                        } else {
-                            f
-                        }
-                    })
-            })
-            .collect();
-        self.tensor(&mask, &[b as i64, t as i64 - 1])
-    }
-
     /// One gradient step on `batch` (MAPPO / IPPO: one PPO update, `epochs` x `mini_batches`
     /// steps, on the rollout `batch`).
     pub fn train(&mut self, batch: &EpisodeBatch) -> Result<TrainStats> {
@@ -574,52 +487,6 @@ impl Learner {
         }
         self.optim.load(&dir.join("optimizer.ot"))
     }
-}
-
-/// Refuses sizes whose networks and batches would not fit in this machine's memory, before
-/// libtorch tries (and aborts on) the allocation.
-pub fn check_fits(config: &LearnerConfig, shape: &EpisodeShape) -> Result<()> {
-    let need = config.memory_estimate(shape);
-    let have = machine_memory().unwrap_or(u64::MAX);
-    if need > have {
-        let m = &config.model;
-        let central = match config.algorithm.kind {
-            k if k.is_weighted() => format!(
-                ", model.central_rnn_hidden {}, model.central_mixing_embed {}",
-                m.central_rnn_hidden, m.central_mixing_embed
-            ),
-            crate::config::AlgorithmKind::Qplex => format!(
-                ", model.qplex_num_kernel {}, model.qplex_adv_hypernet_embed {}",
-                m.qplex_num_kernel, m.qplex_adv_hypernet_embed
-            ),
-            _ => String::new(),
-        };
-        return Err(ModelError::Config {
-            field: "model.rnn_hidden".into(),
-            reason: format!(
-                "model.rnn_hidden {}, model.mixing_embed {}, model.hypernet_embed {}{central} \
-                 and replay.batch_size {} need about {:.1} GiB for this env, more than this \
-                 machine's {:.1} GiB",
-                m.rnn_hidden,
-                m.mixing_embed,
-                m.hypernet_embed,
-                config.batch_size,
-                need as f64 / GIB,
-                have as f64 / GIB
-            ),
-        });
-    }
-    Ok(())
-}
-
-const GIB: f64 = (1u64 << 30) as f64;
-
-/// Physical memory in bytes (Linux `/proc/meminfo`); `None` where unknown.
-fn machine_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    kib.checked_mul(1024)
 }
 
 #[cfg(test)]

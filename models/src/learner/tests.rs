@@ -3,6 +3,7 @@
 use super::*;
 use crate::agent::tests::{episode, shape};
 use crate::config::{AlgorithmKind, TargetKind};
+use crate::tensors::to_vec;
 
 fn learner(kind: AlgorithmKind) -> Learner {
     let mut c = LearnerConfig::new(kind);
