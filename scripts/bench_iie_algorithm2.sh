@@ -3,27 +3,39 @@
 # epochs): the restore control and the imagined IIE run on sparse 3m, and the cost of the
 # schedule against QMIX. Writes results/iie_algorithm2/.
 #
-# Usage: [MAP=3s_vs_5z] [T_MAX=500000] [IIE=binary] scripts/bench_iie_algorithm2.sh restore|imagined|cost [seeds...]
-#   default map 3m, seeds 0 1; MAP picks recipes/combat_<map>_sparse_iie[_restore].toml; T_MAX
+# Usage: [MAP=3s_vs_5z] [REWARD=dense] [T_MAX=500000] [IIE=binary] scripts/bench_iie_algorithm2.sh restore|imagined|qmix|cost [seeds...]
+#   default map 3m, seeds 0 1; MAP picks recipes/combat_<map>_sparse_iie[_restore].toml
+#   (REWARD=dense: recipes/combat_<map>_iie[_restore].toml); T_MAX
 #   overrides the recipe's run.t_max (the 2s3z recipes ship 200k; issue 14's budget is 500k).
+#   `qmix` runs the IIE recipe's QMIX twin (combat_<map>[_sparse]_qmix.toml) the same way, for a
+#   paired baseline in the same runs folder.
 # Cost on the 2-core build machine (2026-12-18): restore 500k ~40 min per seed (two at once,
 # nice'd, while other work ran); imagined ~10.6 env steps/s while pretraining (50k steps ~80 min),
 # so a 500k imagined run is ~10 h per seed here; cost: ~4 min.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=results/iie_algorithm2
-what=${1:?restore|imagined|cost}
+what=${1:?restore|imagined|qmix|cost}
 shift || true
 seeds=${*:-0 1}
 MAP=${MAP:-3m}
 # shellcheck source=scripts/iie_binary.sh
 source scripts/iie_binary.sh
-tag=$([ "$MAP" = 3m ] || echo "${MAP}_")
+REWARD=${REWARD:-sparse}
+case "$REWARD" in
+  sparse) stem=combat_${MAP}_sparse ;;
+  dense) stem=combat_${MAP} ;;
+  *) echo "REWARD must be sparse or dense, not $REWARD" >&2; exit 2 ;;
+esac
+tag=$([ "$MAP" = 3m ] || echo "${MAP}_")$([ "$REWARD" = sparse ] || echo "dense_")
 mkdir -p "$OUT/logs"
 case "$what" in
-  restore | imagined)
-    recipe=recipes/combat_${MAP}_sparse_iie.toml
-    [ "$what" = restore ] && recipe=recipes/combat_${MAP}_sparse_iie_restore.toml
+  restore | imagined | qmix)
+    case "$what" in
+      imagined) recipe=recipes/${stem}_iie.toml ;;
+      restore) recipe=recipes/${stem}_iie_restore.toml ;;
+      qmix) recipe=recipes/${stem}_qmix.toml ;;
+    esac
     budget=()
     [ -n "${T_MAX:-}" ] && budget=(--set run.t_max="$T_MAX")
     for s in $seeds; do
@@ -42,5 +54,5 @@ case "$what" in
         --set run.t_max=2000 --set run.test_interval=1000 --set run.test_episodes=8 \
         --set "run.runs_dir=\"$OUT/cost/runs\""; } >"$OUT/cost/iie_2k.log" 2>&1
     ;;
-  *) echo "usage: $0 restore|imagined|cost [seeds...]" >&2; exit 2 ;;
+  *) echo "usage: $0 restore|imagined|qmix|cost [seeds...]" >&2; exit 2 ;;
 esac
