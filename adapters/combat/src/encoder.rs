@@ -12,7 +12,10 @@
 //! fractions); enemy weapon cooldowns are drawn uniformly within each unit's cooldown from
 //! the env's seeded rng ([`draw_enemy_cooldowns`]: the same state and seed give the same
 //! reset), so a reset battle does not start with every enemy ready to fire at once; enemy
-//! energy starts at the unit's start energy, targets at none, time since damage at 0. A full
+//! energy starts at the unit's start energy, targets at none. Time since damage is what the
+//! state implies: a unit at full shields has not been hit for at least the shield delay (its
+//! shields regrew), so its clock starts there and it regenerates at once, as in the unbroken
+//! battle; any other unit may have been hit a moment ago and starts at 0. A full
 //! snapshot (`CombatEnv::snapshot`) appends all of them after the state so `reset_to`
 //! continues bit for bit; a snapshot's units die only at 0 hp, as in the simulator.
 
@@ -34,6 +37,8 @@ pub const DEAD_BELOW_HP: f32 = 1.0;
 /// Slack under [`DEAD_BELOW_HP`], so that a survivor raised to 1 hp, written back as a
 /// fraction and decoded again, cannot round below the line (decode stays a projection).
 const DEAD_MARGIN: f32 = 1e-3;
+/// Shield points under the maximum that still count as full (float round trip of the fraction).
+const SHIELD_FULL_SLACK: f32 = 1e-3;
 
 /// Hidden values per unit in a snapshot: x, y, hp, shield, cooldown, energy, since_damage,
 /// target, attacker, low_water.
@@ -144,7 +149,11 @@ impl CombatEncoder {
             } else {
                 0.0
             };
-            u.since_damage = 0.0;
+            u.since_damage = if shield_slot && u.shield >= s.shield - SHIELD_FULL_SLACK {
+                crate::sim::SHIELD_DELAY
+            } else {
+                0.0
+            };
             if ally {
                 let cd = v[off + 1];
                 if s.max_energy > 0.0 {

@@ -259,3 +259,31 @@ fn reset_to_draws_enemy_cooldowns_from_the_seed() {
     assert!(distinct > 0 && a.iter().any(|&c| c > 0.0), "{a:?}");
     assert_ne!(a, cooldowns(5));
 }
+
+/// The state does not hold the time since a unit was last hit; full shields imply it (they only
+/// regrow after the shield delay), so a restored full-shield zealot regenerates at once as in
+/// the unbroken battle, while one with dented shields waits the delay.
+#[test]
+fn reset_to_starts_the_shield_clock_where_the_state_implies() {
+    let mut e = env("2s3z");
+    e.reset(0).unwrap();
+    let layout = e.spec().state_layout.clone();
+    let shield = |unit: &str| layout.group(&format!("{unit}.shield")).unwrap().start;
+    let mut s = e.state().to_vec();
+    s[shield("ally[2]")] = 0.5;
+    s[shield("enemy[2]")] = 0.25;
+    let target = e.encoder().decode(&s).unwrap().target;
+    e.reset_to(&target).unwrap();
+    let delay = iie_combat::sim::SHIELD_DELAY;
+    let units = &e.world().units;
+    let clocks: Vec<f32> = units.iter().map(|u| u.since_damage).collect();
+    assert_eq!(clocks[2], 0.0, "dented shields: {clocks:?}");
+    assert_eq!(clocks[5 + 2], 0.0, "dented shields: {clocks:?}");
+    for i in [0, 1, 3, 4, 5, 6, 8, 9] {
+        assert_eq!(clocks[i], delay, "unit {i} at full shields: {clocks:?}");
+    }
+    // One step later the full-shield units are still full and the dented one has not regrown.
+    let before = units[2].shield;
+    e.step(&vec![1; e.spec().n_agents]).unwrap();
+    assert_eq!(e.world().units[2].shield, before);
+}
