@@ -8,7 +8,8 @@
 #   (REWARD=dense: recipes/combat_<map>_iie[_restore].toml); T_MAX
 #   overrides the recipe's run.t_max (the 2s3z recipes ship 200k; issue 14's budget is 500k).
 #   `qmix` runs the IIE recipe's QMIX twin (combat_<map>[_sparse]_qmix.toml) the same way, for a
-#   paired baseline in the same runs folder.
+#   paired baseline in the same runs folder. Started again, it skips runs (same recipe and seed)
+#   that reached the budget and resumes those with a checkpoint.
 # Cost on the 2-core build machine (2026-12-18): restore 500k ~40 min per seed (two at once,
 # nice'd, while other work ran); imagined ~10.6 env steps/s while pretraining (50k steps ~80 min),
 # so a 500k imagined run is ~10 h per seed here; cost: ~4 min.
@@ -38,9 +39,25 @@ case "$what" in
     esac
     budget=()
     [ -n "${T_MAX:-}" ] && budget=(--set run.t_max="$T_MAX")
+    name=$(sed -n '/^\[run\]/,/^\[/s/^name = "\(.*\)"/\1/p' "$recipe")
+    want=${T_MAX:-$(sed -n '/^\[run\]/,/^\[/s/^t_max = \([0-9]*\)/\1/p' "$recipe")}
     for s in $seeds; do
-      "$IIE" train "$recipe" --quiet --set run.seed="$s" "${budget[@]}" \
-        --set "run.runs_dir=\"$OUT/runs\"" >"$OUT/logs/${tag}${what}_s$s.log" 2>&1 &
+      log="$OUT/logs/${tag}${what}_s$s.log"
+      # A run of this recipe and seed already here: skip it if it reached the budget, resume it
+      # from its checkpoint if it has one (runs span sessions), else start a new one.
+      run=""
+      for d in "$OUT/runs/$name"/*/; do
+        [ -f "$d/recipe.toml" ] && grep -qx "seed = $s" "$d/recipe.toml" && run=${d%/}
+      done
+      if [ -n "$run" ] && [ "$(tail -1 "$run/metrics.csv" | cut -d, -f1)" -ge "$want" ] 2>/dev/null; then
+        echo "skip $run (reached $want)"
+      elif [ -n "$run" ] && [ -e "$run/checkpoints/latest" ]; then
+        echo "resume $run"
+        "$IIE" resume "$run" --quiet --t-max "$want" >>"$log" 2>&1 &
+      else
+        "$IIE" train "$recipe" --quiet --set run.seed="$s" "${budget[@]}" \
+          --set "run.runs_dir=\"$OUT/runs\"" >"$log" 2>&1 &
+      fi
     done
     wait
     ;;
