@@ -60,6 +60,15 @@ pub struct MetricsLog {
     header: Vec<String>,
     layout: Vec<Option<usize>>,
     pub rows: u64,
+    /// What [`commit`](Self::commit) still has to do to the files.
+    pending: Option<Pending>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    resumed_at: Option<u64>,
+    /// The csv starts over with this run's header.
+    fresh: bool,
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> IieError + '_ {
@@ -82,10 +91,23 @@ impl MetricsLog {
         resumed_at: Option<u64>,
         extra: &[String],
     ) -> Result<Self> {
+        let mut log = Self::open_deferred(dir, keep_rows, resumed_at, extra)?;
+        log.commit()?;
+        Ok(log)
+    }
+
+    /// [`open`](Self::open), but nothing already written changes until [`commit`](Self::commit)
+    /// (or the first [`write`](Self::write)): a resume opens its logs first and drops the rows
+    /// after its checkpoint only once the checkpoint has been restored, so a refused resume
+    /// loses no row.
+    pub fn open_deferred(
+        dir: &Path,
+        keep_rows: u64,
+        resumed_at: Option<u64>,
+        extra: &[String],
+    ) -> Result<Self> {
         let csv_path = dir.join("metrics.csv");
         let jsonl_path = dir.join("metrics.jsonl");
-        truncate_lines(&csv_path, keep_rows + 1)?;
-        truncate_lines(&jsonl_path, keep_rows)?;
         let open = |p: &Path| {
             OpenOptions::new()
                 .create(true)
@@ -93,19 +115,16 @@ impl MetricsLog {
                 .open(p)
                 .map_err(io(p))
         };
-        let mut csv = open(&csv_path)?;
-        if keep_rows == 0 {
-            csv.set_len(0).map_err(io(&csv_path))?;
-        }
-        // Also when a resumed run's metrics.csv was deleted: a file without its header
-        // cannot be plotted.
+        let csv = open(&csv_path)?;
         let names: Vec<String> = COLUMNS
             .iter()
             .map(|c| c.to_string())
             .chain(extra.iter().cloned())
             .collect();
-        let header = if csv.metadata().map_err(io(&csv_path))?.len() == 0 {
-            writeln!(csv, "{}", names.join(",")).map_err(io(&csv_path))?;
+        // A fresh file, or a resumed run's deleted one, gets this run's header at commit (a
+        // file without its header cannot be plotted).
+        let fresh = keep_rows == 0 || csv.metadata().map_err(io(&csv_path))?.len() == 0;
+        let header = if fresh {
             names.clone()
         } else {
             first_line(&csv_path)?
@@ -120,11 +139,7 @@ impl MetricsLog {
         let jsonl = open(&jsonl_path)?;
         let tb_dir = dir.join("tb");
         std::fs::create_dir_all(&tb_dir).map_err(io(&tb_dir))?;
-        let mut tb = EventWriter::create(&tb_dir).map_err(io(&tb_dir))?;
-        if let Some(step) = resumed_at {
-            // Rows at the checkpoint's own step were kept, so the purge starts one step later.
-            tb.session_start(step as i64 + 1).map_err(io(&tb_dir))?;
-        }
+        let tb = EventWriter::create(&tb_dir).map_err(io(&tb_dir))?;
         Ok(Self {
             dir: dir.to_path_buf(),
             csv,
@@ -134,12 +149,39 @@ impl MetricsLog {
             header,
             layout,
             rows: keep_rows,
+            pending: Some(Pending { resumed_at, fresh }),
         })
+    }
+
+    /// Drops the rows after `keep_rows`, writes the header of a fresh file and TensorBoard's
+    /// purge marker; a no-op once done.
+    pub fn commit(&mut self) -> Result<()> {
+        let Some(Pending { resumed_at, fresh }) = self.pending.take() else {
+            return Ok(());
+        };
+        let csv_path = self.dir.join("metrics.csv");
+        let jsonl_path = self.dir.join("metrics.jsonl");
+        if fresh {
+            self.csv.set_len(0).map_err(io(&csv_path))?;
+            writeln!(self.csv, "{}", self.header.join(",")).map_err(io(&csv_path))?;
+        } else {
+            truncate_lines(&csv_path, self.rows + 1)?;
+        }
+        truncate_lines(&jsonl_path, self.rows)?;
+        if let Some(step) = resumed_at {
+            // Rows at the checkpoint's own step were kept, so the purge starts one step later.
+            let tb_dir = self.dir.join("tb");
+            self.tb
+                .session_start(step as i64 + 1)
+                .map_err(io(&tb_dir))?;
+        }
+        Ok(())
     }
 
     /// One row: the fixed columns, then `extra` in [`open`](Self::open)'s order (missing ones
     /// are NaN, so a row without env metrics is still complete), in the file's layout.
     pub fn write(&mut self, row: &Row, extra: &[f64]) -> Result<()> {
+        self.commit()?;
         let all: Vec<f64> = row
             .iter()
             .copied()
@@ -160,7 +202,9 @@ impl MetricsLog {
         };
         let line: Vec<String> = values.iter().map(|&v| cell(v)).collect();
         let csv_path = self.dir.join("metrics.csv");
-        writeln!(self.csv, "{}", line.join(",")).map_err(io(&csv_path))?;
+        // One write per line, so a reader never sees half a row but at the very end.
+        let text = format!("{}\n", line.join(","));
+        self.csv.write_all(text.as_bytes()).map_err(io(&csv_path))?;
         let obj: serde_json::Map<String, serde_json::Value> = names
             .iter()
             .zip(&values)
@@ -171,7 +215,10 @@ impl MetricsLog {
             })
             .collect();
         let jsonl_path = self.dir.join("metrics.jsonl");
-        writeln!(self.jsonl, "{}", serde_json::Value::Object(obj)).map_err(io(&jsonl_path))?;
+        let text = format!("{}\n", serde_json::Value::Object(obj));
+        self.jsonl
+            .write_all(text.as_bytes())
+            .map_err(io(&jsonl_path))?;
         let scalars: Vec<(&str, f32)> = names
             .iter()
             .zip(&values)
@@ -225,8 +272,23 @@ pub fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
         .split(',')
         .map(str::to_string)
         .collect();
+    // A last line without its newline is one a live run is still writing: not a row yet.
+    let complete = if text.ends_with('\n') {
+        usize::MAX
+    } else {
+        text.lines().count().saturating_sub(2)
+    };
     let mut rows = Vec::new();
-    for (i, l) in lines.enumerate() {
+    for (i, l) in lines.enumerate().take(complete) {
+        let cells = l.split(',').count();
+        if cells != header.len() {
+            return Err(IieError::Run(format!(
+                "{}:{}: {cells} cells, but the header has {} columns",
+                path.display(),
+                i + 2,
+                header.len()
+            )));
+        }
         let row: std::result::Result<Vec<f64>, _> = l
             .split(',')
             .map(|c| {
@@ -268,6 +330,53 @@ mod tests {
         let jsonl = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
         assert_eq!(jsonl.lines().count(), 2);
         assert!(jsonl.contains("\"return_mean\":1.5"));
+    }
+
+    #[test]
+    fn a_deferred_open_changes_nothing_until_commit() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let mut log = MetricsLog::open(dir.path(), 0, None, &[]).unwrap();
+            for t in 0..3 {
+                log.write(&[t as f64; COLUMNS.len()], &[]).unwrap();
+            }
+        }
+        let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
+        let (csv, jsonl) = (read("metrics.csv"), read("metrics.jsonl"));
+        let mut log = MetricsLog::open_deferred(dir.path(), 1, Some(0), &[]).unwrap();
+        assert_eq!((read("metrics.csv"), read("metrics.jsonl")), (csv, jsonl));
+        log.commit().unwrap();
+        assert_eq!(
+            read_csv(&dir.path().join("metrics.csv")).unwrap().1.len(),
+            1
+        );
+        // A fresh run's deferred log gets its header at commit.
+        let fresh = tempfile::tempdir().unwrap();
+        let mut log = MetricsLog::open_deferred(fresh.path(), 0, None, &[]).unwrap();
+        assert_eq!(
+            std::fs::read(fresh.path().join("metrics.csv")).unwrap(),
+            b""
+        );
+        log.commit().unwrap();
+        assert_eq!(
+            read_csv(&fresh.path().join("metrics.csv")).unwrap().0.len(),
+            COLUMNS.len()
+        );
+    }
+
+    #[test]
+    fn a_row_being_written_is_skipped_and_a_short_row_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        std::fs::write(&path, "t_env,loss\n100,0.5\n200,0.").unwrap();
+        let (_, rows) = read_csv(&path).unwrap();
+        assert_eq!(rows, vec![vec![100.0, 0.5]]);
+        std::fs::write(&path, "t_env,loss\n100,0.5\n200\n300,0.1\n").unwrap();
+        let err = read_csv(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("metrics.csv:3") && err.contains("1 cells"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -180,6 +180,34 @@ fn a_zeroed_replay_file_is_an_error_naming_it_not_a_panic() {
     assert!(err.contains("replay.bin"), "{err}");
 }
 
+/// A resume drops the rows logged after its checkpoint, but only once the checkpoint has
+/// loaded: a refused resume leaves the logs as they were.
+#[test]
+fn a_refused_resume_keeps_every_logged_row() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Checkpoints at 150 and 300, rows at 200 and 400: the crash at 420 leaves a row after
+    // the latest checkpoint, which a successful resume would drop.
+    let dir = trainer(tmp.path(), &["run.checkpoint_interval=150"])
+        .run(&quiet(Some(420)))
+        .expect("runs");
+    let ckpt = checkpoint::latest(&dir).unwrap().unwrap();
+    let kept = checkpoint::read_state(&ckpt).unwrap().metric_rows;
+    let logged = read_csv(&dir.join("metrics.csv")).unwrap().1.len() as u64;
+    assert!(logged > kept, "{logged} rows, {kept} at the checkpoint");
+    let files = ["metrics.csv", "metrics.jsonl"];
+    let read = |d: &Path| files.map(|f| std::fs::read(d.join(f)).unwrap());
+    let before = read(&dir);
+    let err = Trainer::resume_with(&dir, Some(100))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("--t-max"), "{err}");
+    assert!(read(&dir) == before, "a refused --t-max changed the logs");
+    corrupt_and_reseal(&ckpt, "replay.bin");
+    let err = Trainer::resume(&dir).unwrap_err().to_string();
+    assert!(err.contains("replay.bin"), "{err}");
+    assert!(read(&dir) == before, "a refused resume changed the logs");
+}
+
 #[test]
 fn a_missing_replay_file_is_an_error_when_the_run_saved_one() {
     let tmp = tempfile::tempdir().unwrap();

@@ -140,7 +140,25 @@ impl Episode {
                 s.n_actions
             ));
         }
+        if let Some(what) = self.first_non_finite() {
+            return Err(what);
+        }
         Ok(())
+    }
+
+    /// The first non-finite value of the episode's obs, state, avail or rewards, named (e.g.
+    /// "rewards[3] is NaN"); `None` where all are finite.
+    pub fn first_non_finite(&self) -> Option<String> {
+        let fields: [(&str, &[f32]); 4] = [
+            ("obs", &self.obs),
+            ("state", &self.state),
+            ("avail", &self.avail),
+            ("rewards", &self.rewards),
+        ];
+        fields.into_iter().find_map(|(name, values)| {
+            let i = values.iter().position(|v| !v.is_finite())?;
+            Some(format!("{name}[{i}] is {}", values[i]))
+        })
     }
 
     /// Number of transitions.

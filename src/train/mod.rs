@@ -164,7 +164,8 @@ impl Trainer {
         let mut extra = source.columns().to_vec();
         extra.extend(learner.extra_columns().iter().map(|c| c.to_string()));
         extra.extend(crate::metrics::env_columns(env.metric_names()));
-        let log = MetricsLog::open(&dir, keep_rows, resumed_at, &extra)?;
+        // Nothing already logged changes before a resume has restored its checkpoint.
+        let log = MetricsLog::open_deferred(&dir, keep_rows, resumed_at, &extra)?;
         Ok(Self {
             recipe,
             dir,
@@ -194,7 +195,8 @@ impl Trainer {
                 path: path.display().to_string(),
                 source,
             })
-            .and_then(|()| Self::build(recipe, resolved, dir.clone(), (0, None), lock));
+            .and_then(|()| Self::build(recipe, resolved, dir.clone(), (0, None), lock))
+            .and_then(|mut t| t.log.commit().map(|()| t));
         if built.is_err() {
             // A run that never started leaves nothing behind (it holds only recipe.toml).
             let _ = std::fs::remove_dir_all(&dir);
@@ -302,6 +304,9 @@ impl Trainer {
                 })?;
         }
         t.state = state;
+        // Only now, with everything that can refuse the resume behind it, drop the rows
+        // logged after the checkpoint.
+        t.log.commit()?;
         Ok(t)
     }
 

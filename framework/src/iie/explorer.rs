@@ -350,6 +350,12 @@ impl IieExplorer {
         } else {
             prefix
         };
+        // A non-finite prediction would otherwise reach replay (clamping keeps NaN) and
+        // surface only later as a non-finite loss.
+        if let Some(what) = prefix.first_non_finite() {
+            let what = format!("the imagined prefix's {what}");
+            return Ok(Err(FallbackReason::ImagineFailed(what)));
+        }
         let report = match self.initialize(env, &prefix) {
             Ok(r) => r,
             Err(reason) => return Ok(Err(reason)),

@@ -261,18 +261,26 @@ fn far_projections_and_empty_prefixes_fall_back_to_s0() {
     let out = explorer
         .run_episode(&mut env, &mut pol, Some(&mut nan), 9, true, &mut rng)
         .unwrap();
-    assert!(matches!(
-        out.fallback,
-        Some(FallbackReason::DecodeFailed(_))
-    ));
+    // A non-finite prediction is refused before anything is decoded or reset to.
+    match &out.fallback {
+        Some(FallbackReason::ImagineFailed(m)) => {
+            assert!(
+                m.contains("imagined prefix's state[") && m.contains("NaN"),
+                "{m}"
+            )
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(env.reset_to_calls, 0);
     let d = explorer.diagnostics;
     assert_eq!(
         (
             d.fallback_too_far,
             d.fallback_empty,
+            d.fallback_imagine_failed,
             d.fallback_decode_failed
         ),
-        (1, 1, 1)
+        (1, 1, 1, 0)
     );
     assert_eq!(d.imagined_share(), 0.0);
     // the knob: the default threshold (0.25) accepts the same state, snapped back onto 0/1
