@@ -236,12 +236,14 @@ impl MapSpec {
                     ));
                 }
                 let total: f64 = p.weights.values().sum();
-                if p.weights.values().any(|w| w.is_nan() || *w < 0.0)
-                    || total.is_nan()
+                if p.weights.values().any(|w| !w.is_finite() || *w < 0.0)
+                    || !total.is_finite()
                     || total <= 0.0
                 {
                     return Err(err(
-                        "`procedural.weights` must be non-negative with a positive sum".into(),
+                        "`procedural.weights` must be finite and non-negative with a positive, \
+                         finite sum"
+                            .into(),
                     ));
                 }
                 if let Some(k) = p.weights.keys().find(|k| k.stats().race != p.race) {
@@ -365,6 +367,26 @@ mod tests {
         );
         let err = MapSpec::parse("x", "x.toml", "episode_limit = 5\nspeed = 3").unwrap_err();
         assert!(err.to_string().contains("speed"), "{err}");
+    }
+
+    #[test]
+    fn procedural_weights_must_be_finite() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/maps/protoss_5v5.toml"
+        ))
+        .unwrap();
+        assert!(MapSpec::parse("p", "p.toml", &text).is_ok());
+        for bad in ["colossus = inf", "colossus = nan", "colossus = -0.1"] {
+            let text = text.replace("colossus = 0.10", bad);
+            let err = MapSpec::parse("p", "p.toml", &text)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("p.toml") && err.contains("procedural.weights"),
+                "{bad}: {err}"
+            );
+        }
     }
 
     #[test]

@@ -254,11 +254,32 @@ impl Scene {
     }
 }
 
+/// The largest reset noise half-width: far beyond any joint range, and small enough that the
+/// sampled interval `[-w, w]` stays finite.
+const MAX_NOISE: f64 = 1e6;
+const NOISE_RANGE: &str = "half-widths must be finite, in 0..=1e6";
+
+fn noise_width_ok(w: f64) -> bool {
+    w.is_finite() && (0.0..=MAX_NOISE).contains(&w)
+}
+
 fn build_qpos_noise(
     file: &str,
     d: &SceneDescription,
     model: &MjModel,
 ) -> Result<Vec<f64>, MujocoError> {
+    for (key, w) in [
+        ("reset.qpos_noise", d.reset.qpos_noise),
+        ("reset.qvel_noise", d.reset.qvel_noise),
+    ] {
+        if !noise_width_ok(w) {
+            return Err(MujocoError::scene(
+                file,
+                key,
+                format!("{NOISE_RANGE}, not {w}"),
+            ));
+        }
+    }
     let mut noise = vec![0.0; model.ffi().nq as usize];
     let (types, adr) = (model.jnt_type(), model.jnt_qposadr());
     for (name, widths) in &d.reset.noise {
@@ -279,8 +300,8 @@ fn build_qpos_noise(
                 ),
             ));
         }
-        if widths.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
-            return Err(MujocoError::scene(file, &field, "half-widths must be >= 0"));
+        if widths.iter().any(|&w| !noise_width_ok(w)) {
+            return Err(MujocoError::scene(file, &field, NOISE_RANGE));
         }
         let a = adr[j] as usize;
         noise[a..a + n].copy_from_slice(widths);

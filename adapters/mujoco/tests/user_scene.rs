@@ -85,3 +85,26 @@ fn a_scene_with_ball_joint_wrapped_hinge_and_activation_passes_conformance() {
     let report = run_all(&factory, &Options::default());
     assert!(report.passed(), "{report}");
 }
+
+/// Reset noise the sampler cannot draw from (non-finite or so wide that `[-w, w]` overflows)
+/// is refused when the scene loads, naming the file and the field, instead of panicking at
+/// the first reset.
+#[test]
+fn reset_noise_out_of_range_is_refused_naming_the_field() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::write(dir.path().join("pendulum.xml"), XML).expect("write xml");
+    for (from, to, field) in [
+        ("qpos_noise = 0.5", "qpos_noise = inf", "reset.qpos_noise"),
+        ("qvel_noise = 0.5", "qvel_noise = 1e308", "reset.qvel_noise"),
+        ("qvel_noise = 0.5", "qvel_noise = -1.0", "reset.qvel_noise"),
+    ] {
+        let toml_path = dir.path().join("pendulum.toml");
+        std::fs::write(&toml_path, TOML.replace(from, to)).expect("write toml");
+        let config = MujocoConfig::new(toml_path.to_str().expect("utf-8 path"));
+        let err = config.make().expect_err(to).to_string();
+        assert!(
+            err.contains("pendulum.toml") && err.contains(field) && err.contains("0..=1e6"),
+            "{to}: {err}"
+        );
+    }
+}
