@@ -6,7 +6,7 @@ use iie_framework::bench::BenchRow;
 use iie_framework::conformance::{self, Options};
 use iie_framework::episode::EpisodeShape;
 use iie_framework::replay_html::html_player;
-use iie_framework::runner::Policy;
+use iie_framework::runner::{check_views, Policy};
 use iie_models::config::AlgorithmKind;
 use iie_models::learner::Learner;
 
@@ -53,11 +53,14 @@ pub fn eval(run_dir: &Path, episodes: usize, replay: Option<&Path>) -> Result<Ev
     for i in 0..episodes {
         let want_frames = i == 0 && replay.is_some();
         env.reset(mix_seed(seed ^ 0xE7A1, i as u64))?;
+        // The checks training makes each step, so a bad env value is an error naming the
+        // step, not a NaN mean.
+        check_views(env.as_ref(), &shape, 0, 0.0)?;
         learner.policy.begin_episode(shape.n_agents);
         let mut frames = Vec::new();
         let mut captions = Vec::new();
         let mut total = 0.0;
-        let mut steps = 0;
+        let mut steps: u32 = 0;
         loop {
             if want_frames {
                 frames.push(env.render_svg().ok_or_else(|| {
@@ -72,8 +75,9 @@ pub fn eval(run_dir: &Path, episodes: usize, replay: Option<&Path>) -> Result<Ev
                 .policy
                 .act(env.obs(), env.avail_actions(), false, &mut actions);
             let r = env.step(&actions)?;
-            total += f64::from(r.reward);
             steps += 1;
+            check_views(env.as_ref(), &shape, steps as usize, r.reward)?;
+            total += f64::from(r.reward);
             if r.done() {
                 wins += f64::from(u8::from(r.won));
                 if want_frames {
