@@ -78,6 +78,11 @@ pub fn map_names_in(dir: &Path) -> Result<Vec<String>, CombatError> {
     Ok(names)
 }
 
+/// The most units a team may have: SMAC's largest map has 64 (2c_vs_64zg); beyond a few
+/// hundred the per-agent observations (which grow with the square of the unit count) stop
+/// fitting in memory.
+pub const MAX_TEAM: usize = 128;
+
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Group {
@@ -235,6 +240,11 @@ impl MapSpec {
                         "`procedural.n_allies` and `n_enemies` must be positive".into(),
                     ));
                 }
+                if p.n_allies.max(p.n_enemies) > MAX_TEAM {
+                    return Err(err(format!(
+                        "`procedural.n_allies` and `n_enemies` may be at most {MAX_TEAM}"
+                    )));
+                }
                 let total: f64 = p.weights.values().sum();
                 if p.weights.values().any(|w| !w.is_finite() || *w < 0.0)
                     || !total.is_finite()
@@ -262,6 +272,14 @@ impl MapSpec {
                 (Roster::Procedural(p), types)
             }
             None => {
+                for (team, groups) in [("allies", &file.allies), ("enemies", &file.enemies)] {
+                    let n = groups.iter().fold(0usize, |n, g| n.saturating_add(g.count));
+                    if n > MAX_TEAM {
+                        return Err(err(format!(
+                            "`{team}` has {n} units; a team may have at most {MAX_TEAM}"
+                        )));
+                    }
+                }
                 let expand = |groups: &[Group]| -> Vec<UnitKind> {
                     groups
                         .iter()
@@ -387,6 +405,28 @@ mod tests {
                 "{bad}: {err}"
             );
         }
+    }
+
+    #[test]
+    fn teams_and_terrain_have_a_size_limit() {
+        let big = "episode_limit = 5\nallies = [{ unit = \"marine\", count = 129 }]\n\
+                   enemies = [{ unit = \"marine\", count = 1 }]";
+        let err = MapSpec::parse("x", "x.toml", big).unwrap_err().to_string();
+        assert!(
+            err.contains("x.toml") && err.contains("at most 128"),
+            "{err}"
+        );
+        let ok = big.replace("129", "128");
+        assert!(MapSpec::parse("x", "x.toml", &ok).is_ok());
+        let rows = format!("{}\n", ".".repeat(64)).repeat(65);
+        let terrain = format!("size = [64, 64]\nterrain = \"\"\"\n{rows}\"\"\"\n");
+        let err = MapSpec::parse("x", "x.toml", &format!("{terrain}{ok}"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("`terrain`") && err.contains("65 x 64"),
+            "{err}"
+        );
     }
 
     #[test]

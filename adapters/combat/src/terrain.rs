@@ -29,6 +29,11 @@ impl Cell {
     }
 }
 
+/// The most terrain cells a map may have: navigation keeps a distance table of cells^2 `u16`s
+/// per mobility (64 x 64 cells: 32 MiB each, and no path longer than a `u16`). SMAC's
+/// terrain maps here use 32 x 32.
+pub const MAX_CELLS: usize = 4096;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Terrain {
     pub width: f32,
@@ -61,6 +66,11 @@ impl Terrain {
         let cols = lines.first().map_or(0, |l| l.chars().count());
         if rows == 0 || cols == 0 {
             return Err("terrain has no rows".into());
+        }
+        if rows.saturating_mul(cols) > MAX_CELLS {
+            return Err(format!(
+                "terrain has {rows} x {cols} cells; at most {MAX_CELLS} (e.g. 64 x 64) are allowed"
+            ));
         }
         let mut cells = vec![Cell::Ground; rows * cols];
         for (i, line) in lines.iter().enumerate() {
