@@ -23,6 +23,10 @@ use crate::spec::{EnvSpec, FeatureKind, StateLayout};
 
 /// Actions: 0 stay (the no-op), 1 up, 2 down, 3 left, 4 right, 5 catch.
 pub const N_ACTIONS: usize = 6;
+/// The largest grid side (cells are indexed as `i32`; far beyond any useful toy task).
+const MAX_GRID: usize = 256;
+/// The most predators, and the most prey (observations grow with their number).
+const MAX_PIECES: usize = 64;
 const MOVES: [(i32, i32); 5] = [(0, 0), (0, 1), (0, -1), (-1, 0), (1, 0)];
 const CATCH: usize = 5;
 /// Catchers needed per prey.
@@ -60,8 +64,11 @@ impl PredatorPreyConfig {
                 reason: reason.into(),
             })
         };
-        if self.grid < 3 {
-            return bad("grid", "must be at least 3");
+        if !(3..=MAX_GRID).contains(&self.grid) {
+            return bad("grid", "must be in 3..=256");
+        }
+        if self.predators > MAX_PIECES || self.prey > MAX_PIECES {
+            return bad("predators", "predators and prey may be at most 64 each");
         }
         if self.predators < CATCHERS {
             return bad(

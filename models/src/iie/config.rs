@@ -422,6 +422,16 @@ impl Validate for IieConfig {
                 return bad(name, "must be at least 1".into());
             }
         }
+        if self.replay_segments > self.store_capacity {
+            return bad(
+                "replay_segments",
+                format!(
+                    "{} is more than store_capacity {}: each update draws replay_segments \
+                     stored segments, so at most the whole store",
+                    self.replay_segments, self.store_capacity
+                ),
+            );
+        }
         let h = self.store_half_life;
         if !(h.is_finite() && h >= 0.0) {
             return bad(
@@ -462,6 +472,16 @@ mod tests {
             Err(ModelError::Config { field, .. }) => field,
             other => panic!("expected a config error, got {other:?}"),
         }
+    }
+
+    #[test]
+    fn replay_segments_cannot_exceed_the_store() {
+        let mut c = IieConfig::default();
+        c.store_capacity = 100;
+        c.replay_segments = 100;
+        assert!(c.validate().is_ok());
+        c.replay_segments = 101;
+        assert_eq!(field(&c), "iie.replay_segments");
     }
 
     #[test]

@@ -140,3 +140,32 @@ fn bad_configs_name_the_field() {
     .unwrap_err();
     assert!(err.to_string().contains("`predators`"), "{err}");
 }
+
+#[test]
+fn sizes_past_the_limits_are_refused_by_name() {
+    let grid = PredatorPreyConfig {
+        grid: 257,
+        ..Default::default()
+    };
+    let predators = PredatorPreyConfig {
+        predators: 65,
+        ..Default::default()
+    };
+    let prey = PredatorPreyConfig {
+        prey: 65,
+        ..Default::default()
+    };
+    for (config, want) in [
+        (grid, "`grid`: must be in 3..=256"),
+        (predators, "at most 64"),
+        (prey, "at most 64"),
+    ] {
+        let err = PredatorPrey::new(config).unwrap_err().to_string();
+        assert!(err.contains(want), "{err}");
+    }
+    let largest = PredatorPreyConfig {
+        grid: 256,
+        ..Default::default()
+    };
+    assert!(PredatorPrey::new(largest).is_ok());
+}
