@@ -21,6 +21,29 @@ pub enum FeatureKind {
 }
 
 impl FeatureKind {
+    /// Bounds a decoder can project onto: finite, `low <= high`, and a discrete range of at
+    /// least two levels over `low < high` (snapping divides by `high - low`).
+    pub fn check(&self) -> Result<(), String> {
+        match *self {
+            Self::Continuous { low, high }
+                if !(low.is_finite() && high.is_finite() && low <= high) =>
+            {
+                Err(format!(
+                    "continuous bounds [{low}, {high}] must be finite with low <= high"
+                ))
+            }
+            Self::Discrete { low, high, levels }
+                if !(low.is_finite() && high.is_finite() && low < high && levels >= 2) =>
+            {
+                Err(format!(
+                    "discrete bounds [{low}, {high}] with {levels} levels: need finite \
+                     low < high and at least 2 levels"
+                ))
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// Bounds every value of the group lies in.
     pub fn bounds(&self) -> (f32, f32) {
         match *self {
@@ -142,6 +165,11 @@ impl EnvSpec {
                 self.state_dim
             ));
         }
+        for g in self.state_layout.groups() {
+            if let Err(reason) = g.kind.check() {
+                return Err(format!("state_layout group `{}`: {reason}", g.name));
+            }
+        }
         if let Some(noop) = self.noop_action {
             if noop >= self.n_actions {
                 return Err(format!(
@@ -151,5 +179,76 @@ impl EnvSpec {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(kind: FeatureKind) -> EnvSpec {
+        EnvSpec {
+            name: "t".into(),
+            n_agents: 1,
+            obs_dim: 1,
+            state_dim: 2,
+            n_actions: 2,
+            episode_limit: 5,
+            noop_action: None,
+            return_bounds: (0.0, 1.0),
+            state_layout: StateLayout::new()
+                .with("ok", 1, FeatureKind::Binary)
+                .with("x", 1, kind),
+        }
+    }
+
+    #[test]
+    fn feature_bounds_a_decoder_cannot_use_are_refused_by_group() {
+        let ok = [
+            FeatureKind::Continuous {
+                low: -1.0,
+                high: 1.0,
+            },
+            FeatureKind::Continuous {
+                low: 2.0,
+                high: 2.0,
+            },
+            FeatureKind::Discrete {
+                low: 0.0,
+                high: 4.0,
+                levels: 5,
+            },
+        ];
+        for kind in ok {
+            assert_eq!(spec(kind).validate(), Ok(()), "{kind:?}");
+        }
+        let bad = [
+            FeatureKind::Continuous {
+                low: 1.0,
+                high: -1.0,
+            },
+            FeatureKind::Continuous {
+                low: 0.0,
+                high: f32::INFINITY,
+            },
+            FeatureKind::Continuous {
+                low: f32::NAN,
+                high: 1.0,
+            },
+            FeatureKind::Discrete {
+                low: 1.0,
+                high: 1.0,
+                levels: 3,
+            },
+            FeatureKind::Discrete {
+                low: 0.0,
+                high: 1.0,
+                levels: 1,
+            },
+        ];
+        for kind in bad {
+            let err = spec(kind).validate().unwrap_err();
+            assert!(err.contains("group `x`"), "{kind:?}: {err}");
+        }
     }
 }

@@ -104,10 +104,14 @@ impl PettingZooConfig {
                 ),
             );
         }
-        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0) {
+        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0 && self.timeout_s <= MAX_TIMEOUT_S)
+        {
             return bad(
                 "timeout_s",
-                format!("{} must be a positive number of seconds", self.timeout_s),
+                format!(
+                    "{} must be a positive number of seconds, at most {MAX_TIMEOUT_S} (a day)",
+                    self.timeout_s
+                ),
             );
         }
         if self.episode_limit == Some(0) {
@@ -200,6 +204,10 @@ fn existing(field: &'static str, p: &Path) -> Result<PathBuf, PettingZooError> {
     }
 }
 
+/// The longest wait for one worker reply (a day): far past any env step, and small enough for
+/// `Instant + timeout` never to overflow.
+const MAX_TIMEOUT_S: f64 = 86_400.0;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -227,6 +235,13 @@ mod tests {
         check(
             PettingZooConfig {
                 timeout_s: 0.0,
+                ..PettingZooConfig::new("m")
+            },
+            "timeout_s",
+        );
+        check(
+            PettingZooConfig {
+                timeout_s: 1e19,
                 ..PettingZooConfig::new("m")
             },
             "timeout_s",

@@ -125,6 +125,9 @@ impl PettingZooEnv {
         ws: WorkerSpec,
         config: &PettingZooConfig,
     ) -> Result<Self, PettingZooError> {
+        if let Err(reason) = check_spec(&ws) {
+            return Err(worker.fail(PettingZooError::Protocol { op: "init", reason }));
+        }
         let mut layout = StateLayout::new();
         for g in &ws.layout {
             layout.push(g.name.clone(), g.len, g.kind);
@@ -158,14 +161,25 @@ impl PettingZooEnv {
                 reason: format!("inconsistent spec: {reason}"),
             }));
         }
-        let fidelity = ws.reset_to.as_ref().map(|r| match r.kind.as_str() {
-            "exact" => Fidelity::Exact {
-                tolerance: r.tolerance,
-            },
-            _ => Fidelity::Approximate {
-                tolerance: r.tolerance,
-            },
-        });
+        let fidelity = match ws.reset_to.as_ref().map(|r| (r.kind.as_str(), r.tolerance)) {
+            None => None,
+            Some((_, t)) if !(t.is_finite() && t >= 0.0) => {
+                return Err(worker.fail(PettingZooError::Protocol {
+                    op: "init",
+                    reason: format!("reset_to.tolerance {t} must be finite and >= 0"),
+                }))
+            }
+            Some(("exact", tolerance)) => Some(Fidelity::Exact { tolerance }),
+            Some(("approximate", tolerance)) => Some(Fidelity::Approximate { tolerance }),
+            Some((other, _)) => {
+                return Err(worker.fail(PettingZooError::Protocol {
+                    op: "init",
+                    reason: format!(
+                        "reset_to.kind `{other}`: the worker may say \"exact\" or \"approximate\""
+                    ),
+                }))
+            }
+        };
         let caps = Capabilities {
             deterministic_transitions: ws.reset_to.as_ref().is_some_and(|r| r.deterministic),
             render: false,
@@ -379,5 +393,82 @@ impl ResetSupport for PettingZooEnv {
         let over = self.all_finished();
         self.core.start(target.timestep, over);
         Ok(())
+    }
+}
+
+/// The sizes a worker reports bound every buffer the bridge allocates and every frame it
+/// reads: refuse ones no frame could carry (a step's reply holds all observations, the
+/// state and the masks) before allocating for them; and return bounds that are not a range.
+fn check_spec(ws: &WorkerSpec) -> Result<(), String> {
+    if let Some((low, high)) = ws.return_bounds {
+        if !(low.is_finite() && high.is_finite() && low <= high) {
+            return Err(format!(
+                "return_bounds ({low}, {high}) must be finite with low <= high"
+            ));
+        }
+    }
+    let frame_floats = protocol::MAX_FRAME / 4;
+    let per_step = ws
+        .n_agents
+        .checked_mul(ws.obs_dim.saturating_add(ws.n_actions))
+        .and_then(|v| v.checked_add(ws.state_dim));
+    match per_step {
+        Some(v) if v <= frame_floats => {}
+        _ => {
+            return Err(format!(
+                "{} agents x ({} obs + {} actions) + {} state values do not fit a {} MiB frame",
+                ws.n_agents,
+                ws.obs_dim,
+                ws.n_actions,
+                ws.state_dim,
+                protocol::MAX_FRAME >> 20
+            ))
+        }
+    }
+    if ws.episode_limit > MAX_EPISODE_LIMIT {
+        return Err(format!(
+            "episode_limit {} is above {MAX_EPISODE_LIMIT}",
+            ws.episode_limit
+        ));
+    }
+    let covered = ws
+        .layout
+        .iter()
+        .try_fold(0usize, |sum, g| sum.checked_add(g.len));
+    if covered.is_none_or(|c| c > frame_floats) {
+        return Err("the state layout's group lengths overflow".into());
+    }
+    Ok(())
+}
+
+/// The longest episode the bridge accepts (episodes are buffered whole).
+const MAX_EPISODE_LIMIT: usize = 1 << 20;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(n_agents: usize, obs_dim: usize, extra: &str) -> WorkerSpec {
+        let text = format!(
+            r#"{{"name": "t", "agents": ["a"], "n_agents": {n_agents}, "obs_dim": {obs_dim},
+            "n_actions": 5, "state_dim": 2, "episode_limit": 25,
+            "layout": [{{"name": "s", "len": 2, "kind": {{"type": "binary"}}}}],
+            "reset_to": null, "return_bounds": {extra}}}"#
+        );
+        serde_json::from_str(&text).expect("a worker spec")
+    }
+
+    #[test]
+    fn worker_specs_no_frame_can_carry_are_refused_before_allocating() {
+        assert_eq!(check_spec(&spec(3, 18, "null")), Ok(()));
+        let err = check_spec(&spec(4096, 4096, "null")).unwrap_err();
+        assert!(
+            err.contains("4096 agents") && err.contains("64 MiB"),
+            "{err}"
+        );
+        let err = check_spec(&spec(usize::MAX / 2, 3, "null")).unwrap_err();
+        assert!(err.contains("do not fit"), "{err}");
+        let err = check_spec(&spec(3, 18, "[5.0, -5.0]")).unwrap_err();
+        assert!(err.contains("return_bounds"), "{err}");
     }
 }
