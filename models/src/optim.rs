@@ -216,8 +216,19 @@ impl Optimizer {
         let loaded: BTreeMap<String, Tensor> = Tensor::load_multi(path)?.into_iter().collect();
         let step = loaded
             .get("step")
-            .ok_or_else(|| bad("no `step` entry".into()))?
-            .int64_value(&[]);
+            .ok_or_else(|| bad("no `step` entry".into()))?;
+        if step.numel() != 1 {
+            return Err(bad(format!(
+                "`step` has shape {:?}, not a scalar",
+                step.size()
+            )));
+        }
+        let step = step
+            .f_int64_value(&[])
+            .map_err(|e| bad(format!("`step`: {e}")))?;
+        if step < 0 {
+            return Err(bad(format!("`step` is {step}")));
+        }
         let expected = 2 * self.slots.len() + 1;
         if loaded.len() != expected {
             return Err(bad(format!(
@@ -237,6 +248,9 @@ impl Optimizer {
                         src.size(),
                         buf.size()
                     )));
+                }
+                if !bool::try_from(src.isfinite().all()).unwrap_or(false) {
+                    return Err(bad(format!("`{prefix}{i}` holds non-finite values")));
                 }
                 sources.push(src);
             }

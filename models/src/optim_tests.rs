@@ -116,3 +116,24 @@ fn a_state_file_of_another_model_is_refused_and_changes_nothing() {
         .expect_err("entry count mismatch is refused");
     assert!(err.to_string().contains("entries"), "{err}");
 }
+
+#[test]
+fn a_state_file_with_a_bad_step_or_non_finite_moments_is_refused() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("opt.ot");
+    let (vs, _) = quadratic(3);
+    let mut opt = Optimizer::new(&vs, Params::ByName, Rule::ADAM, 0.05);
+    let zeros = || Tensor::zeros([3], (Kind::Float, Device::Cpu));
+    let cases = [
+        (Tensor::from_slice(&[1i64, 2]), zeros(), "not a scalar"),
+        (Tensor::from(-4i64), zeros(), "`step` is -4"),
+        (Tensor::from(2i64), zeros() / 0.0, "non-finite"),
+    ];
+    for (step, m, want) in cases {
+        let named = [("step", step), ("m0", m), ("v0", zeros())];
+        Tensor::save_multi(&named, &path).expect("save");
+        let err = opt.load(&path).expect_err(want).to_string();
+        assert!(err.contains(want), "{err}");
+        assert_eq!(opt.steps(), 0, "nothing changed");
+    }
+}

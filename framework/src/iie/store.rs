@@ -61,9 +61,10 @@ impl DemoStore {
                 self.capacity
             ));
         }
-        if n > 0 && self.next >= self.capacity {
+        // Until full the next slot is the end; once full it cycles below the capacity.
+        if (n < self.capacity && self.next != n) || self.next >= self.capacity {
             return Err(format!(
-                "next slot {} for capacity {}",
+                "next slot {} with {n} segments for capacity {}",
                 self.next, self.capacity
             ));
         }
@@ -371,6 +372,25 @@ mod tests {
             .unwrap();
         assert_eq!(got.segment.episode.rewards, vec![3.0]);
         assert_eq!(got.age, 1, "one segment was stored after it");
+    }
+
+    #[test]
+    fn a_decoded_store_with_an_impossible_next_slot_fails_its_check() {
+        let mut store = DemoStore::new(4);
+        store.insert(segment(5, 0, 0));
+        store.insert(segment(6, 0, 0));
+        let shape = store.segments()[0].episode.shape;
+        assert_eq!(store.check(&shape), Ok(()));
+        // Not full, so the next draw slot must be the end: slot 3 would index past it.
+        store.next = 3;
+        let err = store.check(&shape).unwrap_err();
+        assert!(err.contains("next slot 3 with 2 segments"), "{err}");
+        store.next = 2;
+        for t in 7..9 {
+            store.insert(segment(t, 0, 0));
+        }
+        assert_eq!((store.len(), store.next), (4, 0));
+        assert_eq!(store.check(&shape), Ok(()));
     }
 
     #[test]

@@ -130,9 +130,13 @@ impl InitStats {
         row
     }
 
-    /// Whether a checkpoint's stats belong to an env with these summary names.
+    /// Whether a checkpoint's stats belong to an env with these summary names (and every row
+    /// holds one value per name, as reading them assumes).
     pub fn same_names(&self, other: &Self) -> bool {
-        self.names == other.names && other.at_init.len() == other.names.len()
+        let k = other.names.len();
+        self.names == other.names
+            && other.at_init.len() == k
+            && other.real_by_t.iter().all(|r| r.len() == k)
     }
 }
 
@@ -228,6 +232,21 @@ mod tests {
         assert!((row[3] - 0.6).abs() < 1e-6, "{row:?}");
         assert!(s.take_row().iter().all(|v| v.is_nan()), "a new interval");
         assert_eq!(s.columns().len(), 4, "names survive the interval");
+    }
+
+    #[test]
+    fn saved_stats_with_a_ragged_row_do_not_match() {
+        let env = env(true);
+        let mut s = InitStats::for_env(&env);
+        s.observe_real(&env, &episode(&[[0.0, 0.0], [0.3, 0.4]], 0));
+        let saved = s.clone();
+        assert!(s.same_names(&saved));
+        let mut ragged = saved;
+        ragged.real_by_t[1].pop();
+        assert!(
+            !s.same_names(&ragged),
+            "reading it would index past the row"
+        );
     }
 
     #[test]

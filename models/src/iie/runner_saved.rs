@@ -96,6 +96,14 @@ impl IieRunner {
                     .into(),
             ));
         }
+        let capacity = self.imaginer.store.capacity();
+        if saved.store.capacity() != capacity {
+            return Err(failed(format!(
+                "its demonstration store holds {} segments but iie.store_capacity is {capacity}; \
+                 resume with the recipe the run was trained with",
+                saved.store.capacity()
+            )));
+        }
         let mut pending = saved.pending.iter().enumerate();
         saved
             .store
