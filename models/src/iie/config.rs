@@ -476,9 +476,11 @@ mod tests {
 
     #[test]
     fn replay_segments_cannot_exceed_the_store() {
-        let mut c = IieConfig::default();
-        c.store_capacity = 100;
-        c.replay_segments = 100;
+        let mut c = IieConfig {
+            store_capacity: 100,
+            replay_segments: 100,
+            ..IieConfig::default()
+        };
         assert!(c.validate().is_ok());
         c.replay_segments = 101;
         assert_eq!(field(&c), "iie.replay_segments");
