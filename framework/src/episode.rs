@@ -147,7 +147,7 @@ impl Episode {
     }
 
     /// The first non-finite value of the episode's obs, state, avail or rewards, named (e.g.
-    /// "rewards[3] is NaN"); `None` where all are finite.
+    /// `"rewards[3] is NaN"`); `None` where all are finite.
     pub fn first_non_finite(&self) -> Option<String> {
         let fields: [(&str, &[f32]); 4] = [
             ("obs", &self.obs),
