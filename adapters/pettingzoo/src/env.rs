@@ -161,25 +161,15 @@ impl PettingZooEnv {
                 reason: format!("inconsistent spec: {reason}"),
             }));
         }
-        let fidelity = match ws.reset_to.as_ref().map(|r| (r.kind.as_str(), r.tolerance)) {
-            None => None,
-            Some((_, t)) if !(t.is_finite() && t >= 0.0) => {
-                return Err(worker.fail(PettingZooError::Protocol {
-                    op: "init",
-                    reason: format!("reset_to.tolerance {t} must be finite and >= 0"),
-                }))
-            }
-            Some(("exact", tolerance)) => Some(Fidelity::Exact { tolerance }),
-            Some(("approximate", tolerance)) => Some(Fidelity::Approximate { tolerance }),
-            Some((other, _)) => {
-                return Err(worker.fail(PettingZooError::Protocol {
-                    op: "init",
-                    reason: format!(
-                        "reset_to.kind `{other}`: the worker may say \"exact\" or \"approximate\""
-                    ),
-                }))
-            }
-        };
+        // check_spec has refused any other kind.
+        let fidelity = ws.reset_to.as_ref().map(|r| match r.kind.as_str() {
+            "exact" => Fidelity::Exact {
+                tolerance: r.tolerance,
+            },
+            _ => Fidelity::Approximate {
+                tolerance: r.tolerance,
+            },
+        });
         let caps = Capabilities {
             deterministic_transitions: ws.reset_to.as_ref().is_some_and(|r| r.deterministic),
             render: false,
@@ -398,8 +388,23 @@ impl ResetSupport for PettingZooEnv {
 
 /// The sizes a worker reports bound every buffer the bridge allocates and every frame it
 /// reads: refuse ones no frame could carry (a step's reply holds all observations, the
-/// state and the masks) before allocating for them; and return bounds that are not a range.
+/// state and the masks) before allocating for them; return bounds that are not a range; a
+/// `reset_to` kind or tolerance the bridge does not know.
 fn check_spec(ws: &WorkerSpec) -> Result<(), String> {
+    if let Some(r) = &ws.reset_to {
+        if !matches!(r.kind.as_str(), "exact" | "approximate") {
+            return Err(format!(
+                "reset_to.kind `{}`: the worker may say \"exact\" or \"approximate\"",
+                r.kind
+            ));
+        }
+        if !(r.tolerance.is_finite() && r.tolerance >= 0.0) {
+            return Err(format!(
+                "reset_to.tolerance {} must be finite and >= 0",
+                r.tolerance
+            ));
+        }
+    }
     if let Some((low, high)) = ws.return_bounds {
         if !(low.is_finite() && high.is_finite() && low <= high) {
             return Err(format!(
