@@ -2,7 +2,7 @@
 
 Speaks length-prefixed binary frames on stdin/stdout: `<u32 length><u8 tag><body>`, where the
 length counts the tag and the body, all little-endian. The first request is `I` (JSON: env,
-kwargs, sys_path, episode_limit); the reply is `J` (JSON spec). Then:
+kwargs, sys_path, episode_limit, spin_us); the reply is `J` (JSON spec). Then:
 
   R <u64 seed>                        reset            -> O frame
   S <u32 action> * n_agents           step             -> O frame
@@ -27,6 +27,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
+import select
 import struct
 import sys
 import time
@@ -208,9 +209,29 @@ class Requests:
     def __init__(self, fd=0):
         self.fd = fd
         self.pending = b""
+        self.spin_s = 0.0
+        self.poller = None
+
+    def spin(self, spin_us):
+        """Poll for each request for up to `spin_us` before sleeping in `os.read` (the
+        recipe's `spin_us`: with a CPU to spare, the request is seen without a wake-up)."""
+        self.spin_s = max(0, int(spin_us)) * 1e-6
+        if self.spin_s:
+            self.poller = select.poll()
+            self.poller.register(self.fd, select.POLLIN)
+
+    def _wait_readable(self):
+        deadline = time.perf_counter() + self.spin_s
+        poll = self.poller.poll
+        clock = time.perf_counter
+        # Any event (data, hang-up, error) ends the spin; the read below reports it.
+        while not poll(0) and clock() < deadline:
+            pass
 
     def _fill(self, need):
         while len(self.pending) < need:
+            if self.spin_s:
+                self._wait_readable()
             chunk = os.read(self.fd, max(need - len(self.pending), 4096))
             if not chunk:
                 raise EOFError
@@ -262,6 +283,7 @@ def main():
         try:
             if tag == ord("I"):
                 session = Session(json.loads(body))
+                requests.spin(session.request.get("spin_us", 0))
                 send_json(session.bridge.spec(session.request["env"]))
             elif session is None:
                 raise ProtocolError("the first request must be I (init)")

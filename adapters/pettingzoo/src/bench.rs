@@ -20,6 +20,9 @@ use crate::env::PettingZooEnv;
 use crate::error::PettingZooError;
 
 const BENCH: &str = "pettingzoo";
+/// The spin case's budget: longer than a simple_spread step (~0.4 ms here), so neither side
+/// sleeps between requests.
+const SPIN_US: u32 = 2000;
 
 /// Per-step seconds of one measured stretch.
 #[derive(Debug, Clone, Copy)]
@@ -43,8 +46,9 @@ impl Sample {
 }
 
 /// Rows for simple_spread (N = 3), with each request's hand-offs on one CPU (the default,
-/// `colocate = true`; case `simple_spread_v3/N3`) and left to the scheduler
-/// (`colocate = false`; case `simple_spread_v3/N3/not_colocated`): bridge and plain-loop
+/// `colocate = true`; case `simple_spread_v3/N3`), left to the scheduler (`colocate = false`;
+/// case `simple_spread_v3/N3/not_colocated`), and with both sides polling on CPUs of their own
+/// (`colocate = false`, `spin_us = SPIN_US`; case `simple_spread_v3/N3/spin`): bridge and plain-loop
 /// steps/s, `overhead_us` (bridge per-step wall time minus the plain loop's; target at most
 /// 50 us), `overhead_cpu_us`, and the bare pipe round trip.
 pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, PettingZooError> {
@@ -53,12 +57,17 @@ pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, PettingZooError> {
         colocate: false,
         ..colocated.clone()
     };
+    let spinning = PettingZooConfig {
+        spin_us: SPIN_US,
+        ..scheduled.clone()
+    };
     let mut rows = case_rows(&colocated, "simple_spread_v3/N3", quick)?;
     rows.extend(case_rows(
         &scheduled,
         "simple_spread_v3/N3/not_colocated",
         quick,
     )?);
+    rows.extend(case_rows(&spinning, "simple_spread_v3/N3/spin", quick)?);
     Ok(rows)
 }
 

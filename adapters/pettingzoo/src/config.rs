@@ -14,6 +14,7 @@ use crate::error::PettingZooError;
 /// # python = ".venv/bin/python"       # default: IIE_PYTHON, else the nearest .venv/bin/python
 /// # timeout_s = 30.0                  # per request, including the first import
 /// # colocate = true                   # run each step's hand-offs on one CPU
+/// # spin_us = 0                       # > 0 (with colocate = false): poll, don't sleep
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -36,6 +37,13 @@ pub struct PettingZooConfig {
     /// it waits.
     #[serde(default = "default_colocate")]
     pub colocate: bool,
+    /// Microseconds each side polls for the other's frame before it sleeps in the kernel
+    /// (0, the default: sleep at once). With a CPU to spare for each side this removes the
+    /// wake-ups from a step (`iie bench pettingzoo`, case `spin`) at the price of one busy
+    /// CPU while the worker steps; it needs `colocate = false`, since two processes polling
+    /// on one CPU would take turns stalling each other.
+    #[serde(default)]
+    pub spin_us: u32,
     /// Episode length, for envs without `max_cycles`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub episode_limit: Option<usize>,
@@ -67,6 +75,7 @@ impl PettingZooConfig {
             python: None,
             timeout_s: default_timeout(),
             colocate: default_colocate(),
+            spin_us: 0,
             episode_limit: None,
             return_bounds: None,
             sys_path: Vec::new(),
@@ -111,6 +120,21 @@ impl PettingZooConfig {
                 format!(
                     "{} must be a positive number of seconds, at most {MAX_TIMEOUT_S} (a day)",
                     self.timeout_s
+                ),
+            );
+        }
+        if self.spin_us > MAX_SPIN_US {
+            return bad(
+                "spin_us",
+                format!("{} must be at most {MAX_SPIN_US} (a second)", self.spin_us),
+            );
+        }
+        if self.spin_us > 0 && self.colocate {
+            return bad(
+                "spin_us",
+                format!(
+                    "{} needs `colocate = false`: on one CPU each side's polling would stall the other",
+                    self.spin_us
                 ),
             );
         }
@@ -207,6 +231,7 @@ fn existing(field: &'static str, p: &Path) -> Result<PathBuf, PettingZooError> {
 /// The longest wait for one worker reply (a day): far past any env step, and small enough for
 /// `Instant + timeout` never to overflow.
 const MAX_TIMEOUT_S: f64 = 86_400.0;
+const MAX_SPIN_US: u32 = 1_000_000;
 
 #[cfg(test)]
 mod tests {
@@ -246,6 +271,28 @@ mod tests {
             },
             "timeout_s",
         );
+        check(
+            PettingZooConfig {
+                spin_us: 100,
+                ..PettingZooConfig::new("m")
+            },
+            "spin_us",
+        );
+        check(
+            PettingZooConfig {
+                spin_us: 2_000_000,
+                colocate: false,
+                ..PettingZooConfig::new("m")
+            },
+            "spin_us",
+        );
+        assert!(PettingZooConfig {
+            spin_us: 2000,
+            colocate: false,
+            ..PettingZooConfig::new("m")
+        }
+        .validate()
+        .is_ok());
         check(
             PettingZooConfig {
                 episode_limit: Some(0),

@@ -99,7 +99,9 @@ impl PettingZooEnv {
         if config.colocate {
             worker.colocate();
         }
+        worker.spin(Duration::from_micros(config.spin_us.into()));
         let init = serde_json::json!({
+            "spin_us": config.spin_us,
             "env": config.env,
             "kwargs": config.kwargs,
             "sys_path": config.resolve_sys_path(),

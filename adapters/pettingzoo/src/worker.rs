@@ -34,6 +34,8 @@ pub struct Worker {
     timeout: Duration,
     /// Set when requests run on one CPU (`colocate`).
     colocation: Option<Colocation>,
+    /// How long to poll for a reply before sleeping in the kernel (`spin_us`).
+    spin: Duration,
     /// Set once a fatal fault stopped the worker.
     stopped: Option<String>,
     /// The outgoing frame, reused.
@@ -102,6 +104,7 @@ impl Worker {
             stderr_thread: Some(stderr_thread),
             timeout,
             colocation: None,
+            spin: Duration::ZERO,
             stopped: None,
             tx: Vec::with_capacity(256),
             inbuf: vec![0; 64 * 1024],
@@ -115,6 +118,11 @@ impl Worker {
     /// where the kernel refuses, requests run unpinned ([`Self::pinned_cpu`] says which).
     pub fn colocate(&mut self) {
         self.colocation = Colocation::new(self.child.id());
+    }
+
+    /// Polls for each reply for up to `spin` before sleeping on it (`spin_us`).
+    pub fn spin(&mut self, spin: Duration) {
+        self.spin = spin;
     }
 
     /// The CPU the worker is pinned to while colocated.
@@ -228,6 +236,9 @@ impl Worker {
         op: &'static str,
         want: usize,
     ) -> Result<(), PettingZooError> {
+        if !self.spin.is_zero() {
+            self.spin_until_readable();
+        }
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             let timespec = Timespec {
@@ -261,6 +272,31 @@ impl Worker {
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                 Err(source) => return Err(PettingZooError::Io { op, source }),
+            }
+        }
+    }
+
+    /// Polls without sleeping until the worker's output is readable (or hung up, or failed:
+    /// the sleeping poll that follows reports those), for at most `self.spin`.
+    ///
+    /// Why: a reply that arrives while this thread sleeps costs a wake-up, tens of
+    /// microseconds across CPUs on virtual machines (see [`Colocation`]); polling on a CPU of
+    /// its own, this thread sees it as soon as the write lands.
+    fn spin_until_readable(&self) {
+        let until = Instant::now() + self.spin;
+        let now = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        loop {
+            let mut fds = [PollFd::new(&self.stdout, PollFlags::IN)];
+            if !matches!(poll(&mut fds, Some(&now)), Ok(0)) || Instant::now() >= until {
+                return;
+            }
+            // About a microsecond between polls: the reply is seen almost as soon, and the
+            // pipe's lock is left to the writer.
+            for _ in 0..32 {
+                std::hint::spin_loop();
             }
         }
     }

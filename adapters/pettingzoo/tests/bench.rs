@@ -16,13 +16,14 @@ fn bench_rows_have_the_documented_metrics() {
         "overhead_cpu_us",
         "round_trip_us",
     ];
-    assert_eq!(metrics, [per_case, per_case].concat());
+    assert_eq!(metrics, [per_case, per_case, per_case].concat());
+    let cases = [
+        "simple_spread_v3/N3",
+        "simple_spread_v3/N3/not_colocated",
+        "simple_spread_v3/N3/spin",
+    ];
     for (i, r) in rows.iter().enumerate() {
-        let case = if i < per_case.len() {
-            "simple_spread_v3/N3"
-        } else {
-            "simple_spread_v3/N3/not_colocated"
-        };
+        let case = cases[i / per_case.len()];
         assert_eq!((r.bench.as_str(), r.case.as_str()), ("pettingzoo", case));
         assert!(r.value.is_finite(), "{r:?}");
     }

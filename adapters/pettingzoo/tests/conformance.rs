@@ -215,3 +215,38 @@ fn the_worker_is_pinned_to_the_callers_cpu_unless_the_recipe_says_not_to() {
     assert_eq!(free.worker_cpu(), None);
     assert_eq!(allowed_cpus(Some(free.worker_pid())), allowed_cpus(None));
 }
+
+#[test]
+fn a_polling_bridge_steps_exactly_as_a_sleeping_one() {
+    let spinning = PettingZooConfig {
+        colocate: false,
+        spin_us: 2000,
+        ..common::simple_spread()
+    };
+    let mut sleeping = PettingZooEnv::new(&common::simple_spread()).unwrap();
+    let mut polling = PettingZooEnv::new(&spinning).unwrap();
+    let n = sleeping.spec().n_agents;
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+    for episode in 0..3 {
+        sleeping.reset(episode).unwrap();
+        polling.reset(episode).unwrap();
+        for _ in 0..30 {
+            let actions: Vec<usize> = (0..n)
+                .map(|a| iie_framework::runner::sample_available(sleeping.agent_avail(a), &mut rng))
+                .collect();
+            let (a, b) = (
+                sleeping.step(&actions).unwrap(),
+                polling.step(&actions).unwrap(),
+            );
+            assert_eq!(a.reward.to_bits(), b.reward.to_bits());
+            assert_eq!(sleeping.state(), polling.state());
+            for agent in 0..n {
+                assert_eq!(sleeping.agent_obs(agent), polling.agent_obs(agent));
+            }
+            if a.done() {
+                assert!(b.done());
+                break;
+            }
+        }
+    }
+}

@@ -13,7 +13,11 @@ use iie_pettingzoo::prelude::*;
 /// Steps with legal actions until an error; returns it, the pid and how long the failing step
 /// took.
 fn fail_at_step(fault: &str) -> (PettingZooError, PettingZooEnv, Duration) {
-    let mut env = PettingZooEnv::new(&common::fault_env(fault, 2)).unwrap();
+    fail_at_step_with(common::fault_env(fault, 2))
+}
+
+fn fail_at_step_with(config: PettingZooConfig) -> (PettingZooError, PettingZooEnv, Duration) {
+    let mut env = PettingZooEnv::new(&config).unwrap();
     env.reset(0).unwrap();
     env.step(&[0, 0]).unwrap();
     let start = Instant::now();
@@ -98,6 +102,34 @@ fn a_hanging_worker_times_out_and_is_killed() {
         later.contains("stopped by an earlier fault") && later.contains("did not answer step"),
         "{later}"
     );
+}
+
+#[test]
+fn a_polling_bridge_reports_exits_crashes_and_hangs_as_a_sleeping_one_does() {
+    let spinning = |fault| PettingZooConfig {
+        colocate: false,
+        spin_us: 2000,
+        ..common::fault_env(fault, 2)
+    };
+    let (err, env, _) = fail_at_step_with(spinning("exit"));
+    assert!(
+        matches!(&err, PettingZooError::Exited { op: "step", status, .. } if status == "exit code 3"),
+        "{err}"
+    );
+    assert_reaped(&env);
+    let (err, env, _) = fail_at_step_with(spinning("crash"));
+    assert!(
+        matches!(&err, PettingZooError::Exited { status, .. } if status.contains("SIGSEGV")),
+        "{err}"
+    );
+    assert_reaped(&env);
+    let (err, env, took) = fail_at_step_with(spinning("hang"));
+    assert!(
+        matches!(&err, PettingZooError::Timeout { op: "step", seconds, .. } if *seconds == 5.0),
+        "{err}"
+    );
+    assert!(took < Duration::from_secs(8), "took {took:?}");
+    assert_reaped(&env);
 }
 
 #[test]
