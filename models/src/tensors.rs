@@ -32,10 +32,65 @@ pub fn host_values(t: &Tensor) -> Option<Vec<f32>> {
     Vec::<f32>::try_from(&t).ok()
 }
 
-/// Loads `path` into `vs`, naming the file in the error.
+/// Loads `path` into `vs`, naming the file in the error. A weight holding a NaN or an
+/// infinity is refused here, with its name, rather than surfacing later as a diverged update
+/// or a non-finite action value.
 pub fn load_var_store(vs: &mut nn::VarStore, path: &Path) -> Result<()> {
-    vs.load(path).map_err(|e| ModelError::Checkpoint {
+    let refuse = |reason: String| ModelError::Checkpoint {
         path: path.display().to_string(),
-        reason: crate::error::torch_message(&e),
-    })
+        reason,
+    };
+    vs.load(path)
+        .map_err(|e| refuse(crate::error::torch_message(&e)))?;
+    let mut named = vs.variables().into_iter().collect::<Vec<_>>();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    match named
+        .into_iter()
+        .find(|(_, t)| t.isfinite().all().int64_value(&[]) == 0)
+    {
+        Some((name, _)) => Err(refuse(format!(
+            "weight `{name}` holds a NaN or an infinity (saved from a diverged run, or the file \
+             is damaged); resume from an earlier checkpoint"
+        ))),
+        None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use tch::{nn, Device, Tensor};
+
+    #[test]
+    fn weights_holding_a_nan_are_refused_at_load_with_their_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("net.ot");
+        let build = || {
+            let vs = nn::VarStore::new(Device::Cpu);
+            let root = vs.root();
+            let _a = root.zeros("a", &[3]);
+            let _b = root.zeros("b", &[2, 2]);
+            vs
+        };
+        let saved = build();
+        saved.save(&path).unwrap();
+        let mut clean = build();
+        super::load_var_store(&mut clean, &path).unwrap();
+
+        tch::no_grad(|| {
+            let vars = saved.variables();
+            let mut b = vars["b"].shallow_clone();
+            let _ = b.copy_(&Tensor::from_slice(&[0.0f32, f32::NAN, 1.0, 2.0]).view([2, 2]));
+        });
+        saved.save(&path).unwrap();
+        let mut loaded = build();
+        let err = super::load_var_store(&mut loaded, &path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("net.ot") && err.contains("`b`") && err.contains("NaN"),
+            "{err}"
+        );
+    }
 }
