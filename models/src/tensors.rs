@@ -81,7 +81,7 @@ mod tests {
         tch::no_grad(|| {
             let vars = saved.variables();
             let mut b = vars["b"].shallow_clone();
-            let _ = b.copy_(&Tensor::from_slice(&[0.0f32, f32::NAN, 1.0, 2.0]).view([2, 2]));
+            b.copy_(&Tensor::from_slice(&[0.0f32, f32::NAN, 1.0, 2.0]).view([2, 2]));
         });
         saved.save(&path).unwrap();
         let mut loaded = build();
