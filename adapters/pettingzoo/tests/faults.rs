@@ -132,6 +132,51 @@ fn a_polling_bridge_reports_exits_crashes_and_hangs_as_a_sleeping_one_does() {
     assert_reaped(&env);
 }
 
+fn thread_cpu_seconds() -> f64 {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// CPU seconds this thread spends in a step the env makes last 0.2 s, and the worker's CPU
+/// seconds while this thread then idles 0.1 s before the next request.
+fn cpu_while_waiting(config: PettingZooConfig) -> (f64, f64) {
+    let mut env = PettingZooEnv::new(&config).unwrap();
+    env.reset(0).unwrap();
+    let own = thread_cpu_seconds();
+    env.step(&[0, 0]).unwrap(); // step 1: the slow one
+    let own = thread_cpu_seconds() - own;
+    let worker = env.worker_cpu_seconds().unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let worker = env.worker_cpu_seconds().unwrap() - worker;
+    (own, worker)
+}
+
+#[test]
+fn with_spin_us_both_sides_poll_and_without_it_both_sleep() {
+    let slow = common::fault_env("slow", 1);
+    let polling = PettingZooConfig {
+        colocate: false,
+        spin_us: 80_000,
+        ..slow.clone()
+    };
+    let sleeping = PettingZooConfig {
+        colocate: false,
+        ..slow
+    };
+    let (own, worker) = cpu_while_waiting(polling);
+    // Each side burns its 80 ms budget before it sleeps (alone: ~80 ms each; the bound leaves
+    // room for tests running beside it on a small machine). Sleeping, both use well under 1 ms.
+    assert!(
+        own > 0.015 && worker > 0.015,
+        "polling: {own} s here, {worker} s in the worker"
+    );
+    let (own, worker) = cpu_while_waiting(sleeping);
+    assert!(
+        own < 0.005 && worker < 0.005,
+        "sleeping: {own} s here, {worker} s in the worker"
+    );
+}
+
 #[test]
 fn garbage_on_the_channel_is_a_protocol_error() {
     let (err, env, took) = fail_at_step("garbage");

@@ -95,6 +95,8 @@ class FaultEnv(ParallelEnv):
             os.kill(os.getpid(), signal.SIGSEGV)
         if f == "hang":
             time.sleep(3600)
+        if f == "slow":
+            time.sleep(0.2)  # then the step goes on as usual
         if f == "garbage":
             import __main__
 
