@@ -237,7 +237,7 @@ impl Worker {
         want: usize,
     ) -> Result<(), PettingZooError> {
         if !self.spin.is_zero() {
-            self.spin_until_readable();
+            self.spin_until_readable(deadline);
         }
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
@@ -277,13 +277,14 @@ impl Worker {
     }
 
     /// Polls without sleeping until the worker's output is readable (or hung up, or failed:
-    /// the sleeping poll that follows reports those), for at most `self.spin`.
+    /// the sleeping poll that follows reports those), for at most `self.spin` and never past
+    /// the request's deadline.
     ///
     /// Why: a reply that arrives while this thread sleeps costs a wake-up, tens of
     /// microseconds across CPUs on virtual machines (see [`Colocation`]); polling on a CPU of
     /// its own, this thread sees it as soon as the write lands.
-    fn spin_until_readable(&self) {
-        let until = Instant::now() + self.spin;
+    fn spin_until_readable(&self, deadline: Instant) {
+        let until = (Instant::now() + self.spin).min(deadline);
         let now = Timespec {
             tv_sec: 0,
             tv_nsec: 0,
