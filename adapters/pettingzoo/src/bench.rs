@@ -48,7 +48,8 @@ impl Sample {
 /// Rows for simple_spread (N = 3), with each request's hand-offs on one CPU (the default,
 /// `colocate = true`; case `simple_spread_v3/N3`), left to the scheduler (`colocate = false`;
 /// case `simple_spread_v3/N3/not_colocated`), and with both sides polling on CPUs of their own
-/// (`colocate = false`, `spin_us = SPIN_US`; case `simple_spread_v3/N3/spin`): bridge and plain-loop
+/// (`colocate = false`, `spin_us = SPIN_US`; case `simple_spread_v3/N3/spin`, skipped where this
+/// process has one CPU): bridge and plain-loop
 /// steps/s, `overhead_us` (bridge per-step wall time minus the plain loop's; target at most
 /// 50 us), `overhead_cpu_us`, and the bare pipe round trip.
 pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, PettingZooError> {
@@ -67,7 +68,10 @@ pub fn bench_rows(quick: bool) -> Result<Vec<BenchRow>, PettingZooError> {
         "simple_spread_v3/N3/not_colocated",
         quick,
     )?);
-    rows.extend(case_rows(&spinning, "simple_spread_v3/N3/spin", quick)?);
+    match crate::colocate::usable_cpus() {
+        Some(0..=1) => eprintln!("pettingzoo bench: the spin case needs two CPUs; skipped"),
+        _ => rows.extend(case_rows(&spinning, "simple_spread_v3/N3/spin", quick)?),
+    }
     Ok(rows)
 }
 

@@ -59,6 +59,11 @@ impl Colocation {
     }
 }
 
+/// How many CPUs this thread may run on; `None` where the kernel does not say.
+pub(crate) fn usable_cpus() -> Option<usize> {
+    sched_getaffinity(None).ok().map(|set| set.count() as usize)
+}
+
 fn only(cpu: usize) -> CpuSet {
     let mut set = CpuSet::new();
     set.set(cpu);

@@ -40,8 +40,9 @@ pub struct PettingZooConfig {
     /// Microseconds each side polls for the other's frame before it sleeps in the kernel
     /// (0, the default: sleep at once). With a CPU to spare for each side this removes the
     /// wake-ups from a step (`iie bench pettingzoo`, case `spin`) at the price of one busy
-    /// CPU while the worker steps; it needs `colocate = false`, since two processes polling
-    /// on one CPU would take turns stalling each other.
+    /// CPU while the worker steps; it needs `colocate = false` and two CPUs (refused where the
+    /// process has one), since two processes polling on one CPU would take turns stalling each
+    /// other. With several envs in parallel, each polling pair wants two CPUs of its own.
     #[serde(default)]
     pub spin_us: u32,
     /// Episode length, for envs without `max_cycles`.

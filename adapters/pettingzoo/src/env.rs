@@ -92,6 +92,18 @@ impl PettingZooEnv {
     /// Starts the worker, imports the env's module and builds the env.
     pub fn new(config: &PettingZooConfig) -> Result<Self, PettingZooError> {
         config.validate()?;
+        if config.spin_us > 0 {
+            // Two pollers on one CPU take turns stalling each other (see `spin_us`).
+            if let Some(cpus @ 0..=1) = crate::colocate::usable_cpus() {
+                return Err(PettingZooError::Config {
+                    field: "spin_us",
+                    reason: format!(
+                        "{} needs two CPUs, one for each polling side; this process may run on {cpus}",
+                        config.spin_us
+                    ),
+                });
+            }
+        }
         let python = config.resolve_python()?;
         let script = config.resolve_worker()?;
         let mut worker =

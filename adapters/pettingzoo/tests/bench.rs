@@ -16,7 +16,10 @@ fn bench_rows_have_the_documented_metrics() {
         "overhead_cpu_us",
         "round_trip_us",
     ];
-    assert_eq!(metrics, [per_case, per_case, per_case].concat());
+    // the spin case is skipped where the process has one CPU
+    let cpus = rustix::thread::sched_getaffinity(None).unwrap().count();
+    let cases_run = if cpus >= 2 { 3 } else { 2 };
+    assert_eq!(metrics, per_case.repeat(cases_run));
     let cases = [
         "simple_spread_v3/N3",
         "simple_spread_v3/N3/not_colocated",

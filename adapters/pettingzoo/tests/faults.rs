@@ -178,6 +178,27 @@ fn with_spin_us_both_sides_poll_and_without_it_both_sleep() {
 }
 
 #[test]
+fn spin_us_is_refused_where_the_process_has_one_cpu() {
+    use rustix::thread::{sched_getaffinity, sched_setaffinity, CpuSet};
+    let config = PettingZooConfig {
+        colocate: false,
+        spin_us: 2000,
+        ..common::simple_spread()
+    };
+    let mine = sched_getaffinity(None).unwrap();
+    let mut one = CpuSet::new();
+    one.set((0..CpuSet::MAX_CPU).find(|&c| mine.is_set(c)).unwrap());
+    sched_setaffinity(None, &one).unwrap();
+    let refused = PettingZooEnv::new(&config);
+    sched_setaffinity(None, &mine).unwrap();
+    let err = refused.unwrap_err().to_string();
+    assert!(
+        err.contains("`spin_us`") && err.contains("two CPUs") && err.contains("on 1"),
+        "{err}"
+    );
+}
+
+#[test]
 fn garbage_on_the_channel_is_a_protocol_error() {
     let (err, env, took) = fail_at_step("garbage");
     assert!(
