@@ -5,7 +5,10 @@
 # (sweep.toml, qmix_sweep.toml) and the 10x10 variant with 6 predators and 3 prey
 # (sweep_6v3.toml, qmix_sweep_6v3.toml). Then `iie report` over all runs and `iie plot` per map.
 # Started again, it skips finished runs and resumes the others (see book: many-experiments).
-# Usage: scripts/bench_returning_methods.sh [--jobs N] [default|6v3]...   (default: 1 job, both)
+# `mmm2` runs Fig. 4e-g instead (results/returning_methods/sweep_mmm2.toml: every method on the
+# combat sim's MMM2, seed 0, 300k steps; hours per method here) and plots the health and
+# distance at the initialized states against real episodes at the same step.
+# Usage: scripts/bench_returning_methods.sh [--jobs N] [default|6v3|mmm2]...   (default: 1 job, default and 6v3)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 iie="${IIE:-target/release/iie}"
@@ -23,7 +26,16 @@ for map in "${maps[@]}"; do
   case $map in
     default) suffix="" ;;
     6v3) suffix="_6v3" ;;
-    *) echo "unknown map $map (default, 6v3)" >&2; exit 2 ;;
+    mmm2)
+      nice -n 10 "$iie" sweep "$OUT/sweep_mmm2.toml" --jobs "$jobs"
+      runs=("$OUT"/runs/combat_mmm2_iie__*/seed*/run/*)
+      for metric in iie_init_ally_health iie_init_enemy_health iie_init_ally_enemy_distance \
+        iie_real_ally_health_same_t iie_real_enemy_health_same_t iie_real_ally_enemy_distance_same_t; do
+        "$iie" plot "${runs[@]}" -o "$OUT/report/mmm2_$metric.png" --metric "$metric" >/dev/null
+      done
+      continue
+      ;;
+    *) echo "unknown map $map (default, 6v3, mmm2)" >&2; exit 2 ;;
   esac
   nice -n 10 "$iie" sweep "$OUT/qmix_sweep$suffix.toml" --jobs "$jobs"
   nice -n 10 "$iie" sweep "$OUT/sweep$suffix.toml" --jobs "$jobs"
