@@ -218,11 +218,7 @@ fn the_worker_is_pinned_to_the_callers_cpu_unless_the_recipe_says_not_to() {
 
 #[test]
 fn a_polling_bridge_steps_exactly_as_a_sleeping_one() {
-    let spinning = PettingZooConfig {
-        colocate: false,
-        spin_us: 2000,
-        ..common::simple_spread()
-    };
+    let spinning = common::polling(common::simple_spread(), 2000);
     let mut sleeping = PettingZooEnv::new(&common::simple_spread()).unwrap();
     let mut polling = PettingZooEnv::new(&spinning).unwrap();
     let n = sleeping.spec().n_agents;

@@ -106,11 +106,7 @@ fn a_hanging_worker_times_out_and_is_killed() {
 
 #[test]
 fn a_polling_bridge_reports_exits_crashes_and_hangs_as_a_sleeping_one_does() {
-    let spinning = |fault| PettingZooConfig {
-        colocate: false,
-        spin_us: 2000,
-        ..common::fault_env(fault, 2)
-    };
+    let spinning = |fault| common::polling(common::fault_env(fault, 2), 2000);
     let (err, env, _) = fail_at_step_with(spinning("exit"));
     assert!(
         matches!(&err, PettingZooError::Exited { op: "step", status, .. } if status == "exit code 3"),
@@ -154,11 +150,7 @@ fn cpu_while_waiting(config: PettingZooConfig) -> (f64, f64) {
 #[test]
 fn with_spin_us_both_sides_poll_and_without_it_both_sleep() {
     let slow = common::fault_env("slow", 1);
-    let polling = PettingZooConfig {
-        colocate: false,
-        spin_us: 80_000,
-        ..slow.clone()
-    };
+    let polling = common::polling(slow.clone(), 80_000);
     let sleeping = PettingZooConfig {
         colocate: false,
         ..slow
@@ -180,11 +172,7 @@ fn with_spin_us_both_sides_poll_and_without_it_both_sleep() {
 #[test]
 fn spin_us_is_refused_where_the_process_has_one_cpu() {
     use rustix::thread::{sched_getaffinity, sched_setaffinity, CpuSet};
-    let config = PettingZooConfig {
-        colocate: false,
-        spin_us: 2000,
-        ..common::simple_spread()
-    };
+    let config = common::polling(common::simple_spread(), 2000);
     let mine = sched_getaffinity(None).unwrap();
     let mut one = CpuSet::new();
     one.set((0..CpuSet::MAX_CPU).find(|&c| mine.is_set(c)).unwrap());

@@ -20,3 +20,12 @@ pub fn simple_spread() -> PettingZooConfig {
 pub fn process_exists(pid: u32) -> bool {
     std::path::Path::new(&format!("/proc/{pid}")).exists()
 }
+
+/// `config` with both sides polling for `spin_us` (which needs `colocate = false`).
+pub fn polling(config: PettingZooConfig, spin_us: u32) -> PettingZooConfig {
+    PettingZooConfig {
+        colocate: false,
+        spin_us,
+        ..config
+    }
+}
