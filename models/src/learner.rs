@@ -444,23 +444,14 @@ impl Learner {
 
     /// The name of the first online or target parameter holding a NaN or infinity, if any.
     pub fn first_non_finite_parameter(&self) -> Option<String> {
-        let mut named: Vec<(String, Tensor)> = self
-            .vs
-            .variables()
-            .into_iter()
-            .chain(
-                self.target_vs
-                    .variables()
-                    .into_iter()
-                    .map(|(k, v)| (format!("target.{k}"), v)),
-            )
-            .collect();
-        named.sort_by(|a, b| a.0.cmp(&b.0));
-        named
-            .into_iter()
-            .find(|(_, t)| t.isfinite().all().int64_value(&[]) == 0)
-            .map(|(k, _)| k)
-            .or_else(|| self.ppo.as_ref()?.first_non_finite_parameter())
+        let target = self.target_vs.variables().into_iter();
+        crate::tensors::first_non_finite(
+            self.vs
+                .variables()
+                .into_iter()
+                .chain(target.map(|(k, v)| (format!("target.{k}"), v))),
+        )
+        .or_else(|| self.ppo.as_ref()?.first_non_finite_parameter())
     }
 
     /// Writes networks, targets and optimizer state into `dir` (which must exist).

@@ -42,18 +42,23 @@ pub fn load_var_store(vs: &mut nn::VarStore, path: &Path) -> Result<()> {
     };
     vs.load(path)
         .map_err(|e| refuse(crate::error::torch_message(&e)))?;
-    let mut named = vs.variables().into_iter().collect::<Vec<_>>();
-    named.sort_by(|a, b| a.0.cmp(&b.0));
-    match named
-        .into_iter()
-        .find(|(_, t)| t.isfinite().all().int64_value(&[]) == 0)
-    {
-        Some((name, _)) => Err(refuse(format!(
+    match first_non_finite(vs.variables()) {
+        Some(name) => Err(refuse(format!(
             "weight `{name}` holds a NaN or an infinity (saved from a diverged run, or the file \
              is damaged); resume from an earlier checkpoint"
         ))),
         None => Ok(()),
     }
+}
+
+/// The name (in name order) of the first tensor holding a NaN or an infinity, if any.
+pub fn first_non_finite(named: impl IntoIterator<Item = (String, Tensor)>) -> Option<String> {
+    let mut named: Vec<(String, Tensor)> = named.into_iter().collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    named
+        .into_iter()
+        .find(|(_, t)| t.isfinite().all().int64_value(&[]) == 0)
+        .map(|(name, _)| name)
 }
 
 #[cfg(test)]

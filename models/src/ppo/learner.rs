@@ -350,12 +350,7 @@ impl Ppo {
 
     /// The first critic parameter holding a NaN or infinity, if any.
     pub fn first_non_finite_parameter(&self) -> Option<String> {
-        let mut named = self.critic_vs.variables().into_iter().collect::<Vec<_>>();
-        named.sort_by(|a, b| a.0.cmp(&b.0));
-        named
-            .into_iter()
-            .find(|(_, t)| t.isfinite().all().int64_value(&[]) == 0)
-            .map(|(k, _)| k)
+        crate::tensors::first_non_finite(self.critic_vs.variables())
     }
 
     /// Critic, its optimiser and the value normaliser into `dir`.
