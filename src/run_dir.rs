@@ -5,9 +5,16 @@
 //! checkpoints of different runs (`exists()` then `create_dir_all` is a race). A run dir is now
 //! made with `create_dir` (which fails if another process made it first, so the next suffix is
 //! tried) and an exclusive `flock` on `<run>/.lock` is held for as long as a trainer lives.
+//!
+//! Why the grace period: a `flock` belongs to the open file, and a child spawned by any thread
+//! of the process holds a copy of every open file from fork until its `exec` closes it. So a
+//! trainer's lock can outlive the trainer by that window; CI once caught a run reopened
+//! read-only right after training, while a test beside it spawned `iie`, and refused as
+//! "being written". A refused lock is retried for [`HANDOVER_GRACE`] before it is reported.
 
 use std::fs::{File, TryLockError};
 use std::path::{Component, Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use crate::error::{IieError, Result};
 
@@ -32,7 +39,7 @@ pub fn lock(dir: &Path) -> Result<RunLock> {
             path: path.display().to_string(),
             source,
         })?;
-    match file.try_lock() {
+    match retry_within_grace(|| file.try_lock()) {
         Ok(()) => Ok(RunLock { _file: Some(file) }),
         Err(TryLockError::WouldBlock) => Err(IieError::Run(format!(
             "{}: another iie process holds this run (train or resume writing it, or returned \
@@ -61,7 +68,7 @@ pub fn lock_shared(dir: &Path) -> Result<RunLock> {
             })
         }
     };
-    match file.try_lock_shared() {
+    match retry_within_grace(|| file.try_lock_shared()) {
         Ok(()) => Ok(RunLock { _file: Some(file) }),
         Err(TryLockError::WouldBlock) => Err(IieError::Run(format!(
             "{}: an iie process (train or resume) is writing this run; read it when that \
@@ -72,6 +79,25 @@ pub fn lock_shared(dir: &Path) -> Result<RunLock> {
             path: path.display().to_string(),
             source,
         }),
+    }
+}
+
+/// How long a refused lock is retried: far longer than a fork-to-exec window under load, short
+/// enough that a second process on a run being trained hears so at once.
+pub const HANDOVER_GRACE: Duration = Duration::from_millis(1500);
+
+/// `try` until it stops reporting `WouldBlock` or [`HANDOVER_GRACE`] has passed.
+fn retry_within_grace(
+    mut attempt: impl FnMut() -> std::result::Result<(), TryLockError>,
+) -> std::result::Result<(), TryLockError> {
+    let deadline = Instant::now() + HANDOVER_GRACE;
+    loop {
+        match attempt() {
+            Err(TryLockError::WouldBlock) if Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            other => return other,
+        }
     }
 }
 
@@ -153,6 +179,30 @@ mod tests {
         assert!(err.contains("another iie process"), "{err}");
         drop(first);
         assert!(lock(tmp.path()).is_ok());
+    }
+
+    #[test]
+    fn a_lock_kept_alive_by_a_child_holding_a_copy_of_the_file_is_waited_for() {
+        let tmp = tempfile::tempdir().unwrap();
+        let trainer = lock(tmp.path()).unwrap();
+        // The child's stdin is the lock file, as a spawned child's inherited copy is between
+        // fork and exec; the lock lives until the child exits.
+        let copy = trainer._file.as_ref().unwrap().try_clone().unwrap();
+        let mut child = std::process::Command::new("sleep")
+            .arg("0.3")
+            .stdin(copy)
+            .spawn()
+            .unwrap();
+        drop(trainer);
+        let started = Instant::now();
+        lock_shared(tmp.path()).expect("the reader waits out the child's copy of the lock");
+        let waited = started.elapsed();
+        assert!(
+            waited > Duration::from_millis(100),
+            "{waited:?}: no copy held the lock"
+        );
+        assert!(waited < HANDOVER_GRACE, "{waited:?}");
+        assert!(child.wait().unwrap().success());
     }
 
     #[test]
