@@ -3,13 +3,15 @@
 # epochs): the restore control and the imagined IIE run on sparse 3m, and the cost of the
 # schedule against QMIX. Writes results/iie_algorithm2/.
 #
-# Usage: [MAP=3s_vs_5z] [REWARD=dense] [T_MAX=500000] [IIE=binary] scripts/bench_iie_algorithm2.sh restore|imagined|qmix|cost [seeds...]
+# Usage: [MAP=3s_vs_5z] [REWARD=dense] [T_MAX=500000] [IIE=binary] scripts/bench_iie_algorithm2.sh restore|imagined|qmix|cost|plot [seeds...]
 #   default map 3m, seeds 0 1; MAP picks recipes/combat_<map>_sparse_iie[_restore].toml
 #   (REWARD=dense: recipes/combat_<map>_iie[_restore].toml); T_MAX
 #   overrides the recipe's run.t_max (the 2s3z recipes ship 200k; issue 14's budget is 500k).
 #   `qmix` runs the IIE recipe's QMIX twin (combat_<map>[_sparse]_qmix.toml) the same way, for a
 #   paired baseline in the same runs folder. Started again, it skips runs (same recipe and seed)
-#   that reached the budget and resumes those with a checkpoint.
+#   that reached the budget and resumes those with a checkpoint. `plot` draws the map's test win
+#   rate, one series per method (mean and 95% band over its seeds), into
+#   $OUT/<map>_<reward>_methods_test_win_rate.png.
 # Cost on the 2-core build machine (2026-12-18): restore 500k ~40 min per seed (two at once,
 # nice'd, while other work ran); imagined ~10.6 env steps/s while pretraining (50k steps ~80 min),
 # so a 500k imagined run is ~10 h per seed here; cost: ~4 min.
@@ -71,5 +73,14 @@ case "$what" in
         --set run.t_max=2000 --set run.test_interval=1000 --set run.test_episodes=8 \
         --set "run.runs_dir=\"$OUT/cost/runs\""; } >"$OUT/cost/iie_2k.log" 2>&1
     ;;
-  *) echo "usage: $0 restore|imagined|qmix|cost [seeds...]" >&2; exit 2 ;;
+  plot)
+    groups=()
+    for recipe in recipes/${stem}_qmix.toml recipes/${stem}_iie_restore.toml recipes/${stem}_iie.toml; do
+      name=$(sed -n '/^\[run\]/,/^\[/s/^name = "\(.*\)"/\1/p' "$recipe")
+      for d in "$OUT/runs/$name"/*/; do [ -f "$d/metrics.csv" ] && groups+=("${d%/}"); done
+    done
+    [ ${#groups[@]} -gt 0 ] || { echo "no runs of $stem under $OUT/runs" >&2; exit 1; }
+    "$IIE" plot "${groups[@]}" -o "$OUT/${MAP}_${REWARD}_methods_test_win_rate.png"
+    ;;
+  *) echo "usage: $0 restore|imagined|qmix|cost|plot [seeds...]" >&2; exit 2 ;;
 esac

@@ -323,3 +323,50 @@ fn gc_policy_walks_to_archived_goals_and_trains_one_step_per_env_step() {
         .all(|r| r[col("iie_fallback_decode_failed")] == 0.0
             || r[col("iie_fallback_decode_failed")].is_nan()));
 }
+
+/// `seeded_metrics` cells of the run `overrides` make from `recipe`.
+fn seeded_run(recipe: &str, overrides: &[&str]) -> Vec<Vec<String>> {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let mut set: Vec<String> = vec![format!(
+        "run.runs_dir={:?}",
+        tmp.path().display().to_string()
+    )];
+    set.extend(overrides.iter().map(|s| s.to_string()));
+    let (recipe, resolved) = Recipe::parse("iie_test.toml", recipe, &set).expect("recipe parses");
+    let dir = Trainer::create(recipe, &resolved)
+        .expect("trainer builds")
+        .run(&common::quiet(None))
+        .expect("run");
+    common::seeded_metrics(&dir)
+}
+
+/// The control under every IIE result: with alpha held at 1 every episode starts at s0, so
+/// whatever a method trains beside the learner (the GPT, the prompt generator, a generator or
+/// a goal policy) must leave the QMIX training untouched: the same episodes, losses and tests
+/// as the recipe without `[iie]`, to the last digit. A difference between IIE and QMIX can then
+/// only come from the starts a method returns to (on dense 5m_vs_6m this held to 10k steps).
+#[test]
+fn with_alpha_held_at_one_every_returning_method_trains_exactly_as_plain_qmix() {
+    let cut = SMALL_IIE_RECIPE.find("[iie]").expect("[iie]");
+    let end = SMALL_IIE_RECIPE.find("[replay]").expect("[replay]");
+    let plain = format!("{}{}", &SMALL_IIE_RECIPE[..cut], &SMALL_IIE_RECIPE[end..]);
+    let qmix = seeded_run(&plain, &[]);
+    assert!(qmix.len() >= 4, "{qmix:?}");
+    for method in [
+        "imagination",
+        "restore",
+        "bc",
+        "gc_policy",
+        "cvae_gan",
+        "cg_diffusion",
+    ] {
+        let returning = format!("iie.returning={method:?}");
+        let iie = seeded_run(SMALL_IIE_RECIPE, &["iie.alpha.end=1.0", &returning]);
+        assert_eq!(iie.len(), qmix.len(), "{method}: rows");
+        for (row, (q, i)) in qmix.iter().zip(&iie).enumerate() {
+            // The IIE run logs its own columns as well; every QMIX column must agree.
+            let shared: Vec<&String> = i.iter().filter(|c| !c.starts_with("iie_")).collect();
+            assert_eq!(shared, q.iter().collect::<Vec<_>>(), "{method}: row {row}");
+        }
+    }
+}
