@@ -9,6 +9,9 @@
 #   costs ~1 h per seed on 8m on the 2-core build machine (its update is ~5x 3m's), MAPPO
 #   ~10 min. Started again, it resumes unfinished runs and skips finished ones (also from
 #   committed metrics alone); a run stopped without a checkpoint moves to seed<s>/abandoned/.
+# These runs span hours and sessions, and bash reads a script as it runs it: the braces make
+# it parse the whole file first, so editing this script while it runs cannot change the run.
+{
 set -euo pipefail
 cd "$(dirname "$0")/.."
 T=${1:-300000}
@@ -67,3 +70,5 @@ start=$(date +%s)
 xargs -P "$JOBS" -I{} -d '\n' nice -n 10 bash -c '{} >>'"$OUT"'/train.log 2>&1' <"$OUT/jobs.txt"
 echo "wall-clock $(($(date +%s) - start)) s, $JOBS at a time, ${ALGOS[*]} ($(date -u +%F))" >>"$OUT/wallclock.txt"
 "$IIE" report "$RUNS"/*/seed*/run/* --out "$OUT/report"
+exit
+}

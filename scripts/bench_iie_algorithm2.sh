@@ -15,6 +15,9 @@
 # Cost on the 2-core build machine (2026-12-18): restore 500k ~40 min per seed (two at once,
 # nice'd, while other work ran); imagined ~10.6 env steps/s while pretraining (50k steps ~80 min),
 # so a 500k imagined run is ~10 h per seed here; cost: ~4 min.
+# These runs span hours and sessions, and bash reads a script as it runs it: the braces make
+# it parse the whole file first, so editing this script while it runs cannot change the run.
+{
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=results/iie_algorithm2
@@ -84,3 +87,5 @@ case "$what" in
     ;;
   *) echo "usage: $0 restore|imagined|qmix|cost|plot [seeds...]" >&2; exit 2 ;;
 esac
+exit
+}

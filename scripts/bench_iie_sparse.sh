@@ -9,6 +9,9 @@
 # 500k ~56 min (seed 3, winning from 120k: ~8.5k env steps / min once it wins, since each imagined
 # prefix leaves a short real part); 2m_vs_1z 200k: QMIX 3-7 min, IIE 9-11 min. Runs two
 # trainings at a time.
+# These runs span hours and sessions, and bash reads a script as it runs it: the braces make
+# it parse the whole file first, so editing this script while it runs cannot change the run.
+{
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=results/iie_vs_qmix
@@ -41,3 +44,5 @@ for map in $MAPS; do
   "$IIE" plot "$OUT/runs/${map}_sparse_qmix" "$OUT/runs/${map}_sparse_iie" \
     -o "$OUT/${map}_sparse_test_win_rate.png"
 done
+exit
+}

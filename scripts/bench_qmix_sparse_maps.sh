@@ -6,6 +6,9 @@
 # Usage: [SEEDS="0 1 2"] [IIE=binary] scripts/bench_qmix_sparse_maps.sh [maps...]
 #   (default: 3s_vs_5z 2s3z 8m; seeds 0 1 2)
 # Cost on the 2-core build machine next to other work: see results/qmix_sparse_maps/NOTE.md.
+# These runs span hours and sessions, and bash reads a script as it runs it: the braces make
+# it parse the whole file first, so editing this script while it runs cannot change the run.
+{
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=results/qmix_sparse_maps
@@ -25,3 +28,5 @@ for map in $maps; do
     echo "$name $(( $(date +%s) - start )) s" >>"$OUT/logs/wallclock.txt"
   done
 done
+exit
+}

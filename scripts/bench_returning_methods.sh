@@ -9,6 +9,9 @@
 # combat sim's MMM2, seed 0, 300k steps; hours per method here) and plots the health and
 # distance at the initialized states against real episodes at the same step.
 # Usage: scripts/bench_returning_methods.sh [--jobs N] [default|6v3|mmm2]...   (default: 1 job, default and 6v3)
+# These runs span hours and sessions, and bash reads a script as it runs it: the braces make
+# it parse the whole file first, so editing this script while it runs cannot change the run.
+{
 set -euo pipefail
 cd "$(dirname "$0")/.."
 iie="${IIE:-target/release/iie}"
@@ -56,3 +59,5 @@ for map in default 6v3; do
     "$iie" plot "${iie_runs[@]}" -o "$OUT/report/${map}_$metric.png" --metric "$metric" >/dev/null
   done
 done
+exit
+}
