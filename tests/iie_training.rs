@@ -344,7 +344,7 @@ fn seeded_run(recipe: &str, overrides: &[&str]) -> Vec<Vec<String>> {
 /// whatever a method trains beside the learner (the GPT, the prompt generator, a generator or
 /// a goal policy) must leave the QMIX training untouched: the same episodes, losses and tests
 /// as the recipe without `[iie]`, to the last digit. A difference between IIE and QMIX can then
-/// only come from the starts a method returns to (on dense 5m_vs_6m this held to 10k steps).
+/// only come from the starts a method returns to (on dense 5m_vs_6m this held to 20k steps).
 #[test]
 fn with_alpha_held_at_one_every_returning_method_trains_exactly_as_plain_qmix() {
     let cut = SMALL_IIE_RECIPE.find("[iie]").expect("[iie]");
