@@ -4,7 +4,10 @@
 //! 0, 1 and 2 (each run to 150k steps; the time is integrated from the logged steps/s up to that
 //! phase, so it excludes nothing the run did before it). Each 3m row has a `_pymarl2` twin:
 //! pymarl2's tuned QMIX protocol (8 envs in lockstep per update, batch 128, TD(lambda) 0.6,
-//! Adam 1e-3, epsilon over 100k), as `recipes/combat_3m_qmix_pymarl2.toml` sets it.
+//! Adam 1e-3, epsilon over 100k), as `recipes/combat_3m_qmix_pymarl2.toml` sets it. The paper
+//! protocol's 3m rows also have a `_learner_threads2` twin: the same run bit for bit
+//! (`tests/learner_threads.rs`) with `run.learner_threads = 2`, the setting for a run alone on
+//! the machine (the target network's forward on the second core).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -32,13 +35,45 @@ impl Protocol {
     }
 }
 
+/// How a case runs: its protocol and `run.learner_threads`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Setup {
+    protocol: Protocol,
+    learner_threads: usize,
+}
+
+impl Setup {
+    const PAPER: Self = Self {
+        protocol: Protocol::Paper,
+        learner_threads: 1,
+    };
+    const PAPER_TWO_LEARNER_THREADS: Self = Self {
+        protocol: Protocol::Paper,
+        learner_threads: 2,
+    };
+    const PYMARL2: Self = Self {
+        protocol: Protocol::Pymarl2,
+        learner_threads: 1,
+    };
+
+    fn suffix(self) -> String {
+        let threads = if self.learner_threads == 1 {
+            String::new()
+        } else {
+            format!("_learner_threads{}", self.learner_threads)
+        };
+        format!("{}{threads}", self.protocol.suffix())
+    }
+}
+
 fn recipe(
     map: &str,
-    protocol: Protocol,
+    setup: Setup,
     seed: u64,
     (t_max, test_interval): (u64, u64),
     runs: &Path,
 ) -> String {
+    let protocol = setup.protocol;
     let (algorithm, replay, run) = match protocol {
         Protocol::Paper => ("", "", ""),
         Protocol::Pymarl2 => (
@@ -52,9 +87,10 @@ fn recipe(
         "[env]\nkind = \"combat\"\nmap = \"{map}\"\nreward = \"dense\"\n\n[algorithm]\nkind = \
          \"qmix\"\n{algorithm}\n[replay]\nsave_replay = false\n{replay}\n[run]\nname = \
          \"bench_{map}{}\"\nseed = {seed}\nt_max = {t_max}\ntest_interval = {test_interval}\n\
-         test_episodes = 32\ncheckpoint_interval = 0\nruns_dir = {:?}\n{run}",
-        protocol.suffix(),
-        runs.display().to_string()
+         test_episodes = 32\ncheckpoint_interval = 0\nruns_dir = {:?}\nlearner_threads = {}\n{run}",
+        setup.suffix(),
+        runs.display().to_string(),
+        setup.learner_threads
     )
 }
 
@@ -105,29 +141,34 @@ pub fn rows(quick: bool) -> Result<Vec<BenchRow>> {
 fn run_cases(quick: bool, scratch: &Path) -> Result<Vec<BenchRow>> {
     let mut rows = Vec::new();
     let steps = if quick { 5_000 } else { 30_000 };
-    for (map, protocol) in [
-        ("3m", Protocol::Paper),
-        ("3m", Protocol::Pymarl2),
-        ("8m", Protocol::Paper),
+    for (map, setup) in [
+        ("3m", Setup::PAPER),
+        ("3m", Setup::PAPER_TWO_LEARNER_THREADS),
+        ("3m", Setup::PYMARL2),
+        ("8m", Setup::PAPER),
     ] {
-        let (_, secs) = train(&recipe(map, protocol, 0, (steps, steps), scratch))?;
+        let (_, secs) = train(&recipe(map, setup, 0, (steps, steps), scratch))?;
         rows.push(BenchRow::new(
             "train",
-            format!("{map}{}", protocol.suffix()),
+            format!("{map}{}", setup.suffix()),
             "env_steps_per_s",
             steps as f64 / secs,
             "steps/s",
         ));
     }
     if !quick {
-        for protocol in [Protocol::Paper, Protocol::Pymarl2] {
+        for setup in [
+            Setup::PAPER,
+            Setup::PAPER_TWO_LEARNER_THREADS,
+            Setup::PYMARL2,
+        ] {
             for seed in 0..3 {
-                let text = recipe("3m", protocol, seed, (150_000, 10_000), scratch);
+                let text = recipe("3m", setup, seed, (150_000, 10_000), scratch);
                 let (dir, _) = train(&text)?;
                 let minutes = seconds_to(&dir, 0.95)?.map_or(f64::NAN, |s| s / 60.0);
                 rows.push(BenchRow::new(
                     "train",
-                    format!("3m{}_seed{seed}", protocol.suffix()),
+                    format!("3m{}_seed{seed}", setup.suffix()),
                     "minutes_to_95pct",
                     minutes,
                     "min",
@@ -147,17 +188,23 @@ mod tests {
         let runs = Path::new("/tmp/runs");
         let (paper, _) = Recipe::parse(
             "paper",
-            &recipe("3m", Protocol::Paper, 1, (100, 50), runs),
+            &recipe("3m", Setup::PAPER, 1, (100, 50), runs),
             &[],
         )
         .unwrap();
         assert_eq!(paper.run.parallel_envs, 1);
         assert_eq!(paper.replay.batch_size, 32);
-        let text = recipe("3m", Protocol::Pymarl2, 1, (100, 50), runs);
+        assert_eq!(paper.run.learner_threads, 1);
+        let text = recipe("3m", Setup::PYMARL2, 1, (100, 50), runs);
         let (p2, _) = Recipe::parse("pymarl2", &text, &[]).unwrap();
         assert_eq!((p2.run.parallel_envs, p2.replay.batch_size), (8, 128));
         assert_eq!(p2.algorithm.td_lambda, 0.6);
         assert_eq!(p2.run.name, "bench_3m_pymarl2");
+        let text = recipe("3m", Setup::PAPER_TWO_LEARNER_THREADS, 1, (100, 50), runs);
+        let (two, _) = Recipe::parse("two threads", &text, &[]).unwrap();
+        assert_eq!(two.run.learner_threads, 2);
+        assert_eq!((two.run.parallel_envs, two.replay.batch_size), (1, 32));
+        assert_eq!(two.run.name, "bench_3m_learner_threads2");
     }
 
     #[test]
