@@ -73,8 +73,7 @@ fn recipe(
     (t_max, test_interval): (u64, u64),
     runs: &Path,
 ) -> String {
-    let protocol = setup.protocol;
-    let (algorithm, replay, run) = match protocol {
+    let (algorithm, replay, run) = match setup.protocol {
         Protocol::Paper => ("", "", ""),
         Protocol::Pymarl2 => (
             "optimizer = \"adam\"\nlr = 0.001\ntargets = \"td_lambda\"\ntd_lambda = 0.6\n\

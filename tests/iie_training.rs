@@ -347,10 +347,7 @@ fn seeded_run(recipe: &str, overrides: &[&str]) -> Vec<Vec<String>> {
 /// only come from the starts a method returns to (on dense 5m_vs_6m this held to 20k steps).
 #[test]
 fn with_alpha_held_at_one_every_returning_method_trains_exactly_as_plain_qmix() {
-    let cut = SMALL_IIE_RECIPE.find("[iie]").expect("[iie]");
-    let end = SMALL_IIE_RECIPE.find("[replay]").expect("[replay]");
-    let plain = format!("{}{}", &SMALL_IIE_RECIPE[..cut], &SMALL_IIE_RECIPE[end..]);
-    let qmix = seeded_run(&plain, &[]);
+    let qmix = seeded_run(&common::small_qmix_recipe(), &[]);
     assert!(qmix.len() >= 4, "{qmix:?}");
     for method in [
         "imagination",

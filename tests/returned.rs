@@ -33,13 +33,6 @@ fn train(runs: &Path, recipe: &str, overrides: &[&str]) -> PathBuf {
         .expect("runs")
 }
 
-/// The recipe without its `[iie]` table: plain QMIX.
-fn plain_recipe() -> String {
-    let cut = SMALL_IIE_RECIPE.find("[iie]").expect("[iie]");
-    let end = SMALL_IIE_RECIPE.find("[replay]").expect("[replay]");
-    format!("{}{}", &SMALL_IIE_RECIPE[..cut], &SMALL_IIE_RECIPE[end..])
-}
-
 /// Every file under `dir` with its bytes, sorted by path.
 fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut out = Vec::new();
@@ -169,7 +162,7 @@ fn returned_states_are_embedded_per_method_and_the_runs_are_left_as_they_were() 
 #[test]
 fn a_run_without_a_returning_method_is_refused_by_name() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let plain = train(&tmp.path().join("q"), &plain_recipe(), &[]);
+    let plain = train(&tmp.path().join("q"), &common::small_qmix_recipe(), &[]);
     let plain_str = plain.display().to_string();
     let o = iie(
         &[

@@ -124,3 +124,10 @@ test_interval = 200
 test_episodes = 2
 checkpoint_interval = 0
 "#;
+
+/// [`SMALL_IIE_RECIPE`] without its `[iie]` table: its plain QMIX twin.
+pub fn small_qmix_recipe() -> String {
+    let cut = SMALL_IIE_RECIPE.find("[iie]").expect("[iie]");
+    let end = SMALL_IIE_RECIPE.find("[replay]").expect("[replay]");
+    format!("{}{}", &SMALL_IIE_RECIPE[..cut], &SMALL_IIE_RECIPE[end..])
+}
