@@ -8,7 +8,9 @@
 # `mmm2` runs Fig. 4e-g instead (results/returning_methods/sweep_mmm2.toml: every method on the
 # combat sim's MMM2, seed 0, 300k steps; hours per method here) and plots the health and
 # distance at the initialized states against real episodes at the same step.
-# Usage: scripts/bench_returning_methods.sh [--jobs N] [default|6v3|mmm2]...   (default: 1 job, default and 6v3)
+# `combat3m` is Fig. 4a-d on the combat sim's dense 3m (QMIX and the four methods without a GPT,
+# 3 seeds, 200k steps; sweep_3m.toml), `combat3m_gpt` its imagination and BC runs.
+# Usage: scripts/bench_returning_methods.sh [--jobs N] [default|6v3|mmm2|combat3m|combat3m_gpt]...   (default: 1 job, default and 6v3)
 # These runs span hours and sessions, and bash reads a script as it runs it: the braces make
 # it parse the whole file first, so editing this script while it runs cannot change the run.
 {
@@ -38,7 +40,26 @@ for map in "${maps[@]}"; do
       done
       continue
       ;;
-    *) echo "unknown map $map (default, 6v3, mmm2)" >&2; exit 2 ;;
+    combat3m|combat3m_gpt)
+      # Fig. 4a-d on the combat sim, dense 3m: QMIX, then the methods without a GPT, then
+      # (combat3m_gpt) imagination and BC; plots whatever has run.
+      if [ "$map" = combat3m ]; then
+        nice -n 10 "$iie" sweep "$OUT/qmix_sweep_3m.toml" --jobs "$jobs"
+        nice -n 10 "$iie" sweep "$OUT/sweep_3m.toml" --jobs "$jobs"
+      else
+        nice -n 10 "$iie" sweep "$OUT/sweep_3m_gpt.toml" --jobs "$jobs"
+      fi
+      runs=("$OUT"/runs/combat_3m_{qmix,iie}__*/seed*/run/*)
+      for metric in test_win_rate test_return_mean; do
+        "$iie" plot "${runs[@]}" -o "$OUT/report/combat3m_$metric.png" --metric "$metric" >/dev/null
+      done
+      iie_runs=("$OUT"/runs/combat_3m_iie__*/seed*/run/*)
+      for metric in iie_init_ally_health iie_init_enemy_health iie_init_ally_enemy_distance; do
+        "$iie" plot "${iie_runs[@]}" -o "$OUT/report/combat3m_$metric.png" --metric "$metric" >/dev/null
+      done
+      continue
+      ;;
+    *) echo "unknown map $map (default, 6v3, mmm2, combat3m, combat3m_gpt)" >&2; exit 2 ;;
   esac
   nice -n 10 "$iie" sweep "$OUT/qmix_sweep$suffix.toml" --jobs "$jobs"
   nice -n 10 "$iie" sweep "$OUT/sweep$suffix.toml" --jobs "$jobs"
