@@ -84,6 +84,22 @@ pub enum TargetKind {
     TdLambda,
 }
 
+/// What a transition that ends an episode at its step limit (truncated, not terminated)
+/// bootstraps from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Truncation {
+    /// From the target Q of the state the limit cut at, as pymarl does (`terminated` is false
+    /// at the episode limit): right when the value can tell how much time is left.
+    #[default]
+    Bootstrap,
+    /// From 0, as if the episode had terminated. Why offer it: the agents' and mixer's inputs
+    /// carry no timestep, so a position where nothing happens until the limit is valued at a
+    /// bootstrapped Q that decays only slowly; a run that learns to stall out of reach of the
+    /// built-in AI is never told that stalling is worth 0 (`results/stall_probe/`).
+    Terminal,
+}
+
 /// Where the networks live.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -160,6 +176,9 @@ pub struct AlgorithmConfig {
     pub td_lambda: f64,
     #[serde(default = "d::yes")]
     pub double_q: bool,
+    /// What the last transition of an episode cut at its step limit bootstraps from.
+    #[serde(default)]
+    pub truncation: Truncation,
     #[serde(default)]
     pub epsilon: EpsilonSchedule,
     /// Weighted QMIX's alpha (the reference's `w`): the weight of the TD errors its weighting
@@ -311,6 +330,7 @@ impl AlgorithmConfig {
             targets: d::targets(),
             td_lambda: d::lambda(),
             double_q: true,
+            truncation: Truncation::default(),
             epsilon: EpsilonSchedule::default(),
             wqmix_alpha: d::wqmix_alpha(),
             ppo: kind.is_on_policy().then(crate::ppo::PpoSettings::default),

@@ -74,6 +74,11 @@ fn defaults_are_pymarl_qmix() {
         (r.buffer_size, r.batch_size, r.save_replay),
         (5000, 32, true)
     );
+    assert_eq!(
+        c.truncation,
+        Truncation::Bootstrap,
+        "pymarl bootstraps at the limit"
+    );
     let bad = AlgorithmConfig { gamma: 1.5, ..c };
     assert!(bad
         .validate()
@@ -167,4 +172,14 @@ fn qplex_defaults_are_pymarl2s_and_its_keys_are_checked_by_field() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("qplex_num_kernels"), "{e}");
+}
+
+#[test]
+fn truncation_parses_by_name_and_an_unknown_one_names_the_choices() {
+    let c: AlgorithmConfig = toml::from_str("kind = \"qmix\"\ntruncation = \"terminal\"").unwrap();
+    assert_eq!(c.truncation, Truncation::Terminal);
+    let e = toml::from_str::<AlgorithmConfig>("kind = \"qmix\"\ntruncation = \"zero\"")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bootstrap") && e.contains("terminal"), "{e}");
 }

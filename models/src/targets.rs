@@ -61,6 +61,20 @@ pub fn td_lambda(
     out
 }
 
+/// `terminated` `[B, T]` with every episode's last filled transition marked terminal: for
+/// `truncation = "terminal"`, where an episode cut at its step limit bootstraps from 0. Every
+/// stored episode ends terminated or truncated, so its last transition is where it ended.
+pub fn truncation_as_terminal(terminated: &[f32], mask: &[f32], b: usize, t: usize) -> Vec<f32> {
+    let mut out = terminated.to_vec();
+    for i in 0..b {
+        let row = i * t;
+        if let Some(last) = (0..t - 1).rev().find(|&s| mask[row + s] > 0.0) {
+            out[row + last] = 1.0;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -128,5 +142,30 @@ mod tests {
         // Row 1 as pymarl: G3 = 40; G2 = 0.25*40 + 1 + 0.25*40 = 21; G1 = 0.25*21 + 1 +
         // 0.25*30 = 13.75; G0 = 0.25*13.75 + 1 + 0.25*20 = 9.4375.
         assert_eq!(&y[3..], &[9.4375, 13.75, 21.0]);
+    }
+
+    #[test]
+    fn truncation_as_terminal_stops_the_bootstrap_at_each_episodes_own_end() {
+        // Row 0: two transitions, truncated, padded to T = 4; row 1: three, truncated; row 2:
+        // one, terminated. Only each row's last filled transition becomes terminal.
+        let mask = [1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+        let term = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+        let cut = truncation_as_terminal(&term, &mask, 3, 4);
+        assert_eq!(
+            cut,
+            vec![0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+        );
+        // Row 0 under TD(lambda) now ends at G1 = r1 = 1 (no Q'(2) = 30 bootstrap), and
+        // G0 = 0.25*1 + (1 + 0.25*20) = 6.25; bootstrapping gave 16 and 10 above.
+        let rewards = [1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+        let q = [
+            10.0, 20.0, 30.0, 99.0, 10.0, 20.0, 30.0, 40.0, 10.0, 20.0, 30.0, 40.0,
+        ];
+        let y = td_lambda(&rewards, &cut, &mask, &q, 3, 4, 0.5, 0.5);
+        assert_eq!(&y[..2], &[6.25, 1.0]);
+        assert_eq!(y[5], 1.0);
+        assert_eq!(y[6], 1.0, "a terminated episode is unchanged");
+        let y = one_step(&rewards, &cut, &q, 3, 4, 0.5);
+        assert_eq!(&y[..2], &[11.0, 1.0]);
     }
 }

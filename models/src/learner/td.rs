@@ -6,7 +6,7 @@ use tch::Tensor;
 use iie_framework::episode::EpisodeBatch;
 
 use super::Learner;
-use crate::config::TargetKind;
+use crate::config::{TargetKind, Truncation};
 use crate::live_rows::LiveRows;
 use crate::targets;
 use crate::tensors::to_vec;
@@ -61,13 +61,19 @@ impl Learner {
         let (b, t) = (batch.batch_size, batch.max_t);
         let q: Vec<f32> = to_vec(target_tot);
         let gamma = self.config.algorithm.gamma as f32;
-        let y = match self.config.algorithm.targets {
-            TargetKind::OneStep => {
-                targets::one_step(&batch.rewards, &batch.terminated, &q, b, t, gamma)
+        let cut;
+        let terminated = match self.config.algorithm.truncation {
+            Truncation::Bootstrap => &batch.terminated,
+            Truncation::Terminal => {
+                cut = targets::truncation_as_terminal(&batch.terminated, &batch.filled, b, t);
+                &cut
             }
+        };
+        let y = match self.config.algorithm.targets {
+            TargetKind::OneStep => targets::one_step(&batch.rewards, terminated, &q, b, t, gamma),
             TargetKind::TdLambda => targets::td_lambda(
                 &batch.rewards,
-                &batch.terminated,
+                terminated,
                 &batch.filled,
                 &q,
                 b,

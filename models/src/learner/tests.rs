@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::agent::tests::{episode, shape};
-use crate::config::{AlgorithmKind, TargetKind};
+use crate::config::{AlgorithmKind, TargetKind, Truncation};
 use crate::tensors::to_vec;
 
 fn learner(kind: AlgorithmKind) -> Learner {
@@ -278,5 +278,48 @@ fn q_tot_converges_to_the_discounted_return_on_a_fixed_task() {
             (mean - want).abs() < 0.25 && worst < 0.5,
             "slot {slot}: Q_tot {got:?} vs return {want}"
         );
+    }
+}
+
+#[test]
+fn truncation_terminal_zeroes_only_a_truncated_episodes_last_bootstrap() {
+    // A truncated episode (nothing terminated) and a terminated one: with `terminal`, the
+    // truncated one's last target is its reward alone; everything else is unchanged.
+    let mut cut = episode(3, 0.5);
+    cut.terminated.iter_mut().for_each(|t| *t = false);
+    let ended = episode(4, 1.0);
+    let batch = EpisodeBatch::from_episodes(&[&ended, &cut]);
+    let targets = |truncation: Truncation| {
+        let mut c = LearnerConfig::new(AlgorithmKind::Qmix);
+        c.model.rnn_hidden = 8;
+        c.model.mixing_embed = 4;
+        c.model.hypernet_embed = 8;
+        c.algorithm.truncation = truncation;
+        let l = Learner::new(c, shape(), Device::Cpu, 7).unwrap();
+        let states = l.batch_states(&batch);
+        let inputs = l.policy.agent.batch_inputs(&batch);
+        let qs = l.agent_qs(&batch);
+        let live = LiveRows::of_batch(&batch, Device::Cpu);
+        let target_qs = l.target_agent_qs_from(&inputs, &live);
+        let (y, _) = l.targets(&batch, &target_qs, &states, &qs, &live);
+        to_vec(&y)
+    };
+    let (boot, term) = (
+        targets(Truncation::Bootstrap),
+        targets(Truncation::Terminal),
+    );
+    let t = batch.max_t - 1; // targets per row
+    let last = t + cut.len() - 1; // row 1's last transition
+    assert_eq!(
+        term[last],
+        cut.rewards[cut.len() - 1],
+        "no bootstrap at the limit"
+    );
+    assert!(
+        (boot[last] - term[last]).abs() > 1e-6,
+        "bootstrap adds gamma * Q'"
+    );
+    for k in (0..2 * t).filter(|&k| k != last) {
+        assert_eq!(boot[k], term[k], "slot {k} changed");
     }
 }

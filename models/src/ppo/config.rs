@@ -125,6 +125,7 @@ pub fn check_algorithm(c: &AlgorithmConfig) -> Result<()> {
         ("targets", c.targets != TargetKind::OneStep),
         ("td_lambda", c.td_lambda != d.td_lambda),
         ("double_q", c.double_q != d.double_q),
+        ("truncation", c.truncation != d.truncation),
         ("epsilon", c.epsilon != EpsilonSchedule::default()),
         ("wqmix_alpha", c.wqmix_alpha != d.wqmix_alpha),
     ];
@@ -146,7 +147,7 @@ pub fn check_algorithm(c: &AlgorithmConfig) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::AlgorithmKind;
+    use crate::config::{AlgorithmKind, Truncation};
     use crate::error::ModelError;
 
     fn ppo(c: &mut AlgorithmConfig) -> &mut PpoSettings {
@@ -177,7 +178,7 @@ mod tests {
     #[test]
     fn bad_ppo_numbers_and_value_based_keys_are_refused_by_field() {
         type Edit = fn(&mut AlgorithmConfig);
-        let cases: [(&str, Edit); 12] = [
+        let cases: [(&str, Edit); 13] = [
             ("algorithm.ppo.clip", |c| ppo(c).clip = f64::NAN),
             ("algorithm.ppo.clip", |c| ppo(c).clip = 1.5),
             ("algorithm.ppo.epochs", |c| ppo(c).epochs = 0),
@@ -191,6 +192,9 @@ mod tests {
             ("algorithm.optimizer", |c| c.optimizer = OptimizerKind::Adam),
             ("algorithm.epsilon", |c| c.epsilon.anneal_steps = 10),
             ("algorithm.targets", |c| c.targets = TargetKind::TdLambda),
+            ("algorithm.truncation", |c| {
+                c.truncation = Truncation::Terminal
+            }),
             ("algorithm.target_update_episodes", |c| {
                 c.target_update_episodes = 5
             }),
