@@ -82,8 +82,8 @@ enum Command {
         #[arg(long, default_value_t = 1000)]
         epochs: usize,
     },
-    /// Summarize runs over seeds: final / best test win rate (mean +- 95% CI), steps to 80%,
-    /// wall-clock; writes report.md, report.csv and test_win_rate.png.
+    /// Summarize runs over seeds: final / best / mean-over-the-run test win rate (mean +- 95%
+    /// CI), steps to 80% and 95%, wall-clock; writes report.md, report.csv and test_win_rate.png.
     Report {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,

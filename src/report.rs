@@ -2,7 +2,9 @@
 //! recipe without `run.seed`, `run.name` and `run.runs_dir`; named after the sweep entry or the
 //! `run.name`, without the seed), summarized over seeds as the paper reports curves: final and
 //! best greedy test win rate as mean +- 95% confidence interval (Student's t over seeds,
-//! [`crate::stats`]), env steps to the first test phase at >= 80%, and wall-clock. Written as
+//! [`crate::stats`]), the mean test win rate over the whole run (the area under the curve,
+//! which tells a faster learner from a slower one when both end near 100%), env steps to the
+//! first test phase at >= 80% and at >= 95%, and wall-clock. Written as
 //! Markdown and CSV, with one test-win-rate plot of all groups (mean and 95% band).
 
 use std::collections::BTreeMap;
@@ -26,8 +28,13 @@ pub struct RunSummary {
     pub t_env: f64,
     pub final_win: f64,
     pub best_win: f64,
+    /// The mean over every test phase: the area under the curve per env step when test phases
+    /// are evenly spaced.
+    pub mean_win: f64,
     /// Env steps at the first test phase with win rate >= 0.8.
     pub first_80: Option<f64>,
+    /// Env steps at the first test phase with win rate >= 0.95.
+    pub first_95: Option<f64>,
     /// Training wall-clock, from the logged steps per second of each interval.
     pub wall_s: f64,
     pub curve: Vec<(f64, f64)>,
@@ -147,7 +154,13 @@ fn summarize_run(dir: &Path, seed: u64) -> Result<RunSummary> {
         t_env: rows.last().map_or(0.0, |r| r[t]),
         final_win: curve.last().map_or(f64::NAN, |p| p.1),
         best_win: curve.iter().map(|p| p.1).fold(f64::NAN, f64::max),
+        mean_win: if curve.is_empty() {
+            f64::NAN
+        } else {
+            curve.iter().map(|p| p.1).sum::<f64>() / curve.len() as f64
+        },
         first_80: curve.iter().find(|p| p.1 >= 0.8).map(|p| p.0),
+        first_95: curve.iter().find(|p| p.1 >= 0.95).map(|p| p.0),
         wall_s,
         curve,
     })
@@ -210,31 +223,34 @@ fn pct((mean, ci): (f64, f64)) -> String {
 pub fn markdown(groups: &[Group]) -> String {
     let mut s = String::from(
         "| runs | seeds | env steps | final test win % (mean +- 95% CI) | best test win % | \
-         first >= 80% (per seed) | wall-clock (mean) |\n|---|---|---|---|---|---|---|\n",
+         mean over the run % | first >= 80% (per seed) | first >= 95% (per seed) | \
+         wall-clock (mean) |\n|---|---|---|---|---|---|---|---|---|\n",
     );
+    let firsts = |g: &Group, at: fn(&RunSummary) -> Option<f64>| {
+        g.runs
+            .iter()
+            .map(|r| at(r).map_or("never".into(), |t| format!("{:.0}k", t / 1000.0)))
+            .collect::<Vec<String>>()
+            .join(" / ")
+    };
     for g in groups {
         let finals: Vec<f64> = g.runs.iter().map(|r| r.final_win).collect();
         let bests: Vec<f64> = g.runs.iter().map(|r| r.best_win).collect();
+        let means: Vec<f64> = g.runs.iter().map(|r| r.mean_win).collect();
         let seeds: Vec<String> = g.runs.iter().map(|r| r.seed.to_string()).collect();
-        let firsts: Vec<String> = g
-            .runs
-            .iter()
-            .map(|r| {
-                r.first_80
-                    .map_or("never".into(), |t| format!("{:.0}k", t / 1000.0))
-            })
-            .collect();
         let steps = g.runs.iter().map(|r| r.t_env).fold(f64::NAN, f64::min);
         let wall = g.runs.iter().map(|r| r.wall_s).sum::<f64>() / g.runs.len().max(1) as f64;
         let _ = writeln!(
             s,
-            "| {} | {} | {:.0}k | {} | {} | {} | {:.1} min |",
+            "| {} | {} | {:.0}k | {} | {} | {} | {} | {} | {:.1} min |",
             g.label,
             seeds.join(" "),
             steps / 1000.0,
             pct(mean_ci95(&finals)),
             pct(mean_ci95(&bests)),
-            firsts.join(" / "),
+            pct(mean_ci95(&means)),
+            firsts(g, |r| r.first_80),
+            firsts(g, |r| r.first_95),
             wall / 60.0
         );
     }
@@ -244,20 +260,23 @@ pub fn markdown(groups: &[Group]) -> String {
 /// One line per run.
 pub fn csv(groups: &[Group]) -> String {
     let mut s = String::from(
-        "group,seed,dir,t_env,final_test_win_rate,best_test_win_rate,first_80,wall_s\n",
+        "group,seed,dir,t_env,final_test_win_rate,best_test_win_rate,mean_test_win_rate,\
+         first_80,first_95,wall_s\n",
     );
     for g in groups {
         for r in &g.runs {
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{:.1}",
+                "{},{},{},{},{},{},{},{},{},{:.1}",
                 g.label,
                 r.seed,
                 r.dir.display(),
                 r.t_env,
                 r.final_win,
                 r.best_win,
+                r.mean_win,
                 r.first_80.map_or(String::new(), |t| t.to_string()),
+                r.first_95.map_or(String::new(), |t| t.to_string()),
                 r.wall_s
             );
         }
@@ -325,17 +344,29 @@ mod tests {
         assert_eq!(groups[1].label, "a (2)");
         let r = &groups[0].runs[0];
         assert_eq!(
-            (r.final_win, r.best_win, r.first_80),
-            (0.9, 0.9, Some(2000.0))
+            (r.final_win, r.best_win, r.first_80, r.first_95),
+            (0.9, 0.9, Some(2000.0), None)
         );
+        assert!((r.mean_win - 1.4 / 3.0).abs() < 1e-12, "{}", r.mean_win);
         assert_eq!(groups[0].runs[1].first_80, None);
+        assert_eq!(groups[1].runs[0].first_95, Some(1000.0));
         assert!((r.wall_s - 20.0).abs() < 1e-9, "2000 steps at 100/s");
         let table = markdown(&groups);
         assert!(
             table.contains("| a | 0 1 | 2k | 80.0 +- 127.1 |"),
             "{table}"
         );
-        assert!(table.contains("2k / never"), "{table}");
+        assert!(table.contains("| 2k / never | never / never |"), "{table}");
+        // The mean over each run: (0 + 0.5 + 0.9) / 3 and (0 + 0.2 + 0.7) / 3.
+        assert!(table.contains("| 38.3 +- "), "{table}");
+        let csv = csv(&groups);
+        assert!(
+            csv.lines()
+                .nth(1)
+                .unwrap()
+                .ends_with(",0.9,0.9,0.4666666666666666,2000,,20.0"),
+            "{csv}"
+        );
     }
 
     #[test]
