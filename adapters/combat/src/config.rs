@@ -20,6 +20,10 @@ pub struct CombatConfig {
     pub maps_dir: Option<PathBuf>,
     /// Overrides the map's step limit.
     pub episode_limit: Option<usize>,
+    /// Append the timestep, as a fraction of the step limit, to the global state (SMAC's
+    /// `state_timestep_number`): the mixer can then tell how much time is left, which a
+    /// value bootstrapped at the limit otherwise cannot.
+    pub state_timestep: bool,
 }
 
 impl Default for CombatConfig {
@@ -29,6 +33,7 @@ impl Default for CombatConfig {
             reward: RewardMode::Dense,
             maps_dir: None,
             episode_limit: None,
+            state_timestep: false,
         }
     }
 }

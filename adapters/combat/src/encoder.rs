@@ -54,7 +54,15 @@ pub struct Scenario {
 
 impl Scenario {
     pub fn new(map: MapSpec) -> Self {
-        let layout = Layout::new(&map);
+        Self::with_layout(Layout::new(&map), map)
+    }
+
+    /// With the timestep appended to the state (SMAC's `state_timestep_number`).
+    pub fn with_state_timestep(map: MapSpec, episode_limit: usize) -> Self {
+        Self::with_layout(Layout::new(&map).with_state_timestep(episode_limit), map)
+    }
+
+    fn with_layout(layout: Layout, map: MapSpec) -> Self {
         let state_layout = layout.state_layout();
         Self {
             map,
@@ -185,7 +193,11 @@ impl CombatEncoder {
         let (projected, mut report) = project_to_layout(&sc.state_layout, state)?;
         let (units, last) = self.units_from_state(&projected, dead_below);
         let mut values = vec![0.0; projected.len()];
-        sc.layout.write_state(&units, &last, &mut values);
+        // The timestep feature snaps to a step the env can start at (below the limit).
+        let timestep = sc.layout.timestep_of(&projected);
+        let timestep_feature = sc.layout.timestep_feature(timestep).unwrap_or(0.0);
+        sc.layout
+            .write_state(&units, &last, timestep_feature, &mut values);
         // Count and measure what the unit-level projection changed on top of the layout's.
         report.snapped += projected
             .iter()
@@ -207,10 +219,7 @@ impl CombatEncoder {
         report.distance = sq.sqrt() as f32;
         report.max_abs = max_abs;
         Ok(Decoded {
-            target: ResetTarget {
-                timestep: 0,
-                values,
-            },
+            target: ResetTarget { timestep, values },
             report,
         })
     }

@@ -39,6 +39,17 @@ pub struct CombatEnv {
 impl CombatEnv {
     /// `episode_limit` overrides the map's.
     pub fn new(map: MapSpec, reward: RewardMode, episode_limit: Option<usize>) -> Result<Self> {
+        Self::with_options(map, reward, episode_limit, false)
+    }
+
+    /// [`Self::new`]; with `state_timestep` the state ends with the timestep as a fraction of
+    /// the limit (SMAC's `state_timestep_number`).
+    pub fn with_options(
+        map: MapSpec,
+        reward: RewardMode,
+        episode_limit: Option<usize>,
+        state_timestep: bool,
+    ) -> Result<Self> {
         let limit = episode_limit.unwrap_or(map.episode_limit);
         if limit == 0 {
             return Err(Error::Config {
@@ -46,7 +57,11 @@ impl CombatEnv {
                 reason: "must be positive".into(),
             });
         }
-        let scenario = Arc::new(Scenario::new(map));
+        let scenario = Arc::new(if state_timestep {
+            Scenario::with_state_timestep(map, limit)
+        } else {
+            Scenario::new(map)
+        });
         let l = &scenario.layout;
         let spec = EnvSpec {
             name: format!("combat/{}", scenario.map.name),
@@ -114,6 +129,7 @@ impl CombatEnv {
         self.scenario.layout.write_views(
             &self.world,
             &self.last_actions,
+            self.core.timestep(),
             &mut self.core.obs,
             &mut self.core.state,
             &mut self.core.avail,

@@ -18,10 +18,11 @@ impl CombatConfig {
                 reason: "must be positive".into(),
             });
         }
-        Ok(CombatEnv::new(
+        Ok(CombatEnv::with_options(
             self.load_map()?,
             self.reward,
             self.episode_limit,
+            self.state_timestep,
         )?)
     }
 }

@@ -44,6 +44,9 @@ pub struct Layout {
     pub obs_dim: usize,
     pub ally_state_feats: usize,
     pub enemy_state_feats: usize,
+    /// `Some(episode_limit)` when the state ends with the timestep as a fraction of the limit
+    /// (SMAC's `state_timestep_number`).
+    pub state_timestep: Option<usize>,
     pub state_dim: usize,
 }
 
@@ -76,7 +79,40 @@ impl Layout {
             obs_dim: N_MOVES + ne * enemy_feats + (na - 1) * ally_feats + own_feats,
             ally_state_feats,
             enemy_state_feats,
+            state_timestep: None,
             state_dim: na * ally_state_feats + ne * enemy_state_feats + na * n_actions,
+        }
+    }
+
+    /// The same layout with the timestep appended to the state, as a fraction of
+    /// `episode_limit` (SMAC's `state_timestep_number`).
+    pub fn with_state_timestep(mut self, episode_limit: usize) -> Self {
+        if self.state_timestep.is_none() {
+            self.state_dim += 1;
+        }
+        self.state_timestep = Some(episode_limit);
+        self
+    }
+
+    /// The state's timestep feature at `timestep`, where the layout has one.
+    pub fn timestep_feature(&self, timestep: usize) -> Option<f32> {
+        self.state_timestep
+            .map(|limit| (timestep as f32 / limit.max(1) as f32).min(1.0))
+    }
+
+    /// The timestep a state's timestep feature stands for (0 without one), below the limit.
+    pub fn timestep_of(&self, state: &[f32]) -> usize {
+        match self.state_timestep {
+            Some(limit) if limit > 0 => {
+                let frac = state[self.state_dim - 1];
+                let t = (frac * limit as f32).round();
+                if t.is_finite() && t > 0.0 {
+                    (t as usize).min(limit - 1)
+                } else {
+                    0
+                }
+            }
+            _ => 0,
         }
     }
 
@@ -149,6 +185,9 @@ impl Layout {
         for i in 0..self.n_allies {
             l.push(format!("last_action[{i}]"), self.n_actions, one_hot);
         }
+        if self.state_timestep.is_some() {
+            l.push("timestep".to_string(), 1, unit);
+        }
         l
     }
 
@@ -194,15 +233,17 @@ impl Layout {
     }
 
     /// Writes masks, observations and state from `world`. `last_actions[i]` is `usize::MAX`
-    /// before an agent's first action.
+    /// before an agent's first action; `timestep` is the episode's step count.
     pub fn write_views(
         &self,
         world: &World,
         last_actions: &[usize],
+        timestep: usize,
         obs: &mut [f32],
         state: &mut [f32],
         avail: &mut [bool],
     ) {
+        let timestep_feature = self.timestep_feature(timestep).unwrap_or(0.0);
         let na = self.n_allies;
         for i in 0..na {
             let mask = &mut avail[i * self.n_actions..(i + 1) * self.n_actions];
@@ -258,7 +299,7 @@ impl Layout {
                 o[off + 1] = u.y / self.height;
             }
         }
-        self.write_state(&world.units, last_actions, state);
+        self.write_state(&world.units, last_actions, timestep_feature, state);
     }
 
     /// One seen unit: [flag, dist, dx, dy, hp, (shield), type]; zeros when out of sight.
@@ -297,9 +338,19 @@ impl Layout {
         n + self.types.len()
     }
 
-    /// The global state: allies, enemies, last actions (dead units are all zeros).
-    pub fn write_state(&self, units: &[Unit], last_actions: &[usize], state: &mut [f32]) {
+    /// The global state: allies, enemies, last actions (dead units are all zeros), and with
+    /// [`Self::state_timestep`] the timestep feature (`timestep_feature`; ignored without).
+    pub fn write_state(
+        &self,
+        units: &[Unit],
+        last_actions: &[usize],
+        timestep_feature: f32,
+        state: &mut [f32],
+    ) {
         state.fill(0.0);
+        if self.state_timestep.is_some() {
+            state[self.state_dim - 1] = timestep_feature;
+        }
         let (cx, cy) = (self.width / 2.0, self.height / 2.0);
         for (i, u) in units.iter().enumerate() {
             if !u.alive {

@@ -287,3 +287,52 @@ fn reset_to_starts_the_shield_clock_where_the_state_implies() {
     e.step(&vec![1; e.spec().n_agents]).unwrap();
     assert_eq!(e.world().units[2].shield, before);
 }
+
+#[test]
+fn state_timestep_counts_the_episode_and_reset_to_starts_where_the_state_says() {
+    let config = |on: bool| CombatConfig {
+        state_timestep: on,
+        ..CombatConfig::new("3m")
+    };
+    let plain = config(false).build_env().unwrap();
+    let mut e = config(true).build_env().unwrap();
+    let (dim, limit) = (e.spec().state_dim, e.spec().episode_limit);
+    assert_eq!(dim, plain.spec().state_dim + 1);
+    assert_eq!(
+        e.spec().state_layout.groups().last().unwrap().name,
+        "timestep"
+    );
+    e.reset(3).unwrap();
+    assert_eq!(e.state()[dim - 1], 0.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    assert!(
+        !random_steps(&mut e, &mut rng, 6),
+        "3m lasts more than 6 random steps"
+    );
+    assert_eq!(e.state()[dim - 1], 6.0 / limit as f32);
+    // Everything but the timestep is the plain env's state.
+    let mut p = config(false).build_env().unwrap();
+    p.reset(3).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    random_steps(&mut p, &mut rng, 6);
+    assert_eq!(&e.state()[..dim - 1], p.state());
+    // Decode reads the timestep off the state, snapped to a step below the limit.
+    let mut state = e.state().to_vec();
+    state[dim - 1] = 0.5 + 0.2 / limit as f32;
+    let decoded = e.encoder().decode(&state).unwrap();
+    assert_eq!(decoded.target.timestep, limit / 2);
+    e.reset_to(&decoded.target).unwrap();
+    assert_eq!(e.timestep(), limit / 2);
+    assert_eq!(
+        e.state(),
+        &decoded.target.values[..],
+        "reset_to lands on the decoded state"
+    );
+    state[dim - 1] = 7.0;
+    let decoded = e.encoder().decode(&state).unwrap();
+    assert_eq!(
+        decoded.target.timestep,
+        limit - 1,
+        "clamped below the limit"
+    );
+}
