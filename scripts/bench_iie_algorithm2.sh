@@ -88,4 +88,4 @@ case "$what" in
   *) echo "usage: $0 restore|imagined|qmix|cost|plot [seeds...]" >&2; exit 2 ;;
 esac
 exit
-}
+}; exit  # `exit` on the brace line: bash must not read on into a file edited while it ran

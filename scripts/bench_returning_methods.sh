@@ -81,4 +81,4 @@ for map in default 6v3; do
   done
 done
 exit
-}
+}; exit  # `exit` on the brace line: bash must not read on into a file edited while it ran

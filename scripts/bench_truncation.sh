@@ -47,4 +47,4 @@ for map in "${maps[@]}"; do
     "$iie" plot "${runs[@]}" -o "$OUT/truncation_${map}_$metric.png" --metric "$metric" >/dev/null
   done
 done
-}
+}; exit  # `exit` on the brace line: bash must not read on into a file edited while it ran
