@@ -43,10 +43,7 @@ pub fn td_lambda(
     let mut out = vec![0.0; b * (t - 1)];
     for i in 0..b {
         let row = i * t;
-        let len = (0..t - 1)
-            .rev()
-            .find(|&s| mask[row + s] > 0.0)
-            .map_or(0, |s| s + 1);
+        let len = filled_len(mask, row, t);
         let ended: f32 = terminated[row..row + len].iter().sum();
         let mut g = target_q[row + len] * (1.0 - ended.min(1.0));
         for s in (0..len).rev() {
@@ -68,11 +65,19 @@ pub fn truncation_as_terminal(terminated: &[f32], mask: &[f32], b: usize, t: usi
     let mut out = terminated.to_vec();
     for i in 0..b {
         let row = i * t;
-        if let Some(last) = (0..t - 1).rev().find(|&s| mask[row + s] > 0.0) {
+        if let Some(last) = filled_len(mask, row, t).checked_sub(1) {
             out[row + last] = 1.0;
         }
     }
     out
+}
+
+/// The filled transitions of the row starting at `row`: one past its last filled slot.
+fn filled_len(mask: &[f32], row: usize, t: usize) -> usize {
+    (0..t - 1)
+        .rev()
+        .find(|&s| mask[row + s] > 0.0)
+        .map_or(0, |s| s + 1)
 }
 
 #[cfg(test)]

@@ -13,6 +13,16 @@ fn learner(kind: AlgorithmKind) -> Learner {
     Learner::new(c, shape(), Device::Cpu, 7).unwrap()
 }
 
+/// The learner's TD targets and loss mask for `batch`, as `train` computes them.
+fn targets_and_mask(l: &Learner, batch: &EpisodeBatch) -> (Tensor, Tensor) {
+    let states = l.batch_states(batch);
+    let inputs = l.policy.agent.batch_inputs(batch);
+    let qs = l.agent_qs(batch);
+    let live = LiveRows::of_batch(batch, Device::Cpu);
+    let target_qs = l.target_agent_qs_from(&inputs, &live);
+    l.targets(batch, &target_qs, &states, &qs, &live)
+}
+
 #[test]
 fn padding_does_not_change_the_loss() {
     // The same episode alone, and padded next to a longer one: the padded slots of the
@@ -24,12 +34,7 @@ fn padding_does_not_change_the_loss() {
     // Longest first, as `train` orders a batch, so that the live-rows path runs.
     let padded = EpisodeBatch::from_episodes(&[&long, &short]);
     let terms = |batch: &EpisodeBatch| {
-        let states = l.batch_states(batch);
-        let inputs = l.policy.agent.batch_inputs(batch);
-        let qs = l.agent_qs(batch);
-        let live = LiveRows::of_batch(batch, Device::Cpu);
-        let target_qs = l.target_agent_qs_from(&inputs, &live);
-        let (y, mask) = l.targets(batch, &target_qs, &states, &qs, &live);
+        let (y, mask) = targets_and_mask(&l, batch);
         let row = if batch.batch_size == 1 { 0 } else { 1 };
         to_vec(&(y * mask).get(row))
     };
@@ -296,13 +301,7 @@ fn truncation_terminal_zeroes_only_a_truncated_episodes_last_bootstrap() {
         c.model.hypernet_embed = 8;
         c.algorithm.truncation = truncation;
         let l = Learner::new(c, shape(), Device::Cpu, 7).unwrap();
-        let states = l.batch_states(&batch);
-        let inputs = l.policy.agent.batch_inputs(&batch);
-        let qs = l.agent_qs(&batch);
-        let live = LiveRows::of_batch(&batch, Device::Cpu);
-        let target_qs = l.target_agent_qs_from(&inputs, &live);
-        let (y, _) = l.targets(&batch, &target_qs, &states, &qs, &live);
-        to_vec(&y)
+        to_vec(&targets_and_mask(&l, &batch).0)
     };
     let (boot, term) = (
         targets(Truncation::Bootstrap),
