@@ -7,9 +7,12 @@ use tch::{Device, Kind, Tensor};
 use iie_framework::episode::{EpisodeBatch, EpisodeShape};
 
 use crate::live_rows::LiveRows;
+use crate::tensors::host_values;
 
 mod gru_tape;
+mod host_gru;
 pub use gru_tape::GruTape;
+use host_gru::{HostGru, Steps};
 
 /// The GRU's parameters in PyTorch's layout (gates r, z, n), shared with `RnnAgent::gru`.
 #[derive(Debug)]
@@ -44,6 +47,38 @@ impl GruWeights {
         let n = gi[1].addcmul(&rz[0], &gh[1]).tanh();
         n.lerp_tensor(h, &rz[1])
     }
+
+    /// Host copies for the plain-Rust recurrence ([`HostGru`]), on the CPU only (elsewhere
+    /// libtorch's ops run where the tensors are).
+    fn host(&self, device: Device) -> Option<HostGru> {
+        (device == Device::Cpu)
+            .then(|| HostGru::new(&self.w_ih, &self.w_hh_t.tr(), &self.b_ih, &self.b_hh))
+            .flatten()
+    }
+
+    /// The recurrence over packed rows `x` (`relu(fc1(inputs))`, `[total, H]`) from a zero
+    /// state: every step's outputs, `[total, H]`. Without autograd (the target network's
+    /// forward) it runs on the host where it can; with autograd libtorch's ops record the graph.
+    fn outputs(&self, x: &Tensor, per_step: &[i64], hidden: i64, device: Device) -> Tensor {
+        let host = (!x.requires_grad())
+            .then(|| self.host(device).zip(host_values(x)))
+            .flatten();
+        if let Some((gru, x)) = host {
+            let hs = gru.forward(&x, &Steps::new(per_step), None);
+            return Tensor::from_slice(&hs).view([-1, hidden]);
+        }
+        let gi = x.linear(&self.w_ih, Some(&self.b_ih));
+        let first = per_step.first().copied().unwrap_or(0);
+        let mut h = Tensor::zeros([first, hidden], (Kind::Float, device));
+        let mut outs = Vec::with_capacity(per_step.len());
+        // One split (not a narrow per step): its backward is one cat, a narrow's a zero
+        // tensor of the whole input per step.
+        for (gi_t, &rows) in gi.split_with_sizes(per_step, 0).iter().zip(per_step) {
+            h = self.cell(gi_t, &live_prefix(&h, rows));
+            outs.push(h.shallow_clone());
+        }
+        Tensor::cat(&outs, 0)
+    }
 }
 
 /// What the fused forward reads, as shallow copies of an agent's parameters. `Send` (an
@@ -75,22 +110,10 @@ impl FusedAgent {
         // Time-major rows so that each step's rows are contiguous.
         let x = live.pack(&inputs.permute([1, 0, 2, 3]).reshape([t * b * n, d]));
         let x = self.fc1.forward(&x).relu();
-        let w = &self.gru_w;
-        let gi = x.linear(&w.w_ih, Some(&w.b_ih));
-        let first = live.per_step().first().copied().unwrap_or(0);
-        let mut h = Tensor::zeros([first, self.hidden], (Kind::Float, self.device));
-        let mut outs = Vec::with_capacity(live.steps());
-        // One split (not a narrow per step): its backward is one cat, a narrow's a zero
-        // tensor of the whole input per step.
-        for (gi_t, &rows) in gi
-            .split_with_sizes(live.per_step(), 0)
-            .iter()
-            .zip(live.per_step())
-        {
-            h = w.cell(gi_t, &live_prefix(&h, rows));
-            outs.push(h.shallow_clone());
-        }
-        live.unpack(&self.fc2.forward(&Tensor::cat(&outs, 0)))
+        let hs = self
+            .gru_w
+            .outputs(&x, live.per_step(), self.hidden, self.device);
+        live.unpack(&self.fc2.forward(&hs))
             .view([t, b, n, na])
             .permute([1, 0, 2, 3])
     }

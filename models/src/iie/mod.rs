@@ -13,7 +13,7 @@ pub mod gc_policy;
 pub mod gpt;
 pub mod hindsight;
 pub mod host;
-mod host_math;
+pub(crate) mod host_math;
 mod host_rollout;
 pub mod imagination;
 pub mod imaginer;
