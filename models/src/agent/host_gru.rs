@@ -9,9 +9,11 @@
 //! on the build machine, against ~65 for libtorch's MKL call with its dispatch) into
 //! step-sized buffers, and the gates are one loop a step. Whole dense 3m trainings ran 1.4x
 //! faster (`results/qmix_bench.md`). A register-blocked product without matrixmultiply's
-//! per-call packing of the weights (11% of a training's time) was tried and was no faster.
+//! per-call packing of the weights (11% of a training's time) was tried and was no faster;
+//! the backward's weight gradients as one product over all rows were slower (8m 174-248 ms
+//! an update against 157-172 with them per step: the all-rows gate gradients leave the cache).
 //! Same equations as `GruWeights::cell` and the libtorch BPTT in `gru_tape.rs`, which stays
-//! for other devices; the two agree to 1e-5 (tests in `gru_tape.rs`).
+//! for other devices; the two agree to 1e-5 (tests here and in `gru_tape.rs`).
 
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
@@ -396,5 +398,82 @@ fn gates_backward(
         d_hz[j] = da_z;
         d_hn[j] = da_n * r[j];
         d_prev[j] = dh_z;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use tch::{Device, Kind, Tensor};
+
+    use super::{GruTrace, HostGru, Steps};
+    use crate::tensors::host_values;
+
+    /// At a 3m batch's sizes (hidden 64, 96 rows thinning out over 40 steps), the host forward
+    /// and BPTT against libtorch's own `gru_cell` with autograd: products with long inner
+    /// dimensions and the per-step recurrence both get exercised.
+    #[test]
+    fn forward_and_bptt_match_libtorch_autograd_at_3m_sizes() {
+        tch::manual_seed(11);
+        let (hd, steps_n) = (64i64, 40usize);
+        let per_step: Vec<i64> = (0..steps_n as i64).map(|t| 96 - 2 * t).collect();
+        let total: i64 = per_step.iter().sum();
+        let param = |shape: &[i64]| Tensor::randn(shape, (Kind::Float, Device::Cpu)) * 0.3;
+        let (w_ih, w_hh) = (param(&[3 * hd, hd]), param(&[3 * hd, hd]));
+        let (b_ih, b_hh) = (param(&[3 * hd]), param(&[3 * hd]));
+        let x = param(&[total, hd]) * 3.0;
+        let d_hs = Tensor::randn([total, hd], (Kind::Float, Device::Cpu));
+
+        let leaf = |t: &Tensor| t.detach().set_requires_grad(true);
+        let (tw_ih, tw_hh, tb_ih, tb_hh, tx) =
+            (leaf(&w_ih), leaf(&w_hh), leaf(&b_ih), leaf(&b_hh), leaf(&x));
+        let mut h = Tensor::zeros([per_step[0], hd], (Kind::Float, Device::Cpu));
+        let mut outs = Vec::new();
+        for (x_t, &rows) in tx.split_with_sizes(&per_step, 0).iter().zip(&per_step) {
+            h = x_t.gru_cell(
+                &h.narrow(0, 0, rows),
+                &tw_ih,
+                &tw_hh,
+                Some(&tb_ih),
+                Some(&tb_hh),
+            );
+            outs.push(h.shallow_clone());
+        }
+        let hs_torch = Tensor::cat(&outs, 0);
+        (&hs_torch * &d_hs).sum(Kind::Float).backward();
+
+        let gru = HostGru::new(&w_ih, &w_hh, &b_ih, &b_hh).expect("host weights");
+        let x_host = host_values(&x).expect("x");
+        let steps = Steps::new(&per_step);
+        let mut trace = GruTrace::default();
+        let hs = gru.forward(&x_host, &steps, Some(&mut trace));
+        let grads = gru.backward(
+            &x_host,
+            &hs,
+            &steps,
+            &trace,
+            &host_values(&d_hs).expect("d"),
+        );
+
+        let max_diff = |a: &[f32], b: &Tensor| {
+            let b = host_values(b).expect("readable");
+            assert_eq!(a.len(), b.len());
+            let scale = b.iter().fold(1f32, |m, v| m.max(v.abs()));
+            a.iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f32::max)
+                / scale
+        };
+        assert!(max_diff(&hs, &hs_torch) < 1e-5, "outputs");
+        for (name, got, want) in [
+            ("w_ih", &grads.w_ih, tw_ih.grad()),
+            ("w_hh", &grads.w_hh, tw_hh.grad()),
+            ("b_ih", &grads.b_ih, tb_ih.grad()),
+            ("b_hh", &grads.b_hh, tb_hh.grad()),
+            ("x", &grads.x, tx.grad()),
+        ] {
+            let d = max_diff(got, &want);
+            assert!(d < 1e-5, "{name}: relative difference {d}");
+        }
     }
 }
