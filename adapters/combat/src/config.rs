@@ -24,6 +24,9 @@ pub struct CombatConfig {
     /// `state_timestep_number`): the mixer can then tell how much time is left, which a
     /// value bootstrapped at the limit otherwise cannot.
     pub state_timestep: bool,
+    /// Append the same timestep feature to every agent's observation (SMAC's
+    /// `obs_timestep_number`): the agents' own Q-values can then tell how much time is left.
+    pub obs_timestep: bool,
 }
 
 impl Default for CombatConfig {
@@ -34,6 +37,7 @@ impl Default for CombatConfig {
             maps_dir: None,
             episode_limit: None,
             state_timestep: false,
+            obs_timestep: false,
         }
     }
 }

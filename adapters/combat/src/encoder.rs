@@ -28,7 +28,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::map::{MapSpec, Roster};
-use crate::obs::Layout;
+use crate::obs::{Layout, TimestepFeatures};
 use crate::sim::Unit;
 use crate::units::UnitKind;
 
@@ -57,9 +57,13 @@ impl Scenario {
         Self::with_layout(Layout::new(&map), map)
     }
 
-    /// With the timestep appended to the state (SMAC's `state_timestep_number`).
-    pub fn with_state_timestep(map: MapSpec, episode_limit: usize) -> Self {
-        Self::with_layout(Layout::new(&map).with_state_timestep(episode_limit), map)
+    /// With the timestep appended to the state and / or the observations (SMAC's
+    /// `state_timestep_number` and `obs_timestep_number`).
+    pub fn with_timesteps(map: MapSpec, features: TimestepFeatures, episode_limit: usize) -> Self {
+        Self::with_layout(
+            Layout::new(&map).with_timesteps(features, episode_limit),
+            map,
+        )
     }
 
     fn with_layout(layout: Layout, map: MapSpec) -> Self {

@@ -15,7 +15,7 @@ use crate::encoder::{
     apply_hidden, draw_enemy_cooldowns, write_hidden, CombatEncoder, Scenario, DEAD_BELOW_HP,
 };
 use crate::map::MapSpec;
-use crate::obs::{Layout, FIRST_TARGET, MOVE_DIRS, NOOP, STOP};
+use crate::obs::{Layout, TimestepFeatures, FIRST_TARGET, MOVE_DIRS, NOOP, STOP};
 use crate::reward::{max_return, RewardMode, RewardTracker, MAX_RETURN};
 use crate::sim::{Order, World, MOVE_AMOUNT};
 
@@ -39,16 +39,17 @@ pub struct CombatEnv {
 impl CombatEnv {
     /// `episode_limit` overrides the map's.
     pub fn new(map: MapSpec, reward: RewardMode, episode_limit: Option<usize>) -> Result<Self> {
-        Self::with_options(map, reward, episode_limit, false)
+        Self::with_options(map, reward, episode_limit, TimestepFeatures::default())
     }
 
-    /// [`Self::new`]; with `state_timestep` the state ends with the timestep as a fraction of
-    /// the limit (SMAC's `state_timestep_number`).
+    /// [`Self::new`]; `timesteps` says whether the state and the observations end with the
+    /// timestep as a fraction of the limit (SMAC's `state_timestep_number`,
+    /// `obs_timestep_number`).
     pub fn with_options(
         map: MapSpec,
         reward: RewardMode,
         episode_limit: Option<usize>,
-        state_timestep: bool,
+        timesteps: TimestepFeatures,
     ) -> Result<Self> {
         let limit = episode_limit.unwrap_or(map.episode_limit);
         if limit == 0 {
@@ -57,11 +58,7 @@ impl CombatEnv {
                 reason: "must be positive".into(),
             });
         }
-        let scenario = Arc::new(if state_timestep {
-            Scenario::with_state_timestep(map, limit)
-        } else {
-            Scenario::new(map)
-        });
+        let scenario = Arc::new(Scenario::with_timesteps(map, timesteps, limit));
         let l = &scenario.layout;
         let spec = EnvSpec {
             name: format!("combat/{}", scenario.map.name),

@@ -8,6 +8,7 @@ use iie_framework::error::Result;
 use crate::config::CombatConfig;
 use crate::env::CombatEnv;
 use crate::error::CombatError;
+use crate::obs::TimestepFeatures;
 
 impl CombatConfig {
     /// The concrete env (for code that needs more than the trait: snapshots, layouts).
@@ -22,7 +23,10 @@ impl CombatConfig {
             self.load_map()?,
             self.reward,
             self.episode_limit,
-            self.state_timestep,
+            TimestepFeatures {
+                state: self.state_timestep,
+                obs: self.obs_timestep,
+            },
         )?)
     }
 }

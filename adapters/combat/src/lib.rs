@@ -41,6 +41,7 @@ pub mod prelude {
     pub use crate::env::CombatEnv;
     pub use crate::error::CombatError;
     pub use crate::map::{map_names, MapSpec};
+    pub use crate::obs::TimestepFeatures;
     pub use crate::policies::{ScriptedPolicy, Tactic};
     pub use crate::render::replay_html;
     pub use crate::reward::RewardMode;

@@ -47,7 +47,18 @@ pub struct Layout {
     /// `Some(episode_limit)` when the state ends with the timestep as a fraction of the limit
     /// (SMAC's `state_timestep_number`).
     pub state_timestep: Option<usize>,
+    /// `Some(episode_limit)` when every agent's observation ends with the timestep as a
+    /// fraction of the limit (SMAC's `obs_timestep_number`).
+    pub obs_timestep: Option<usize>,
     pub state_dim: usize,
+}
+
+/// Where the timestep, as a fraction of the step limit, is appended: to the global state
+/// (SMAC's `state_timestep_number`) and to each agent's observation (`obs_timestep_number`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TimestepFeatures {
+    pub state: bool,
+    pub obs: bool,
 }
 
 impl Layout {
@@ -80,6 +91,7 @@ impl Layout {
             ally_state_feats,
             enemy_state_feats,
             state_timestep: None,
+            obs_timestep: None,
             state_dim: na * ally_state_feats + ne * enemy_state_feats + na * n_actions,
         }
     }
@@ -94,10 +106,33 @@ impl Layout {
         self
     }
 
+    /// The same layout with the timestep appended to every agent's observation, as a fraction
+    /// of `episode_limit` (SMAC's `obs_timestep_number`).
+    pub fn with_obs_timestep(mut self, episode_limit: usize) -> Self {
+        if self.obs_timestep.is_none() {
+            self.obs_dim += 1;
+        }
+        self.obs_timestep = Some(episode_limit);
+        self
+    }
+
+    /// The layout with the timestep features `features` asks for.
+    pub fn with_timesteps(self, features: TimestepFeatures, episode_limit: usize) -> Self {
+        let l = if features.state {
+            self.with_state_timestep(episode_limit)
+        } else {
+            self
+        };
+        if features.obs {
+            l.with_obs_timestep(episode_limit)
+        } else {
+            l
+        }
+    }
+
     /// The state's timestep feature at `timestep`, where the layout has one.
     pub fn timestep_feature(&self, timestep: usize) -> Option<f32> {
-        self.state_timestep
-            .map(|limit| (timestep as f32 / limit.max(1) as f32).min(1.0))
+        self.state_timestep.map(|limit| fraction_of(timestep, limit))
     }
 
     /// The timestep a state's timestep feature stands for (0 without one), below the limit.
@@ -265,10 +300,14 @@ impl Layout {
         obs.fill(0.0);
         for i in 0..na {
             let u = &world.units[i];
+            let o = &mut obs[i * self.obs_dim..(i + 1) * self.obs_dim];
+            // As SMAC, a dead agent's observation is zeros but for the timestep.
+            if let Some(limit) = self.obs_timestep {
+                o[self.obs_dim - 1] = fraction_of(timestep, limit);
+            }
             if !u.alive {
                 continue;
             }
-            let o = &mut obs[i * self.obs_dim..(i + 1) * self.obs_dim];
             let mask = &avail[i * self.n_actions..(i + 1) * self.n_actions];
             for m in 0..N_MOVES {
                 o[m] = f32::from(u8::from(mask[2 + m]));
@@ -396,6 +435,11 @@ impl Layout {
             }
         }
     }
+}
+
+/// `timestep / limit`, at most 1.
+fn fraction_of(timestep: usize, limit: usize) -> f32 {
+    (timestep as f32 / limit.max(1) as f32).min(1.0)
 }
 
 /// The hp a live unit shows in observations and state: at least [`DEAD_BELOW_HP`] (regeneration,

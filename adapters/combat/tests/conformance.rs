@@ -18,10 +18,12 @@ iie_framework::conformance_tests!(combat_2c_vs_64zg, super::factory("2c_vs_64zg"
 iie_framework::conformance_tests!(combat_protoss_5v5, super::factory("protoss_5v5"));
 iie_framework::conformance_tests!(combat_terran_10v11, super::factory("terran_10v11"));
 
-// The state with SMAC's timestep feature appended (`state_timestep = true`).
+// The state and the observations with SMAC's timestep feature appended (`state_timestep`,
+// `obs_timestep`).
 fn with_timestep() -> Result<Box<dyn ResettableMultiAgentEnv>> {
     CombatConfig {
         state_timestep: true,
+        obs_timestep: true,
         ..CombatConfig::new("3m")
     }
     .build(0)

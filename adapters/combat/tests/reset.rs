@@ -336,3 +336,46 @@ fn state_timestep_counts_the_episode_and_reset_to_starts_where_the_state_says() 
         "clamped below the limit"
     );
 }
+
+#[test]
+fn obs_timestep_ends_every_observation_with_the_episodes_clock_dead_agents_included() {
+    let config = |on: bool| CombatConfig {
+        obs_timestep: on,
+        ..CombatConfig::new("3m")
+    };
+    let mut p = config(false).build_env().unwrap();
+    let mut e = config(true).build_env().unwrap();
+    let (n, dim, limit) = (e.spec().n_agents, e.spec().obs_dim, e.spec().episode_limit);
+    assert_eq!(dim, p.spec().obs_dim + 1);
+    assert_eq!(e.spec().state_dim, p.spec().state_dim, "the state is unchanged");
+    e.reset(3).unwrap();
+    p.reset(3).unwrap();
+    let (mut re, mut rp) = (ChaCha8Rng::seed_from_u64(1), ChaCha8Rng::seed_from_u64(1));
+    for t in 1..=6 {
+        random_steps(&mut e, &mut re, 1);
+        random_steps(&mut p, &mut rp, 1);
+        for i in 0..n {
+            let o = &e.obs()[i * dim..(i + 1) * dim];
+            assert_eq!(o[dim - 1], t as f32 / limit as f32, "agent {i} at step {t}");
+            assert_eq!(&o[..dim - 1], &p.obs()[i * (dim - 1)..(i + 1) * (dim - 1)]);
+        }
+    }
+    // A dead agent sees zeros but for the clock, as in SMAC: kill ally 0 in a state that
+    // carries its timestep, and reset to it.
+    let mut both = CombatConfig {
+        state_timestep: true,
+        ..config(true)
+    }
+    .build_env()
+    .unwrap();
+    both.reset(3).unwrap();
+    random_steps(&mut both, &mut ChaCha8Rng::seed_from_u64(1), 6);
+    let mut state = both.state().to_vec();
+    state[0] = 0.0; // ally[0].health
+    let decoded = both.encoder().decode(&state).unwrap();
+    both.reset_to(&decoded.target).unwrap();
+    assert_eq!(both.timestep(), 6);
+    let o = &both.obs()[..dim];
+    assert!(o[..dim - 1].iter().all(|&x| x == 0.0), "{o:?}");
+    assert_eq!(o[dim - 1], 6.0 / limit as f32);
+}
