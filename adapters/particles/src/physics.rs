@@ -8,8 +8,15 @@
 //! which a contact is possible, and a step in which none is possible (every gap above
 //! `SAFE_GAP`) is integrated in closed form, exactly what rapier does without contacts: the
 //! next state is then a pure function of the current state and the actions, which is what
-//! makes `reset_to` exact (and skips rapier's fixed per-step cost in free flight). `PhysicsMode::Persistent` keeps one
-//! world (faster, not exact once contacts happen).
+//! makes `reset_to` exact (and skips rapier's fixed per-step cost in free flight). On a step
+//! where a contact is possible, the rebuilt world holds only the shapes that may touch (the
+//! discs within `SAFE_GAP` of something they collide with, and what they are near); the other
+//! discs are in free flight and move in closed form. That is the same step: rapier gives a body
+//! with no contact pure integration whatever else the world holds, and rapier's cost grows with
+//! the shapes in the world (its broad phase, islands and solver are built afresh each rebuild).
+//! `PhysicsMode::Persistent` keeps one world (faster, not exact once contacts happen).
+
+use std::collections::HashMap;
 
 use rapier2d::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -69,6 +76,32 @@ pub struct Disc {
     pub collide: bool,
 }
 
+/// The shapes a rapier world holds: all of them, or those a contact step involves.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Hash)]
+struct Shapes {
+    /// Left, right, bottom, top.
+    walls: [bool; 4],
+    obstacles: Vec<bool>,
+    discs: Vec<bool>,
+}
+
+impl Shapes {
+    fn all(n_discs: usize, n_obstacles: usize) -> Self {
+        Self {
+            walls: [true; 4],
+            obstacles: vec![true; n_obstacles],
+            discs: vec![true; n_discs],
+        }
+    }
+}
+
+/// Bodies and colliders as inserted (never stepped), with the handles of their discs.
+type Template = (RigidBodySet, ColliderSet, Vec<(usize, RigidBodyHandle)>);
+
+/// The most templates one env keeps (spread n=3 meets a few dozen shape sets). The cache is
+/// emptied when full, which changes no result.
+const MAX_TEMPLATES: usize = 32;
+
 /// The rapier world and what is needed to rebuild it.
 pub struct Physics {
     discs: Vec<Disc>,
@@ -77,12 +110,22 @@ pub struct Physics {
     integrator: Integrator,
     mode: PhysicsMode,
     world: PhysicsWorld,
-    handles: Vec<RigidBodyHandle>,
-    obstacle_handles: Vec<RigidBodyHandle>,
+    /// (disc index, body) for every disc the world holds.
+    handles: Vec<(usize, RigidBodyHandle)>,
     params: IntegrationParameters,
     stats: PhysicsStats,
-    /// Bodies and colliders as inserted (never stepped), cloned by each rebuild.
-    template: Option<(RigidBodySet, ColliderSet)>,
+    /// Templates by the shapes they hold: a rebuild clones one, which costs less than inserting
+    /// the shapes again. They hold the obstacles at `template_obstacles`, and are dropped when
+    /// those move.
+    templates: HashMap<Shapes, Template>,
+    template_obstacles: Vec<[f32; 2]>,
+    /// Every shape.
+    all_shapes: Shapes,
+    /// What the current contact step involves (reused to keep steps allocation-free).
+    involved: Shapes,
+    /// When set, contact steps rebuild every shape (the reference the subset world is tested
+    /// against).
+    full_worlds: bool,
 }
 
 /// How steps were computed since the env was built.
@@ -129,6 +172,7 @@ impl Physics {
         // CCD is not needed at these speeds (at most 0.2 per step against discs of 0.05+).
         params.max_ccd_substeps = 0;
         Self {
+            all_shapes: Shapes::all(discs.len(), obstacle_radii.len()),
             discs,
             obstacle_radii,
             arena,
@@ -136,10 +180,12 @@ impl Physics {
             mode,
             world: PhysicsWorld::new(),
             handles: Vec::new(),
-            obstacle_handles: Vec::new(),
             params,
             stats: PhysicsStats::default(),
-            template: None,
+            templates: HashMap::new(),
+            template_obstacles: Vec::new(),
+            involved: Shapes::default(),
+            full_worlds: false,
         }
     }
 
@@ -151,34 +197,35 @@ impl Physics {
         &self.discs
     }
 
-    /// A fresh world holding the given state: the template's bodies and colliders, moved to
-    /// `pos` and `vel`, with empty collision and island state.
-    fn rebuild(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]]) {
-        let Some((bodies, colliders)) = &self.template else {
+    /// Whether a contact step hands rapier only the shapes that may touch (the default mode
+    /// with MPE's integrator); the other modes step a world of every shape.
+    fn subset_worlds(&self) -> bool {
+        self.mode == PhysicsMode::Rebuild && self.integrator == Integrator::Mpe && !self.full_worlds
+    }
+
+    /// A fresh world of `shapes` holding the given state: their template's bodies and
+    /// colliders, moved to `pos` and `vel`, with empty collision and island state.
+    fn rebuild(
+        &mut self,
+        pos: &[[f32; 2]],
+        vel: &[[f32; 2]],
+        obstacles: &[[f32; 2]],
+        shapes: &Shapes,
+    ) {
+        if self.template_obstacles != obstacles {
+            self.templates.clear();
+            self.template_obstacles = obstacles.to_vec();
+        }
+        if !self.templates.contains_key(shapes) {
+            if self.templates.len() >= MAX_TEMPLATES {
+                self.templates.clear();
+            }
+            let template = self.template(obstacles, shapes);
+            self.templates.insert(shapes.clone(), template);
+        }
+        let Some((bodies, colliders, handles)) = self.templates.get(shapes) else {
             return;
         };
-        let world = &mut self.world;
-        world.islands = IslandManager::new();
-        world.broad_phase = DefaultBroadPhase::default();
-        world.narrow_phase = NarrowPhase::new();
-        world.bodies = bodies.clone();
-        world.colliders = colliders.clone();
-        world.ccd_solver = CCDSolver::new();
-        for (i, &h) in self.handles.iter().enumerate() {
-            let rb = &mut world.bodies[h];
-            rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
-            rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
-        }
-    }
-
-    /// Builds the template (walls, obstacles at `obstacles`, discs at the origin).
-    fn build_template(&mut self, obstacles: &[[f32; 2]]) {
-        let zeros = vec![[0.0f32; 2]; self.discs.len()];
-        self.insert_all(&zeros, &zeros, obstacles);
-        self.template = Some((self.world.bodies.clone(), self.world.colliders.clone()));
-    }
-
-    fn insert_all(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]], obstacles: &[[f32; 2]]) {
         // Fresh collision and body state; the pipeline (workspaces only) is kept.
         let world = &mut self.world;
         world.gravity = Vector::ZERO;
@@ -186,18 +233,34 @@ impl Physics {
         world.islands = IslandManager::new();
         world.broad_phase = DefaultBroadPhase::default();
         world.narrow_phase = NarrowPhase::new();
-        world.bodies = RigidBodySet::new();
-        world.colliders = ColliderSet::new();
+        world.bodies = bodies.clone();
+        world.colliders = colliders.clone();
         world.ccd_solver = CCDSolver::new();
+        self.handles.clone_from(handles);
+        for &(i, h) in &self.handles {
+            let rb = &mut world.bodies[h];
+            rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
+            rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
+        }
+    }
+
+    /// The template of `shapes`: walls, obstacles at `obstacles`, discs at rest at the origin.
+    fn template(&self, obstacles: &[[f32; 2]], shapes: &Shapes) -> Template {
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
         let a = self.arena;
         let t = WALL_HALF_THICKNESS;
-        let walls = world.insert_body(RigidBodyBuilder::fixed());
-        for (x, y, hx, hy) in [
+        let walls = bodies.insert(RigidBodyBuilder::fixed());
+        for ((x, y, hx, hy), _) in [
             (-a - t, 0.0, t, a + 2.0 * t),
             (a + t, 0.0, t, a + 2.0 * t),
             (0.0, -a - t, a + 2.0 * t, t),
             (0.0, a + t, a + 2.0 * t, t),
-        ] {
+        ]
+        .into_iter()
+        .zip(shapes.walls)
+        .filter(|&(_, included)| included)
+        {
             let wall = ColliderBuilder::cuboid(hx, hy)
                 .translation(Vector::new(x, y))
                 .friction(0.0)
@@ -207,27 +270,32 @@ impl Physics {
                     GROUP_DISC | GROUP_GHOST,
                     InteractionTestMode::And,
                 ));
-            world
-                .colliders
-                .insert_with_parent(wall, walls, &mut world.bodies);
+            colliders.insert_with_parent(wall, walls, &mut bodies);
         }
-        self.obstacle_handles.clear();
-        for (&r, p) in self.obstacle_radii.iter().zip(obstacles) {
-            let (h, _) = world.insert(
-                RigidBodyBuilder::fixed().translation(Vector::new(p[0], p[1])),
-                ColliderBuilder::ball(r)
-                    .friction(0.0)
-                    .restitution(0.0)
-                    .collision_groups(InteractionGroups::new(
-                        GROUP_STATIC,
-                        GROUP_DISC,
-                        InteractionTestMode::And,
-                    )),
-            );
-            self.obstacle_handles.push(h);
+        for ((&r, p), _) in self
+            .obstacle_radii
+            .iter()
+            .zip(obstacles)
+            .zip(&shapes.obstacles)
+            .filter(|(_, &included)| included)
+        {
+            let body =
+                bodies.insert(RigidBodyBuilder::fixed().translation(Vector::new(p[0], p[1])));
+            let ball = ColliderBuilder::ball(r)
+                .friction(0.0)
+                .restitution(0.0)
+                .collision_groups(InteractionGroups::new(
+                    GROUP_STATIC,
+                    GROUP_DISC,
+                    InteractionTestMode::And,
+                ));
+            colliders.insert_with_parent(ball, body, &mut bodies);
         }
-        self.handles.clear();
+        let mut handles = Vec::new();
         for (i, disc) in self.discs.iter().enumerate() {
+            if !shapes.discs[i] {
+                continue;
+            }
             let (membership, filter) = if disc.collide {
                 (GROUP_DISC, GROUP_DISC | GROUP_STATIC)
             } else {
@@ -236,41 +304,53 @@ impl Physics {
             let damping = match self.integrator {
                 Integrator::Mpe | Integrator::Rapier => RAPIER_DAMPING,
             };
-            let (h, _) = world.insert(
+            let body = bodies.insert(
                 RigidBodyBuilder::dynamic()
-                    .translation(Vector::new(pos[i][0], pos[i][1]))
-                    .linvel(Vector::new(vel[i][0], vel[i][1]))
                     .linear_damping(damping)
                     .lock_rotations()
                     .can_sleep(false)
                     .additional_mass(1.0),
-                ColliderBuilder::ball(disc.radius)
-                    .density(0.0)
-                    .friction(0.0)
-                    .restitution(0.0)
-                    .collision_groups(InteractionGroups::new(
-                        membership,
-                        filter,
-                        InteractionTestMode::And,
-                    )),
             );
-            self.handles.push(h);
+            let ball = ColliderBuilder::ball(disc.radius)
+                .density(0.0)
+                .friction(0.0)
+                .restitution(0.0)
+                .collision_groups(InteractionGroups::new(
+                    membership,
+                    filter,
+                    InteractionTestMode::And,
+                ));
+            colliders.insert_with_parent(ball, body, &mut bodies);
+            handles.push((i, body));
         }
+        (bodies, colliders, handles)
     }
 
-    /// Whether no contact can arise this step: every gap between colliding shapes exceeds
-    /// `SAFE_GAP`. Rapier makes contacts only for gaps below its prediction distance at the
-    /// start of a step, so such a step is pure integration, whatever the world's history.
-    fn contact_free(&self, pos: &[[f32; 2]], obstacles: &[[f32; 2]]) -> bool {
+    /// Marks in `self.involved` the shapes a contact may involve this step: every pair of
+    /// colliding shapes closer than `SAFE_GAP`, both sides. Rapier makes contacts only for gaps
+    /// below its prediction distance at the start of a step, so the unmarked discs are in pure
+    /// integration, whatever the world's history. Returns whether any shape is marked.
+    fn mark_involved(&mut self, pos: &[[f32; 2]], obstacles: &[[f32; 2]]) -> bool {
         let a = self.arena;
+        let marks = &mut self.involved;
+        marks.walls = [false; 4];
+        marks.obstacles.clear();
+        marks.obstacles.resize(self.obstacle_radii.len(), false);
+        marks.discs.clear();
+        marks.discs.resize(self.discs.len(), false);
+        let mut any = false;
         for (i, d) in self.discs.iter().enumerate() {
             let p = pos[i];
-            if a - p[0].abs() - d.radius < SAFE_GAP || a - p[1].abs() - d.radius < SAFE_GAP {
-                return false;
+            // Gaps to the left, right, bottom and top walls' inner faces.
+            let walls = [a + p[0], a - p[0], a + p[1], a - p[1]];
+            for (near, wall_gap) in marks.walls.iter_mut().zip(walls) {
+                if wall_gap - d.radius < SAFE_GAP {
+                    (*near, marks.discs[i], any) = (true, true, true);
+                }
             }
-            for (o, &r) in obstacles.iter().zip(&self.obstacle_radii) {
+            for (k, (o, &r)) in obstacles.iter().zip(&self.obstacle_radii).enumerate() {
                 if gap(p, *o) - d.radius - r < SAFE_GAP {
-                    return false;
+                    (marks.obstacles[k], marks.discs[i], any) = (true, true, true);
                 }
             }
             if !d.collide {
@@ -278,17 +358,33 @@ impl Physics {
             }
             for (j, e) in self.discs.iter().enumerate().skip(i + 1) {
                 if e.collide && gap(p, pos[j]) - d.radius - e.radius < SAFE_GAP {
-                    return false;
+                    (marks.discs[i], marks.discs[j], any) = (true, true, true);
                 }
             }
         }
-        true
+        any
+    }
+
+    /// Disc `i`'s contact-free step in closed form: what rapier computes without contacts
+    /// (move with the current velocity, damp by 1 / (1 + dt c)), then the action's
+    /// acceleration is added and the speed capped.
+    fn fly(&self, i: usize, pos: &mut [[f32; 2]], vel: &mut [[f32; 2]], accel: &[[f32; 2]]) {
+        let damp = 1.0 / (1.0 + DT * RAPIER_DAMPING);
+        let mut v = Vector::new(vel[i][0], vel[i][1]);
+        let p = Vector::new(pos[i][0], pos[i][1]) + v * DT;
+        v = v * damp + Vector::new(accel[i][0], accel[i][1]) * DT;
+        pos[i] = [p.x, p.y];
+        vel[i] = self.capped(i, v);
     }
 
     /// Puts the world into a state (the start of an episode or a `reset_to`).
     pub fn load(&mut self, pos: &[[f32; 2]], vel: &[[f32; 2]], obstacles: &[[f32; 2]]) {
-        self.build_template(obstacles);
-        self.rebuild(pos, vel);
+        // Subset worlds are built at each contact step; only the other modes step this one.
+        if !self.subset_worlds() {
+            let all = std::mem::take(&mut self.all_shapes);
+            self.rebuild(pos, vel, obstacles, &all);
+            self.all_shapes = all;
+        }
     }
 
     /// One env step: `accel` per disc (MPE's `u * accel`, mass 1). Updates `pos` and `vel`.
@@ -299,26 +395,32 @@ impl Physics {
         accel: &[[f32; 2]],
         obstacles: &[[f32; 2]],
     ) {
-        let free = self.mode == PhysicsMode::Rebuild && self.contact_free(pos, obstacles);
+        let rebuild = self.mode == PhysicsMode::Rebuild;
+        let free = rebuild && !self.mark_involved(pos, obstacles);
         if free && self.integrator == Integrator::Mpe {
-            // What rapier computes without contacts: move with the current velocity, damp by
-            // 1 / (1 + dt c), then add the action's acceleration and cap the speed.
-            let damp = 1.0 / (1.0 + DT * RAPIER_DAMPING);
             for i in 0..pos.len() {
-                let mut v = Vector::new(vel[i][0], vel[i][1]);
-                let p = Vector::new(pos[i][0], pos[i][1]) + v * DT;
-                v = v * damp + Vector::new(accel[i][0], accel[i][1]) * DT;
-                pos[i] = [p.x, p.y];
-                vel[i] = self.capped(i, v);
+                self.fly(i, pos, vel, accel);
             }
             self.stats.free_steps += 1;
             return;
         }
         self.stats.rapier_steps += 1;
-        if self.mode == PhysicsMode::Rebuild && !free {
-            self.rebuild(pos, vel);
+        let subset = self.subset_worlds();
+        if rebuild && !free {
+            let field = if subset {
+                &mut self.involved
+            } else {
+                &mut self.all_shapes
+            };
+            let shapes = std::mem::take(field);
+            self.rebuild(pos, vel, obstacles, &shapes);
+            if subset {
+                self.involved = shapes;
+            } else {
+                self.all_shapes = shapes;
+            }
         } else {
-            for (i, &h) in self.handles.iter().enumerate() {
+            for &(i, h) in &self.handles {
                 let rb = &mut self.world.bodies[h];
                 rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
                 rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
@@ -326,14 +428,14 @@ impl Physics {
         }
         if self.integrator == Integrator::Rapier {
             let scale = 1.0 / (1.0 - MPE_DAMPING);
-            for (i, &h) in self.handles.iter().enumerate() {
+            for &(i, h) in &self.handles {
                 let rb = &mut self.world.bodies[h];
                 rb.reset_forces(false);
                 rb.add_force(Vector::new(accel[i][0], accel[i][1]) * scale, true);
             }
         }
         self.world.step();
-        for (i, &h) in self.handles.iter().enumerate() {
+        for &(i, h) in &self.handles {
             let rb = &self.world.bodies[h];
             let t = rb.translation();
             let mut v = rb.linvel();
@@ -342,6 +444,13 @@ impl Physics {
             }
             pos[i] = [t.x, t.y];
             vel[i] = self.capped(i, v);
+        }
+        if subset {
+            for i in 0..pos.len() {
+                if !self.involved.discs[i] {
+                    self.fly(i, pos, vel, accel);
+                }
+            }
         }
     }
 
@@ -354,3 +463,7 @@ impl Physics {
         [v.x, v.y]
     }
 }
+
+#[cfg(test)]
+#[path = "physics_tests.rs"]
+mod tests;
