@@ -132,7 +132,8 @@ impl Layout {
 
     /// The state's timestep feature at `timestep`, where the layout has one.
     pub fn timestep_feature(&self, timestep: usize) -> Option<f32> {
-        self.state_timestep.map(|limit| fraction_of(timestep, limit))
+        self.state_timestep
+            .map(|limit| fraction_of(timestep, limit))
     }
 
     /// The timestep a state's timestep feature stands for (0 without one), below the limit.

@@ -347,7 +347,11 @@ fn obs_timestep_ends_every_observation_with_the_episodes_clock_dead_agents_inclu
     let mut e = config(true).build_env().unwrap();
     let (n, dim, limit) = (e.spec().n_agents, e.spec().obs_dim, e.spec().episode_limit);
     assert_eq!(dim, p.spec().obs_dim + 1);
-    assert_eq!(e.spec().state_dim, p.spec().state_dim, "the state is unchanged");
+    assert_eq!(
+        e.spec().state_dim,
+        p.spec().state_dim,
+        "the state is unchanged"
+    );
     e.reset(3).unwrap();
     p.reset(3).unwrap();
     let (mut re, mut rp) = (ChaCha8Rng::seed_from_u64(1), ChaCha8Rng::seed_from_u64(1));

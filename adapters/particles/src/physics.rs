@@ -14,7 +14,8 @@
 //! discs are in free flight and move in closed form. That is the same step: rapier gives a body
 //! with no contact pure integration whatever else the world holds, and rapier's cost grows with
 //! the shapes in the world (its broad phase, islands and solver are built afresh each rebuild).
-//! `PhysicsMode::Persistent` keeps one world (faster, not exact once contacts happen).
+//! `PhysicsMode::Persistent` keeps one world and steps rapier every step (slower: see
+//! `iie bench particles`), and is not exact once contacts happen.
 
 use std::collections::HashMap;
 
@@ -57,12 +58,14 @@ pub enum Integrator {
 pub enum PhysicsMode {
     /// Rapier steps every step in which a contact is possible, in a world rebuilt from the
     /// state; a contact-free step is pure integration, computed in closed form (with the `mpe`
-    /// integrator; the `rapier` integrator steps rapier's world). Transitions depend only on
-    /// the state (exact `reset_to`).
+    /// integrator; the `rapier` integrator steps rapier's world), and with the `mpe`
+    /// integrator a contact step's world holds only the shapes that may touch. Transitions
+    /// depend only on the state (exact `reset_to`).
     #[default]
     Rebuild,
-    /// One world for the whole episode: faster, but contact warm-starting and pair order
-    /// carry hidden state, so `reset_to` is only approximate once contacts happen.
+    /// One world for the whole episode, stepped by rapier every step (slower than `Rebuild`
+    /// here: `iie bench particles`). Contact warm-starting and pair order carry hidden state,
+    /// so `reset_to` is only approximate once contacts happen.
     Persistent,
 }
 
