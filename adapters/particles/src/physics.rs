@@ -17,6 +17,7 @@
 //! `PhysicsMode::Persistent` keeps one world and steps rapier every step (slower: see
 //! `iie bench particles`), and is not exact once contacts happen.
 
+use std::cell::RefCell;
 use std::collections::HashMap;
 
 use rapier2d::prelude::*;
@@ -80,7 +81,7 @@ pub struct Disc {
 }
 
 /// The shapes a rapier world holds: all of them, or those a contact step involves.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 struct Shapes {
     /// Left, right, bottom, top.
     walls: [bool; 4],
@@ -101,9 +102,24 @@ impl Shapes {
 /// Bodies and colliders as inserted (never stepped), with the handles of their discs.
 type Template = (RigidBodySet, ColliderSet, Vec<(usize, RigidBodyHandle)>);
 
-/// The most templates one env keeps (spread n=3 meets a few dozen shape sets). The cache is
+/// The most templates one thread keeps (spread n=3 meets a few dozen shape sets). The cache is
 /// emptied when full, which changes no result.
-const MAX_TEMPLATES: usize = 32;
+const MAX_TEMPLATES: usize = 256;
+
+/// What a template is built from, as bits: the scene (`Physics::key` up to `scene_len`), the
+/// obstacles' positions and the shapes it holds.
+type TemplateKey = Vec<u32>;
+
+thread_local! {
+    /// The world subset steps run in, one per thread. Each such step rebuilds it from a
+    /// template, so nothing in it outlives the step, and sharing it across a thread's envs
+    /// keeps rapier's workspaces warm in cache when a batch of envs steps on one thread.
+    static SUBSET_WORLD: RefCell<PhysicsWorld> = RefCell::new(PhysicsWorld::new());
+    /// Templates by what they are built from, shared by the thread's envs: a rebuild clones
+    /// one, which costs less than inserting the shapes again, and a batch of envs of one
+    /// scene keeps one set of them warm in cache.
+    static TEMPLATES: RefCell<HashMap<TemplateKey, Template>> = RefCell::new(HashMap::new());
+}
 
 /// The rapier world and what is needed to rebuild it.
 pub struct Physics {
@@ -117,11 +133,12 @@ pub struct Physics {
     handles: Vec<(usize, RigidBodyHandle)>,
     params: IntegrationParameters,
     stats: PhysicsStats,
-    /// Templates by the shapes they hold: a rebuild clones one, which costs less than inserting
-    /// the shapes again. They hold the obstacles at `template_obstacles`, and are dropped when
-    /// those move.
-    templates: HashMap<Shapes, Template>,
-    template_obstacles: Vec<[f32; 2]>,
+    /// The key of the template a rebuild needs: the scene's bits (arena, integrator, the
+    /// discs, the obstacles' radii) and after them, rewritten by each rebuild, the obstacles'
+    /// positions and the shapes.
+    key: TemplateKey,
+    /// Where the scene's bits end in `key`.
+    scene_len: usize,
     /// Every shape.
     all_shapes: Shapes,
     /// What the current contact step involves (reused to keep steps allocation-free).
@@ -174,7 +191,14 @@ impl Physics {
         };
         // CCD is not needed at these speeds (at most 0.2 per step against discs of 0.05+).
         params.max_ccd_substeps = 0;
+        let mut scene = vec![arena.to_bits(), integrator as u32];
+        for d in &discs {
+            scene.extend([d.radius.to_bits(), u32::from(d.collide)]);
+        }
+        scene.extend(obstacle_radii.iter().map(|r| r.to_bits()));
         Self {
+            scene_len: scene.len(),
+            key: scene,
             all_shapes: Shapes::all(discs.len(), obstacle_radii.len()),
             discs,
             obstacle_radii,
@@ -185,8 +209,6 @@ impl Physics {
             handles: Vec::new(),
             params,
             stats: PhysicsStats::default(),
-            templates: HashMap::new(),
-            template_obstacles: Vec::new(),
             involved: Shapes::default(),
             full_worlds: false,
         }
@@ -215,36 +237,45 @@ impl Physics {
         obstacles: &[[f32; 2]],
         shapes: &Shapes,
     ) {
-        if self.template_obstacles != obstacles {
-            self.templates.clear();
-            self.template_obstacles = obstacles.to_vec();
-        }
-        if !self.templates.contains_key(shapes) {
-            if self.templates.len() >= MAX_TEMPLATES {
-                self.templates.clear();
+        self.key.truncate(self.scene_len);
+        self.key.extend(
+            obstacles
+                .iter()
+                .flat_map(|p| [p[0].to_bits(), p[1].to_bits()]),
+        );
+        let flags = shapes
+            .walls
+            .iter()
+            .chain(&shapes.obstacles)
+            .chain(&shapes.discs);
+        self.key.extend(flags.map(|&included| u32::from(included)));
+        TEMPLATES.with_borrow_mut(|templates| {
+            if !templates.contains_key(&self.key[..]) {
+                if templates.len() >= MAX_TEMPLATES {
+                    templates.clear();
+                }
+                templates.insert(self.key.clone(), self.template(obstacles, shapes));
             }
-            let template = self.template(obstacles, shapes);
-            self.templates.insert(shapes.clone(), template);
-        }
-        let Some((bodies, colliders, handles)) = self.templates.get(shapes) else {
-            return;
-        };
-        // Fresh collision and body state; the pipeline (workspaces only) is kept.
-        let world = &mut self.world;
-        world.gravity = Vector::ZERO;
-        world.integration_parameters = self.params;
-        world.islands = IslandManager::new();
-        world.broad_phase = DefaultBroadPhase::default();
-        world.narrow_phase = NarrowPhase::new();
-        world.bodies = bodies.clone();
-        world.colliders = colliders.clone();
-        world.ccd_solver = CCDSolver::new();
-        self.handles.clone_from(handles);
-        for &(i, h) in &self.handles {
-            let rb = &mut world.bodies[h];
-            rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
-            rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
-        }
+            let Some((bodies, colliders, handles)) = templates.get(&self.key[..]) else {
+                return;
+            };
+            // Fresh collision and body state; the pipeline (workspaces only) is kept.
+            let world = &mut self.world;
+            world.gravity = Vector::ZERO;
+            world.integration_parameters = self.params;
+            world.islands = IslandManager::new();
+            world.broad_phase = DefaultBroadPhase::default();
+            world.narrow_phase = NarrowPhase::new();
+            world.bodies = bodies.clone();
+            world.colliders = colliders.clone();
+            world.ccd_solver = CCDSolver::new();
+            self.handles.clone_from(handles);
+            for &(i, h) in &self.handles {
+                let rb = &mut world.bodies[h];
+                rb.set_translation(Vector::new(pos[i][0], pos[i][1]), true);
+                rb.set_linvel(Vector::new(vel[i][0], vel[i][1]), true);
+            }
+        });
     }
 
     /// The template of `shapes`: walls, obstacles at `obstacles`, discs at rest at the origin.
@@ -409,6 +440,9 @@ impl Physics {
         }
         self.stats.rapier_steps += 1;
         let subset = self.subset_worlds();
+        if subset {
+            SUBSET_WORLD.with_borrow_mut(|world| std::mem::swap(world, &mut self.world));
+        }
         if rebuild && !free {
             let field = if subset {
                 &mut self.involved
@@ -449,6 +483,7 @@ impl Physics {
             vel[i] = self.capped(i, v);
         }
         if subset {
+            SUBSET_WORLD.with_borrow_mut(|world| std::mem::swap(world, &mut self.world));
             for i in 0..pos.len() {
                 if !self.involved.discs[i] {
                     self.fly(i, pos, vel, accel);
