@@ -169,6 +169,18 @@ impl std::fmt::Debug for Physics {
     }
 }
 
+/// A collider without friction or bounce, in group `membership`, touching `filter`.
+fn frictionless(collider: ColliderBuilder, membership: Group, filter: Group) -> ColliderBuilder {
+    collider
+        .friction(0.0)
+        .restitution(0.0)
+        .collision_groups(InteractionGroups::new(
+            membership,
+            filter,
+            InteractionTestMode::And,
+        ))
+}
+
 const GROUP_DISC: Group = Group::GROUP_1;
 const GROUP_GHOST: Group = Group::GROUP_2;
 const GROUP_STATIC: Group = Group::GROUP_3;
@@ -295,15 +307,8 @@ impl Physics {
         .zip(shapes.walls)
         .filter(|&(_, included)| included)
         {
-            let wall = ColliderBuilder::cuboid(hx, hy)
-                .translation(Vector::new(x, y))
-                .friction(0.0)
-                .restitution(0.0)
-                .collision_groups(InteractionGroups::new(
-                    GROUP_STATIC,
-                    GROUP_DISC | GROUP_GHOST,
-                    InteractionTestMode::And,
-                ));
+            let wall = ColliderBuilder::cuboid(hx, hy).translation(Vector::new(x, y));
+            let wall = frictionless(wall, GROUP_STATIC, GROUP_DISC | GROUP_GHOST);
             colliders.insert_with_parent(wall, walls, &mut bodies);
         }
         for ((&r, p), _) in self
@@ -315,14 +320,7 @@ impl Physics {
         {
             let body =
                 bodies.insert(RigidBodyBuilder::fixed().translation(Vector::new(p[0], p[1])));
-            let ball = ColliderBuilder::ball(r)
-                .friction(0.0)
-                .restitution(0.0)
-                .collision_groups(InteractionGroups::new(
-                    GROUP_STATIC,
-                    GROUP_DISC,
-                    InteractionTestMode::And,
-                ));
+            let ball = frictionless(ColliderBuilder::ball(r), GROUP_STATIC, GROUP_DISC);
             colliders.insert_with_parent(ball, body, &mut bodies);
         }
         let mut handles = Vec::new();
@@ -345,16 +343,8 @@ impl Physics {
                     .can_sleep(false)
                     .additional_mass(1.0),
             );
-            let ball = ColliderBuilder::ball(disc.radius)
-                .density(0.0)
-                .friction(0.0)
-                .restitution(0.0)
-                .collision_groups(InteractionGroups::new(
-                    membership,
-                    filter,
-                    InteractionTestMode::And,
-                ));
-            colliders.insert_with_parent(ball, body, &mut bodies);
+            let ball = frictionless(ColliderBuilder::ball(disc.radius), membership, filter);
+            colliders.insert_with_parent(ball.density(0.0), body, &mut bodies);
             handles.push((i, body));
         }
         (bodies, colliders, handles)
