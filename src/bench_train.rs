@@ -7,11 +7,7 @@
 //! Adam 1e-3, epsilon over 100k), as `recipes/combat_3m_qmix_pymarl2.toml` sets it. The paper
 //! protocol's 3m rows also have a `_learner_threads2` twin: the same run bit for bit
 //! (`tests/learner_threads.rs`) with `run.learner_threads = 2`, the setting for a run alone on
-//! the machine (the target network's forward on the second core). The paper protocol's minutes
-//! to 95% also have an `_obs_timestep` twin: the agents see t / limit (`[env] obs_timestep`,
-//! SMAC's `obs_timestep_number`), which on dense 3m kept every probed seed out of the stall
-//! where greedy allies keep away from the built-in AI until the limit
-//! (`results/stall_probe/README.md`, probe 7).
+//! the machine (the target network's forward on the second core).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -39,31 +35,25 @@ impl Protocol {
     }
 }
 
-/// How a case runs: its protocol, `run.learner_threads` and `env.obs_timestep`.
+/// How a case runs: its protocol and `run.learner_threads`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Setup {
     protocol: Protocol,
     learner_threads: usize,
-    obs_timestep: bool,
 }
 
 impl Setup {
     const PAPER: Self = Self {
         protocol: Protocol::Paper,
         learner_threads: 1,
-        obs_timestep: false,
     };
     const PAPER_TWO_LEARNER_THREADS: Self = Self {
+        protocol: Protocol::Paper,
         learner_threads: 2,
-        ..Self::PAPER
-    };
-    const PAPER_OBS_TIMESTEP: Self = Self {
-        obs_timestep: true,
-        ..Self::PAPER
     };
     const PYMARL2: Self = Self {
         protocol: Protocol::Pymarl2,
-        ..Self::PAPER
+        learner_threads: 1,
     };
 
     fn suffix(self) -> String {
@@ -72,12 +62,7 @@ impl Setup {
         } else {
             format!("_learner_threads{}", self.learner_threads)
         };
-        let timestep = if self.obs_timestep {
-            "_obs_timestep"
-        } else {
-            ""
-        };
-        format!("{}{threads}{timestep}", self.protocol.suffix())
+        format!("{}{threads}", self.protocol.suffix())
     }
 }
 
@@ -98,11 +83,10 @@ fn recipe(
         ),
     };
     format!(
-        "[env]\nkind = \"combat\"\nmap = \"{map}\"\nreward = \"dense\"\nobs_timestep = {}\n\n\
-         [algorithm]\nkind = \"qmix\"\n{algorithm}\n[replay]\nsave_replay = false\n{replay}\n[run]\nname = \
+        "[env]\nkind = \"combat\"\nmap = \"{map}\"\nreward = \"dense\"\n\n[algorithm]\nkind = \
+         \"qmix\"\n{algorithm}\n[replay]\nsave_replay = false\n{replay}\n[run]\nname = \
          \"bench_{map}{}\"\nseed = {seed}\nt_max = {t_max}\ntest_interval = {test_interval}\n\
          test_episodes = 32\ncheckpoint_interval = 0\nruns_dir = {:?}\nlearner_threads = {}\n{run}",
-        setup.obs_timestep,
         setup.suffix(),
         runs.display().to_string(),
         setup.learner_threads
@@ -176,7 +160,6 @@ fn run_cases(quick: bool, scratch: &Path) -> Result<Vec<BenchRow>> {
             Setup::PAPER,
             Setup::PAPER_TWO_LEARNER_THREADS,
             Setup::PYMARL2,
-            Setup::PAPER_OBS_TIMESTEP,
         ] {
             for seed in 0..3 {
                 let text = recipe("3m", setup, seed, (150_000, 10_000), scratch);
@@ -221,16 +204,6 @@ mod tests {
         assert_eq!(two.run.learner_threads, 2);
         assert_eq!((two.run.parallel_envs, two.replay.batch_size), (1, 32));
         assert_eq!(two.run.name, "bench_3m_learner_threads2");
-        let text = recipe("3m", Setup::PAPER_OBS_TIMESTEP, 1, (100, 50), runs);
-        let (timed, _) = Recipe::parse("obs timestep", &text, &[]).unwrap();
-        assert_eq!(timed.run.name, "bench_3m_obs_timestep");
-        let env = timed.env.build(1).unwrap();
-        let plain = paper.env.build(1).unwrap();
-        assert_eq!(
-            env.spec().obs_dim,
-            plain.spec().obs_dim + 1,
-            "the agents see the clock"
-        );
     }
 
     #[test]
